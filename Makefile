@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/tetherdrag evaluate cases/note-worked-example.toml cases/crosswind-main-tether.toml
 
 # The whole suite with doctests, then the coverage gate: the physics kernels above 95 % of lines.
-KERNELS := tetherdrag_cli/elements.py,tetherdrag_cli/reference.py,tetherdrag_cli/split.py,tetherdrag_cli/environment.py,tetherdrag_cli/drag_coefficient.py,tetherdrag_cli/models.py,tetherdrag_cli/segment.py,tetherdrag_cli/fast.py,tetherdrag_cli/checks.py,tetherdrag_cli/convergence.py
+KERNELS := tetherdrag_cli/physics/laws.py,tetherdrag_cli/physics/elements.py,tetherdrag_cli/physics/reference.py,tetherdrag_cli/physics/split.py,tetherdrag_cli/physics/environment.py,tetherdrag_cli/physics/drag_coefficient.py,tetherdrag_cli/physics/models.py,tetherdrag_cli/physics/segment.py,tetherdrag_cli/physics/fast.py,tetherdrag_cli/studies/checks.py,tetherdrag_cli/studies/convergence.py
 test: $(STAMP)
 	$(BIN)/python -m pytest --cov=tetherdrag_cli --cov-report=
 	$(BIN)/python -m coverage report --include='$(KERNELS)' --fail-under=95
@@ -34,6 +34,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check tetherdrag_cli tests benchmarks docs/*.py
 	$(BIN)/ruff format --check tetherdrag_cli tests benchmarks docs/*.py
 	$(BIN)/mypy tetherdrag_cli
+	$(BIN)/lint-imports
 
 format: $(STAMP)
 	$(BIN)/ruff format tetherdrag_cli tests benchmarks docs/*.py
@@ -51,7 +52,7 @@ figures: $(STAMP)
 # docs/cli.md from the commands' help (a test fails when it is stale) and docs/tutorial.md with
 # the real output of every command it shows.
 docs: $(STAMP)
-	$(BIN)/python -m tetherdrag_cli.clidoc > docs/cli.md
+	$(BIN)/python -m tetherdrag_cli.commands.clidoc > docs/cli.md
 	$(BIN)/python docs/make_tutorial.py
 
 clean:

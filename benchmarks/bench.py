@@ -39,12 +39,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tetherdrag_cli import fast  # noqa: E402
-from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient  # noqa: E402
-from tetherdrag_cli.environment import Environment, PowerWind, UniformAir  # noqa: E402
-from tetherdrag_cli.models import evaluate_states  # noqa: E402
-from tetherdrag_cli.reference import reference_load  # noqa: E402
-from tetherdrag_cli.segment import SegmentStates  # noqa: E402
+from tetherdrag_cli.physics import fast  # noqa: E402
+from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient  # noqa: E402
+from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir  # noqa: E402
+from tetherdrag_cli.physics.models import evaluate_states  # noqa: E402
+from tetherdrag_cli.physics.reference import reference_load  # noqa: E402
+from tetherdrag_cli.physics.segment import SegmentStates  # noqa: E402
 
 N_E = 10
 U_REF, Z_REF, ALPHA, RHO, CD, EPS = 10.0, 10.0, 0.15, 1.225, 1.0, 1e-6
@@ -315,7 +315,7 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
     if have_casadi():
         # CasADi on the same states, all three models as the batch computes them: timed on a
         # sample of the file's states and scaled to M.
-        from tetherdrag_cli.hdf5io import StateReader
+        from tetherdrag_cli.io.hdf5io import StateReader
 
         with StateReader(states_file) as reader:
             sample = reader.read(0, min(m, 20_000)).states
@@ -372,8 +372,8 @@ def bench_reference(repeat: int) -> None:
     print("\n3. the reference at scale: rtol 1e-10, smooth states (above the ground, power-law wind)")
     from scipy.integrate import quad_vec
 
-    from tetherdrag_cli.batch import REFERENCE_STATES_PER_CALL
-    from tetherdrag_cli.elements import drag_density
+    from tetherdrag_cli.physics.elements import drag_density
+    from tetherdrag_cli.studies.batch import REFERENCE_STATES_PER_CALL
 
     m = 20_000
     states = smooth_states(m, seed=11)
@@ -413,9 +413,9 @@ def bench_startup(repeat: int, directory: Path) -> None:
     row("tetherdrag --help", f"{t * 1000:.0f} ms", "", f"goal < 400 ms: {'met' if t < 0.4 else 'NOT met'}")
     probe = (
         "import time; t0 = time.perf_counter(); import numba; t1 = time.perf_counter(); "
-        "from tetherdrag_cli import fast; from tetherdrag_cli.environment import Environment, PowerWind, UniformAir; "
-        "from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient; "
-        "from tetherdrag_cli.segment import SegmentStates; "
+        "from tetherdrag_cli.physics import fast; from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir; "
+        "from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient; "
+        "from tetherdrag_cli.physics.segment import SegmentStates; "
         "env = Environment(PowerWind(10.0), UniformAir(), ConstantDragCoefficient()); "
         "s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [0, 0, 0], [0, 0, 0], 1e-3); "
         "t2 = time.perf_counter(); fast.model_forces(s, env, 10); t3 = time.perf_counter(); "

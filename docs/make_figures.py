@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from tetherdrag_cli.cd_plot import plot_correlations, plot_law_angles
-from tetherdrag_cli.drag_coefficient import AweboxPiecewise, White, correlation_curve
+from tetherdrag_cli.figures.drag_coefficient import plot_correlations, plot_law_angles
+from tetherdrag_cli.physics.drag_coefficient import AweboxPiecewise, White, correlation_curve
 
 FIGURES = Path(__file__).resolve().parent / "figures"
 

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
-from tetherdrag_cli.environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+from tetherdrag_cli.physics.environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
+from tetherdrag_cli.physics.segment import SegmentStates
 
 os.environ["TETHERDRAG_PLAIN"] = "1"
 

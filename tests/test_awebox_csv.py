@@ -11,8 +11,8 @@ import pytest
 from conftest import ROOT
 from numpy.testing import assert_allclose, assert_array_equal
 
-from tetherdrag_cli.awebox_csv import read_awebox_csv
 from tetherdrag_cli.errors import InputError
+from tetherdrag_cli.io.awebox_csv import read_awebox_csv
 
 DATA = ROOT / "tests" / "data"
 EXPORT = DATA / "awebox-single-kite.csv"

@@ -22,16 +22,16 @@ from conftest import CASES, random_states
 from numpy.testing import assert_allclose, assert_array_equal
 
 import tetherdrag_cli
-from tetherdrag_cli import fast
-from tetherdrag_cli.batch import BatchOptions, options_for, result_paths, run_batch, write_example
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.commands.batch import COMPRESSION_CHOICES, MODEL_CHOICES
 from tetherdrag_cli.errors import InputError
-from tetherdrag_cli.hdf5io import COMPRESSION
-from tetherdrag_cli.models import MODEL_NAMES, QUANTITIES, evaluate_states
-from tetherdrag_cli.segment import SegmentStates
-from tetherdrag_cli.synthetic import CrosswindOrbit, orbit_states, sample_times
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.io.hdf5io import COMPRESSION
+from tetherdrag_cli.io.synthetic import CrosswindOrbit, orbit_states, sample_times
+from tetherdrag_cli.physics import fast
+from tetherdrag_cli.physics.models import MODEL_NAMES, QUANTITIES, evaluate_states
+from tetherdrag_cli.physics.segment import SegmentStates
+from tetherdrag_cli.studies.batch import BatchOptions, options_for, result_paths, run_batch, write_example
 
 TEMPLATE = """
 name = "batch-template"

@@ -6,7 +6,7 @@ Where the expected values come from:
 - eq. (14) verbatim: its rows turn the perpendicular moment by 90 degrees (docs/checks.md), so
   its moment residual is exactly sqrt(2) |tau| / (|D| L);
 - the power: P_nodes - P = (F_u - M1) . (dq_u - dq_l) for any rule with F_u + F_l = D (the
-  docstring of tetherdrag_cli.checks), and a constructed case worked out by hand below.
+  docstring of tetherdrag_cli.studies.checks), and a constructed case worked out by hand below.
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ from conftest import CASES, WINDS, make_env, random_states
 from independent import literal_elements
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.case import load_case
-from tetherdrag_cli.checks import Tolerances, check_case, check_states, distributed_load
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.environment import UniformWind
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.physics.environment import UniformWind
+from tetherdrag_cli.physics.segment import SegmentStates
+from tetherdrag_cli.studies.checks import Tolerances, check_case, check_states, distributed_load
 
 # Round-off bound of the residuals of a rule that meets a criterion: the residuals are sums of a
 # few dozen products of O(|D|) numbers, normalised by |D|; measured at most 4.3e-16 on the random states used here.

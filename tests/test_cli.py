@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from conftest import CASES, ROOT
 
 from tetherdrag_cli.cli import RULE_NAMES, cli
-from tetherdrag_cli.split import SPLIT_RULES
+from tetherdrag_cli.physics.split import SPLIT_RULES
 
 GOOD = """
 name = "good"

@@ -8,7 +8,7 @@ from click.testing import CliRunner
 from conftest import ROOT
 
 from tetherdrag_cli.cli import COMMANDS, cli
-from tetherdrag_cli.clidoc import render
+from tetherdrag_cli.commands.clidoc import render
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))

@@ -14,9 +14,13 @@ from click.testing import CliRunner
 from conftest import CASES, WINDS, make_env, random_states
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.convergence import (
+from tetherdrag_cli.figures.convergence import convergence_figure
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.physics.environment import PowerWind, UniformWind
+from tetherdrag_cli.physics.models import QUANTITIES
+from tetherdrag_cli.physics.segment import SegmentStates
+from tetherdrag_cli.studies.convergence import (
     DEFAULT_ELEMENTS,
     NEAR_FLOOR,
     ROUNDOFF,
@@ -26,10 +30,6 @@ from tetherdrag_cli.convergence import (
     local_slopes,
     tolerance_key,
 )
-from tetherdrag_cli.environment import PowerWind, UniformWind
-from tetherdrag_cli.models import QUANTITIES
-from tetherdrag_cli.plots import convergence_figure
-from tetherdrag_cli.segment import SegmentStates
 
 WORKED = str(CASES / "note-worked-example.toml")
 CROSSWIND = str(CASES / "crosswind-main-tether.toml")

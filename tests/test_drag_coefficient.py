@@ -15,10 +15,10 @@ from conftest import CASES
 from independent_env import awebox_cd, white_cd
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.commands.cd import CORRELATION_NAMES
-from tetherdrag_cli.drag_coefficient import (
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.physics.drag_coefficient import (
     ACHENBACH_1968,
     AWEBOX_PIECES,
     CORRELATIONS,
@@ -27,9 +27,9 @@ from tetherdrag_cli.drag_coefficient import (
     White,
     outside_validity,
 )
-from tetherdrag_cli.environment import Environment, UniformAir, UniformWind
-from tetherdrag_cli.models import evaluate_states
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.physics.environment import Environment, UniformAir, UniformWind
+from tetherdrag_cli.physics.models import evaluate_states
+from tetherdrag_cli.physics.segment import SegmentStates
 
 
 def test_names_repeated_for_the_help_match_the_registry() -> None:

@@ -9,9 +9,9 @@ from conftest import WINDS, make_env, random_states
 from independent import literal_elements
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.elements import element_drag, element_load
-from tetherdrag_cli.environment import UniformWind
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.physics.elements import element_drag, element_load
+from tetherdrag_cli.physics.environment import UniformWind
+from tetherdrag_cli.physics.segment import SegmentStates
 
 # Note, section 3: u_a linear from 0 (lower) to 8 m/s (upper), perpendicular to the tether;
 # C_D (rho/2) d L = 1, so the total drag in N is the mean of u_a^2 over the elements.

@@ -12,10 +12,10 @@ from click.testing import CliRunner
 from conftest import CASES
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
-from tetherdrag_cli.environment import (
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+from tetherdrag_cli.physics.environment import (
     Environment,
     IsaAir,
     PowerWind,
@@ -23,8 +23,8 @@ from tetherdrag_cli.environment import (
     UniformAir,
     environment_warnings,
 )
-from tetherdrag_cli.reference import reference_load
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.physics.reference import reference_load
+from tetherdrag_cli.physics.segment import SegmentStates
 
 # U.S. Standard Atmosphere, 1976 (NOAA-S/T 76-1562, Washington, 1976), Table I (geometric
 # altitude, SI units): density [kg/m^3] and dynamic viscosity [Pa s], as printed (5 digits).

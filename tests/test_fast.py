@@ -1,4 +1,4 @@
-"""The fused kernel (tetherdrag_cli.fast) against the generic path it must reproduce.
+"""The fused kernel (tetherdrag_cli.physics.fast) against the generic path it must reproduce.
 
 The expected values are those of ``models.evaluate_states`` (``elements.element_load`` followed
 by the split rules of ``split.SPLIT_RULES``), itself tested against a literal implementation of
@@ -15,11 +15,11 @@ import pytest
 from conftest import WINDS, make_env, random_states
 from numpy.testing import assert_array_equal
 
-from tetherdrag_cli import fast
-from tetherdrag_cli.environment import UniformWind
-from tetherdrag_cli.models import MODEL_NAMES, QUANTITIES, evaluate_states
-from tetherdrag_cli.segment import SegmentStates
-from tetherdrag_cli.split import SPLIT_RULES
+from tetherdrag_cli.physics import fast
+from tetherdrag_cli.physics.environment import UniformWind
+from tetherdrag_cli.physics.models import MODEL_NAMES, QUANTITIES, evaluate_states
+from tetherdrag_cli.physics.segment import SegmentStates
+from tetherdrag_cli.physics.split import SPLIT_RULES
 
 try:
     import numba  # noqa: F401
@@ -121,15 +121,12 @@ def _unsupported_environments() -> dict[str, object]:
         "unknown wind": dataclasses.replace(base, wind=ShearWind()),
         "subclassed wind": dataclasses.replace(base, wind=SubclassedWind(8.0)),
     }
-    # The environment models being added (ISA air, Reynolds C_D, crossflow law), when present.
-    from tetherdrag_cli import drag_coefficient, elements, environment
+    # The environment models the compiled kernel does not cover: ISA air, the crossflow law, C_D(Re).
+    from tetherdrag_cli.physics import drag_coefficient, environment, laws
 
-    if hasattr(environment, "IsaAir"):
-        out["isa air"] = dataclasses.replace(base, air=environment.IsaAir())
-    if hasattr(elements, "CrossflowLaw") and "law" in {f.name for f in dataclasses.fields(base)}:
-        out["crossflow law"] = dataclasses.replace(base, law=elements.CrossflowLaw())
-    if hasattr(drag_coefficient, "White"):
-        out["reynolds cd"] = dataclasses.replace(base, drag_coefficient=drag_coefficient.White())
+    out["isa air"] = dataclasses.replace(base, air=environment.IsaAir())
+    out["crossflow law"] = dataclasses.replace(base, law=laws.CrossflowLaw())
+    out["reynolds cd"] = dataclasses.replace(base, drag_coefficient=drag_coefficient.White())
     return out
 
 

@@ -8,9 +8,9 @@ import pytest
 from conftest import make_env, random_states
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.environment import LogWind, PowerWind, UniformWind
-from tetherdrag_cli.models import QUANTITIES, evaluate_states
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.physics.environment import LogWind, PowerWind, UniformWind
+from tetherdrag_cli.physics.models import QUANTITIES, evaluate_states
+from tetherdrag_cli.physics.segment import SegmentStates
 
 
 def _rot_z(angle: float) -> np.ndarray:

@@ -25,14 +25,22 @@ from independent_env import (
 )
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.drag_coefficient import AweboxPiecewise, ConstantDragCoefficient, White
-from tetherdrag_cli.elements import CrossflowLaw, NoteLaw, drag_density, element_drag
-from tetherdrag_cli.environment import Environment, IsaAir, PowerWind, TableWind, UniformAir, UniformWind
-from tetherdrag_cli.models import evaluate_states, quarter_estimate
-from tetherdrag_cli.reference import reference_load
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.physics.drag_coefficient import AweboxPiecewise, ConstantDragCoefficient, White
+from tetherdrag_cli.physics.elements import drag_density, element_drag
+from tetherdrag_cli.physics.environment import (
+    Environment,
+    IsaAir,
+    PowerWind,
+    TableWind,
+    UniformAir,
+    UniformWind,
+)
+from tetherdrag_cli.physics.laws import CrossflowLaw, NoteLaw
+from tetherdrag_cli.physics.models import evaluate_states, quarter_estimate
+from tetherdrag_cli.physics.reference import reference_load
+from tetherdrag_cli.physics.segment import SegmentStates
 
 
 def _env(wind=None, law=None, air=None, cd=None) -> Environment:
@@ -375,7 +383,7 @@ def test_angle_figure_numbers_are_the_closed_forms() -> None:
     # sin(theta), nothing across; crossflow along sin^3(theta), across sin^2(theta) cos(theta)
     # (|D| = sin^2(theta)); with ct the axial pi ct cos^2(theta) adds cos(theta) of it along u_a and
     # -sin(theta) of it across (the axial unit is cos(theta) u_a-hat - sin(theta) n-hat).
-    from tetherdrag_cli.cd_plot import law_angle_dependence
+    from tetherdrag_cli.figures.drag_coefficient import law_angle_dependence
 
     angles = np.linspace(0.0, 90.0, 19)
     th = np.radians(angles)

@@ -19,6 +19,11 @@ def test_public_api_names_resolve(name: str) -> None:
     assert obj.__doc__, f"{name} has no docstring"
 
 
+def test_dir_lists_the_public_api() -> None:
+    # Tab completion in a notebook finds the API, and only the API.
+    assert dir(td) == sorted(["__version__", *td._API])
+
+
 def test_unknown_attribute() -> None:
     with pytest.raises(AttributeError):
         td.no_such_name  # noqa: B018

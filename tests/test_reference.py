@@ -11,11 +11,11 @@ from conftest import WINDS, make_env, random_states
 from independent import mp_reference
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.elements import element_load
-from tetherdrag_cli.environment import LogWind, PowerWind, UniformWind
-from tetherdrag_cli.models import evaluate_states
-from tetherdrag_cli.reference import GAUSS_WEIGHTS, KRONROD_NODES, KRONROD_WEIGHTS, reference_load
-from tetherdrag_cli.segment import SegmentStates
+from tetherdrag_cli.physics.elements import element_load
+from tetherdrag_cli.physics.environment import LogWind, PowerWind, UniformWind
+from tetherdrag_cli.physics.models import evaluate_states
+from tetherdrag_cli.physics.reference import GAUSS_WEIGHTS, KRONROD_NODES, KRONROD_WEIGHTS, reference_load
+from tetherdrag_cli.physics.segment import SegmentStates
 
 SCALE = 1.0 * 1.225 / 2 * 0.005  # C_D rho/2 d of the closed-form cases [kg/m^3 m]
 

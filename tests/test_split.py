@@ -14,11 +14,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.elements import SegmentLoad, element_load
 from tetherdrag_cli.errors import FrameUndefinedError
-from tetherdrag_cli.models import evaluate_states
-from tetherdrag_cli.segment import SegmentStates
-from tetherdrag_cli.split import SPLIT_RULES, document_split, equivalent_split, note_frame
+from tetherdrag_cli.physics.elements import SegmentLoad, element_load
+from tetherdrag_cli.physics.models import evaluate_states
+from tetherdrag_cli.physics.segment import SegmentStates
+from tetherdrag_cli.physics.split import SPLIT_RULES, document_split, equivalent_split, note_frame
 
 
 def residuals(states: SegmentStates, load: SegmentLoad, upper: np.ndarray, lower: np.ndarray):
@@ -45,7 +45,7 @@ def _load(rng: np.random.Generator, m: int = 50, n: int = 12) -> tuple[SegmentSt
 
 def test_moment_identity_against_element_sum(rng: np.random.Generator) -> None:
     # tau = t x (M1 - D/2) is the same as sum (qbar_e - qbar) x D_e: checked element by element.
-    from tetherdrag_cli.elements import element_drag, element_midpoints
+    from tetherdrag_cli.physics.elements import element_drag, element_midpoints
 
     states = random_states(rng, 10)
     env = make_env(WINDS["log"])

@@ -13,11 +13,11 @@ from conftest import CASES, ROOT
 from numpy.testing import assert_allclose
 from test_awebox_csv import _dual_kite, _write_export
 
-from tetherdrag_cli.awebox_csv import read_awebox_csv
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.models import evaluate_states
-from tetherdrag_cli.trajectory import analyse_trajectory, cycle_mean, elements_needed
+from tetherdrag_cli.io.awebox_csv import read_awebox_csv
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.physics.models import evaluate_states
+from tetherdrag_cli.studies.trajectory import analyse_trajectory, cycle_mean, elements_needed
 
 DATA = ROOT / "tests" / "data"
 EXPORT = str(DATA / "awebox-single-kite.csv")
@@ -52,7 +52,7 @@ def test_awebox_comparison_is_sensitive(analysis) -> None:
     traj, case, _ = analysis
     from dataclasses import replace
 
-    from tetherdrag_cli.environment import UniformAir
+    from tetherdrag_cli.physics.environment import UniformAir
 
     uniform = replace(case, environment=replace(case.environment, air=UniformAir(1.225)))
     (b,) = analyse_trajectory(traj, uniform)
@@ -99,7 +99,7 @@ def test_elements_needed_by_bisection(analysis) -> None:
                 ev = evaluate_states(
                     states, case.environment, n, case.epsilon, "lever", models=["multi"], reference=False
                 )
-                from tetherdrag_cli.models import normalised_errors
+                from tetherdrag_cli.physics.models import normalised_errors
 
                 err = normalised_errors(
                     ev.models["multi"].forces, a.evaluation.reference_forces, states.length

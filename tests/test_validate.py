@@ -17,10 +17,10 @@ import pytest
 from click.testing import CliRunner
 from conftest import CASES
 
-from tetherdrag_cli.case import load_case
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.errors import InputError
-from tetherdrag_cli.validation import (
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.studies.validation import (
     ValidateTolerances,
     collect_paths,
     run_validation,

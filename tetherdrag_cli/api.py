@@ -11,10 +11,10 @@ Examples
 
 from __future__ import annotations
 
-from .case import Case
-from .environment import environment_warnings
-from .models import Evaluation, evaluate_states, reynolds_warnings
-from .reference import DEFAULT_RTOL
+from .io.case import Case
+from .physics.environment import environment_warnings
+from .physics.models import Evaluation, evaluate_states, reynolds_warnings
+from .physics.reference import DEFAULT_RTOL
 
 
 def evaluate_case(
@@ -35,7 +35,7 @@ def evaluate_case(
 
     Examples
     --------
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.case import load_case
     >>> ev = evaluate_case(load_case("cases/note-worked-example.toml"), elements=2)
     >>> float(ev.models["multi"].forces.total[0, 0])  # the note's N_E = 2 value
     20.0
@@ -56,8 +56,8 @@ def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) ->
     """What a command should say on stderr about an evaluation of ``case``, one line each.
 
     The environment's height warnings (a segment leaving a wind table, or the ISA troposphere;
-    :func:`~tetherdrag_cli.environment.environment_warnings`) and the Reynolds numbers outside
-    the correlation's range of validity (:func:`~tetherdrag_cli.models.reynolds_warnings`). Not
+    :func:`~tetherdrag_cli.physics.environment.environment_warnings`) and the Reynolds numbers outside
+    the correlation's range of validity (:func:`~tetherdrag_cli.physics.models.reynolds_warnings`). Not
     included: the reference's convergence, which the commands report themselves.
 
     Parameters
@@ -71,7 +71,7 @@ def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) ->
 
     Examples
     --------
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.case import load_case
     >>> case = load_case("cases/note-worked-example.toml")
     >>> evaluation_warnings(case, evaluate_case(case))
     []

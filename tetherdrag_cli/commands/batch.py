@@ -11,7 +11,12 @@ from typing import Any
 
 import click
 
-from ..cli import RULE_NAMES, handle_input_errors
+from .options import (
+    elements_option,
+    handle_input_errors,
+    reference_tolerance_option,
+    rule_option,
+)
 
 #: Model names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
 MODEL_CHOICES = ("split", "single", "multi")
@@ -98,19 +103,8 @@ def _progress_bar(console: Any) -> Any:
     help="TOML template: wind, air, drag, [models]; its [segment] may be omitted.",
 )
 @click.option("--out", type=click.Path(dir_okay=False), help="Result file to write (HDF5).")
-@click.option(
-    "--elements",
-    "-n",
-    type=click.IntRange(1, 1_000_000),
-    default=None,
-    help="N_E of 'multi', overriding the template's [models] elements.",
-)
-@click.option(
-    "--rule",
-    type=click.Choice(RULE_NAMES),
-    default=None,
-    help="Split rule of 'single' and 'multi', overriding [models] rule.",
-)
+@elements_option("N_E of 'multi', overriding the template's [models] elements.")
+@rule_option("Split rule of 'single' and 'multi', overriding [models] rule.")
 @click.option(
     "--reference/--no-reference",
     default=False,
@@ -118,13 +112,7 @@ def _progress_bar(console: Any) -> Any:
     help="Also compute the reference (the continuous integral) and each model's errors; "
     "about 100 times slower than the models.",
 )
-@click.option(
-    "--reference-tolerance",
-    type=click.FloatRange(1e-15, 1e-2),
-    default=1e-13,
-    show_default=True,
-    help="Relative tolerance of the reference quadrature.",
-)
+@reference_tolerance_option()
 @click.option(
     "--models",
     default="split,single,multi",
@@ -206,14 +194,14 @@ def batch(
       tetherdrag batch states.h5 --case cases/crosswind-main-tether.toml --out results.h5 \\
           --models multi --elements 20 --reference --workers 2
     """
-    from ..console import make_console, stderr_is_terminal
+    from .console import make_console, stderr_is_terminal
 
     command_line = shlex.join(["tetherdrag", *sys.argv[1:]])
     err = make_console(stderr=True)
     if example is not None:
         if states is not None or template is not None or out is not None:
             raise click.UsageError("--example writes a state file; give it without STATES, --case or --out")
-        from ..batch import write_example
+        from ..studies.batch import write_example
 
         with _signals_as_exit():
             write_example(example, n_states, compression=compression, command_line=command_line)
@@ -229,8 +217,8 @@ def batch(
         raise click.UsageError(f"missing {', '.join(missing)} (or use --example OUT.h5 --states M)")
     assert states is not None and template is not None and out is not None
 
-    from ..batch import options_for, run_batch
-    from ..case import load_case
+    from ..io.case import load_case
+    from ..studies.batch import options_for, run_batch
 
     case = load_case(template, require_segment=False)
     options = options_for(

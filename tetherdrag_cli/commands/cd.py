@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import click
 
-from ..cli import emit_json, handle_input_errors
+from .options import (
+    emit_json,
+    handle_input_errors,
+    json_option,
+    plot_option,
+)
 
 #: Correlation names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
 CORRELATION_NAMES = ("awebox-piecewise", "white", "table")
@@ -47,13 +52,8 @@ PLOT_POINTS = 600
     metavar="LOW HIGH",
     help="Reynolds numbers to tabulate and plot.",
 )
-@click.option(
-    "--plot",
-    "plot_path",
-    type=click.Path(dir_okay=False),
-    help="Write a log-log figure to FILE (png, pdf, svg).",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print JSON on stdout and nothing else.")
+@plot_option("Write a log-log figure to FILE (.png, .svg, .pdf).")
+@json_option()
 @handle_input_errors
 def cd(
     names: tuple[str, ...],
@@ -79,16 +79,16 @@ def cd(
     """
     import numpy as np
 
-    from ..case import load_cases
-    from ..console import make_console
-    from ..drag_coefficient import (
+    from ..io.case import load_cases
+    from ..physics.drag_coefficient import (
         EXPERIMENTAL_DATA,
         AweboxPiecewise,
         DragCoefficientModel,
         White,
         correlation_curve,
     )
-    from ..report import finite_or_none
+    from .console import make_console
+    from .report import finite_or_none
 
     low, high = re_range
     if not low < high:
@@ -158,7 +158,7 @@ def cd(
         for note in notes:
             out.print(note, markup=False, highlight=False)
     if plot_path is not None:
-        from ..cd_plot import plot_correlations
+        from ..figures.drag_coefficient import plot_correlations
 
         fine = np.logspace(np.log10(low), np.log10(high), PLOT_POINTS)
         plot_correlations([correlation_curve(label, model, fine) for label, model in models], plot_path)

@@ -6,11 +6,16 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from ..cli import emit_json, handle_input_errors
+from .options import (
+    elements_option,
+    emit_json,
+    handle_input_errors,
+    json_option,
+)
 
 if TYPE_CHECKING:
-    from ..case import Case
-    from ..checks import CheckResult
+    from ..io.case import Case
+    from ..studies.checks import CheckResult
 
 
 def _tolerance_option(name: str, text: str) -> Any:
@@ -34,8 +39,8 @@ def _length_rate(result: CheckResult) -> Any:
 
 def check_json(case: Case, result: CheckResult, i: int = 0) -> dict[str, Any]:
     """The JSON object of ``check --json`` for state ``i``."""
-    from ..checks import POWER_MATCH
-    from ..report import finite_or_none
+    from ..studies.checks import POWER_MATCH
+    from .report import finite_or_none
 
     def vec(a: Any) -> list[float | None]:
         return [finite_or_none(x) for x in a]
@@ -84,7 +89,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
     from rich.table import Table
     from rich.text import Text
 
-    from ..checks import CRITERIA, POWER_MATCH
+    from ..studies.checks import CRITERIA, POWER_MATCH
 
     length = float(result.states.length[i])
     title = (
@@ -134,18 +139,12 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option(
-    "--elements",
-    "-n",
-    type=click.IntRange(1, 1_000_000),
-    default=None,
-    help="N_E of the drag the rules are applied to, overriding [models] elements.",
-)
+@elements_option("N_E of the drag the rules are applied to, overriding [models] elements.")
 @_tolerance_option("force", "Largest accepted force residual.")
 @_tolerance_option("moment", "Largest accepted moment residual.")
 @_tolerance_option("axial", "Largest accepted axial-share residual.")
 @_tolerance_option("power", "Power residual below which a rule is said to match the power (not pass/fail).")
-@click.option("--json", "as_json", is_flag=True, help="Print JSON on stdout and nothing else.")
+@json_option()
 @handle_input_errors
 def check(
     cases: tuple[str, ...],
@@ -170,9 +169,9 @@ def check(
       tetherdrag check cases/crosswind-main-tether.toml
       tetherdrag check cases/*.toml --elements 40 --json
     """
-    from ..case import load_cases
-    from ..checks import Tolerances, check_case
-    from ..console import make_console
+    from ..io.case import load_cases
+    from ..studies.checks import Tolerances, check_case
+    from .console import make_console
 
     tolerances = Tolerances(force_tolerance, moment_tolerance, axial_tolerance, power_tolerance)
     loaded = load_cases(list(cases))

@@ -12,11 +12,19 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from ..cli import RULE_NAMES, InputFailure, emit_json, handle_input_errors
+from .options import (
+    InputFailure,
+    emit_json,
+    handle_input_errors,
+    json_option,
+    plot_dir_option,
+    plot_option,
+    rule_option,
+)
 
 if TYPE_CHECKING:
-    from ..case import Case
-    from ..convergence import Convergence
+    from ..io.case import Case
+    from ..studies.convergence import Convergence
 
 #: Largest N_E accepted on the command line (as ``[models] elements``).
 MAX_ELEMENTS = 1_000_000
@@ -41,7 +49,7 @@ STATUS_TEXT = {
 
 def parse_elements(text: str | None) -> list[int]:
     """``1,2,4,...`` or ``A..B`` (A, 2A, 4A, ... up to B); raise :class:`InputFailure` on bad input."""
-    from ..convergence import DEFAULT_ELEMENTS
+    from ..studies.convergence import DEFAULT_ELEMENTS
 
     if text is None:
         return list(DEFAULT_ELEMENTS)
@@ -69,7 +77,7 @@ def parse_elements(text: str | None) -> list[int]:
 
 def parse_tolerances(texts: Sequence[str]) -> list[float]:
     """Repeated and/or comma-separated tolerances, each finite and > 0; default 1e-2,1e-3,1e-4."""
-    from ..convergence import DEFAULT_TOLERANCES
+    from ..studies.convergence import DEFAULT_TOLERANCES
 
     if not texts:
         return list(DEFAULT_TOLERANCES)
@@ -98,8 +106,8 @@ def _vec(v: Any) -> list[float | None]:
 
 def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
     """The JSON object of ``convergence --json`` (the contract of the issue, plus extra keys)."""
-    from ..convergence import tolerance_key
-    from ..models import QUANTITIES
+    from ..physics.models import QUANTITIES
+    from ..studies.convergence import tolerance_key
 
     s = c.sweep
     rows = []
@@ -175,7 +183,7 @@ def _csv_number(x: float) -> str:
 
 def write_csv(path: str, results: Sequence[tuple[Case, Convergence]]) -> None:
     """One row per case and N_E; floats in full precision (``repr``), empty where undefined."""
-    from ..models import QUANTITIES
+    from ..physics.models import QUANTITIES
 
     try:
         with open(path, "w", newline="", encoding="utf-8") as fh:
@@ -208,8 +216,8 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
     from rich.table import Table
     from rich.text import Text
 
-    from ..convergence import AT_FLOOR, NEAR_FLOOR, ROUNDOFF, SLOPE_SPREAD
-    from ..models import QUANTITIES
+    from ..physics.models import QUANTITIES
+    from ..studies.convergence import AT_FLOOR, NEAR_FLOOR, ROUNDOFF, SLOPE_SPREAD
 
     s, fit, ref = c.sweep, c.fit, c.reference
     sweep = Table(
@@ -304,7 +312,7 @@ class _LazyProgress:
             if self.bar is None and time.monotonic() - self.start > PROGRESS_DELAY:
                 from rich.progress import Progress
 
-                from ..console import make_console
+                from .console import make_console
 
                 self.bar = Progress(console=make_console(stderr=True), transient=True)
                 self.bar.start()
@@ -343,23 +351,11 @@ def _safe_name(name: str) -> str:
     multiple=True,
     help="Tolerance(s) for 'elements needed', repeatable or comma-separated (default 1e-2,1e-3,1e-4).",
 )
-@click.option(
-    "--rule",
-    metavar="NAME",
-    default=None,
-    help=f"Split rule of 'multi' and the reference: {', '.join(RULE_NAMES)} (default: the case's).",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print JSON on stdout and nothing else.")
+@rule_option("Split rule of 'multi' and the reference (default: the case's).")
+@json_option()
 @click.option("--csv", "csv_path", metavar="FILE", default=None, help="Write the sweep as CSV to FILE.")
-@click.option(
-    "--plot", "plot_path", metavar="FILE", default=None, help="Write the figure (.png, .svg, .pdf)."
-)
-@click.option(
-    "--plot-dir",
-    metavar="DIR",
-    default=None,
-    help="Write one figure per case into DIR, named after the case.",
-)
+@plot_option()
+@plot_dir_option("Write one figure per case into DIR, named after the case.")
 @click.option(
     "--plot-format",
     metavar="FMT",
@@ -394,18 +390,16 @@ def convergence(
       tetherdrag convergence cases/*.toml --elements 1..4096 -t 1e-5 --json > conv.json
       tetherdrag convergence cases/*.toml --plot-dir figures --csv conv.csv
     """
-    from ..case import load_cases
-    from ..console import make_console, stderr_is_terminal
-    from ..convergence import convergence_case
+    from ..io.case import load_cases
+    from ..studies.convergence import convergence_case
+    from .console import make_console, stderr_is_terminal
 
     ns = parse_elements(elements)
     tols = parse_tolerances(tolerances)
-    if rule is not None and rule not in RULE_NAMES:
-        raise InputFailure(f"--rule: unknown split rule {rule!r}; expected one of {', '.join(RULE_NAMES)}")
     if plot_format not in PLOT_FORMATS:
         raise InputFailure(f"--plot-format: unknown format {plot_format!r}; expected png, svg or pdf")
     if plot_path is not None:
-        from ..plots import plot_format as check_suffix
+        from ..figures.convergence import plot_format as check_suffix
 
         check_suffix(plot_path)
     for path, what in ((csv_path, "--csv"), (plot_path, "--plot")):
@@ -435,7 +429,7 @@ def convergence(
     if csv_path is not None:
         write_csv(csv_path, results)
     if plot_path is not None or plot_dir is not None:
-        from ..plots import convergence_figure, save_figure
+        from ..figures.convergence import convergence_figure, save_figure
 
         if plot_path is not None:
             save_figure(convergence_figure([(case.name, c) for case, c in results]), plot_path)

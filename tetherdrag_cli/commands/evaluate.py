@@ -4,32 +4,22 @@ from __future__ import annotations
 
 import click
 
-from ..cli import RULE_NAMES, emit_json, handle_input_errors
+from .options import (
+    elements_option,
+    emit_json,
+    handle_input_errors,
+    json_option,
+    reference_tolerance_option,
+    rule_option,
+)
 
 
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option(
-    "--elements",
-    "-n",
-    type=click.IntRange(1, 1_000_000),
-    default=None,
-    help="N_E of 'multi', overriding [models] elements of every case.",
-)
-@click.option(
-    "--rule",
-    type=click.Choice(RULE_NAMES),
-    default=None,
-    help="Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).",
-)
-@click.option(
-    "--reference-tolerance",
-    type=click.FloatRange(1e-15, 1e-2),
-    default=1e-13,
-    show_default=True,
-    help="Relative tolerance of the reference quadrature.",
-)
-@click.option("--json", "as_json", is_flag=True, help="Print JSON on stdout and nothing else.")
+@elements_option("N_E of 'multi', overriding [models] elements of every case.")
+@rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
+@reference_tolerance_option()
+@json_option()
 @handle_input_errors
 def evaluate(
     cases: tuple[str, ...], elements: int | None, rule: str | None, reference_tolerance: float, as_json: bool
@@ -46,9 +36,9 @@ def evaluate(
       tetherdrag evaluate cases/*.toml --elements 40 --json > results.json
     """
     from ..api import evaluate_case, evaluation_warnings
-    from ..case import load_cases
-    from ..console import make_console
-    from ..report import evaluation_json, evaluation_table
+    from ..io.case import load_cases
+    from .console import make_console
+    from .report import evaluation_json, evaluation_table
 
     loaded = load_cases(list(cases))
     results = [evaluate_case(c, elements, rule, reference_tolerance) for c in loaded]

@@ -10,7 +10,15 @@ from typing import Any
 
 import click
 
-from ..cli import RULE_NAMES, InputFailure, emit_json, handle_input_errors
+from .options import (
+    InputFailure,
+    elements_option,
+    emit_json,
+    handle_input_errors,
+    json_option,
+    plot_dir_option,
+    rule_option,
+)
 
 
 def _int_list(text: str | None) -> list[int]:
@@ -45,7 +53,7 @@ def _companion(export: str, given: str | None) -> str | None:
 
 def trajectory_json(traj: Any, case: Any, analyses: list[Any], companion: str | None) -> dict[str, Any]:
     """The JSON object of ``trajectory --json``."""
-    from ..report import finite_or_none
+    from .report import finite_or_none
 
     period = float(traj.time[-1] - traj.time[0])
     segments = []
@@ -212,7 +220,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
     import numpy as np
 
     from .. import __version__
-    from ..models import QUANTITIES
+    from ..physics.models import QUANTITIES
 
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -262,13 +270,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
     type=click.Path(dir_okay=False),
     help="Template case: wind, air, drag, models ([segment] not needed).",
 )
-@click.option(
-    "--elements",
-    "-n",
-    type=click.IntRange(1, 1_000_000),
-    default=None,
-    help="N_E of 'multi' (default: the template's).",
-)
+@elements_option("N_E of 'multi' (default: the template's).")
 @click.option(
     "--sweep",
     default=None,
@@ -277,12 +279,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 @click.option(
     "--tolerance", default="1e-2,1e-3,1e-4", show_default=True, help="Tolerances of the N_E-needed answer."
 )
-@click.option(
-    "--rule",
-    type=click.Choice(RULE_NAMES),
-    default=None,
-    help="Split rule of 'single' and 'multi' (default: the template's).",
-)
+@rule_option("Split rule of 'single' and 'multi' (default: the template's).")
 @click.option(
     "--awebox-outputs",
     default=None,
@@ -292,10 +289,8 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 @click.option(
     "--out", default=None, type=click.Path(dir_okay=False), help="Write per-instant results (HDF5)."
 )
-@click.option(
-    "--plot-dir", default=None, type=click.Path(file_okay=False), help="Write figures (PNG) into this folder."
-)
-@click.option("--json", "as_json", is_flag=True, help="Print JSON on stdout and nothing else.")
+@plot_dir_option("Write figures (PNG) into this folder.")
+@json_option()
 @handle_input_errors
 def trajectory(
     export: str,
@@ -324,10 +319,10 @@ def trajectory(
       tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml \\
           --sweep 1,2,4,8,16,32 --plot-dir fig/ --out orbit.h5
     """
-    from ..awebox_csv import read_awebox_csv
-    from ..case import load_case
-    from ..console import make_console
-    from ..trajectory import analyse_trajectory
+    from ..io.awebox_csv import read_awebox_csv
+    from ..io.case import load_case
+    from ..studies.trajectory import analyse_trajectory
+    from .console import make_console
 
     ns = _int_list(sweep)
     tols = _float_list(tolerance)
@@ -347,7 +342,7 @@ def trajectory(
     if out:
         _write_results(out, traj, case, analyses)
     if plot_dir:
-        from ..trajectory_plot import write_figures
+        from ..figures.trajectory import write_figures
 
         written = write_figures(traj, analyses, plot_dir)
         if not as_json:

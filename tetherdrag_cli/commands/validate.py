@@ -6,10 +6,14 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
-from ..cli import InputFailure, emit_json
+from .options import (
+    InputFailure,
+    emit_json,
+    json_option,
+)
 
 if TYPE_CHECKING:
-    from ..validation import ValidationReport
+    from ..studies.validation import ValidationReport
 
 #: How many of the slowest cases the summary lists.
 SLOWEST = 3
@@ -45,7 +49,7 @@ def summary_table(report: ValidationReport) -> Any:
 
 
 def _print_summary(report: ValidationReport) -> None:
-    from ..console import make_console
+    from .console import make_console
 
     out = make_console()
     plain: dict[str, Any] = {"soft_wrap": True, "markup": False, "highlight": False}
@@ -76,7 +80,7 @@ def _print_summary(report: ValidationReport) -> None:
     default=None,
     help="Write a JUnit XML report to FILE (one testsuite per case file, one testcase per check).",
 )
-@click.option("--json", "as_json", is_flag=True, help="Print a JSON summary on stdout and nothing else.")
+@json_option("Print a JSON summary on stdout and nothing else.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first check that fails or errors.")
 def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool) -> None:
     """Run the checks and the [validate] tolerances of case files.
@@ -94,8 +98,8 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
       tetherdrag validate cases/ --junit report.xml
       tetherdrag validate cases/crosswind-main-tether.toml --json
     """
-    from ..console import make_console
-    from ..validation import report_json, run_validation, write_junit
+    from ..studies.validation import report_json, run_validation, write_junit
+    from .console import make_console
 
     err = make_console(stderr=True)
 

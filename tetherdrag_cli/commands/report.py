@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .case import Case
-from .models import QUANTITIES, Evaluation, NodeForces, ReynoldsCheck
+from ..io.case import Case
+from ..physics.models import QUANTITIES, Evaluation, NodeForces, ReynoldsCheck
 
 UNITS = {"total": "N", "upper": "N", "lower": "N", "moment": "N m"}
 LABELS = {
@@ -54,7 +54,7 @@ def evaluation_json(case: Case, ev: Evaluation, i: int = 0) -> dict[str, Any]:
     count and range of Reynolds numbers outside it) and ``warnings`` (the lines the command
     prints on stderr, besides the reference's convergence).
     """
-    from .api import evaluation_warnings
+    from ..api import evaluation_warnings
 
     models: dict[str, Any] = {}
     for name, result in ev.models.items():

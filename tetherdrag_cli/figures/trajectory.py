@@ -1,6 +1,6 @@
 """Figures of ``tetherdrag trajectory --plot-dir``: forces, errors, drag power and the orbit.
 
-Every function takes one :class:`~tetherdrag_cli.trajectory.SegmentAnalysis` and returns a
+Every function takes one :class:`~tetherdrag_cli.studies.trajectory.SegmentAnalysis` and returns a
 matplotlib ``Figure`` (no pyplot state), so tests can inspect it; :func:`write_figures` saves
 them. matplotlib is imported inside the functions to keep the command line quick to start.
 """
@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .awebox_csv import Trajectory
-from .trajectory import ORBIT_QUANTITIES, SegmentAnalysis
+from ..io.awebox_csv import Trajectory
+from ..studies.trajectory import ORBIT_QUANTITIES, SegmentAnalysis
 
 #: Colours and line styles of the models, the same in every figure.
 STYLE = {

@@ -12,8 +12,8 @@ corrected, see ``docs/theory.md``)
 
     tau = sum_e (qbar_e - qbar) x D_e = sum_e (phi_e - 1/2) t x D_e = t x (M1 - D/2)   [N m]
 
-and the node forces of every split rule (:mod:`tetherdrag_cli.split`). The reference
-(:mod:`tetherdrag_cli.reference`) computes the same pair as integrals.
+and the node forces of every split rule (:mod:`tetherdrag_cli.physics.split`). The reference
+(:mod:`tetherdrag_cli.physics.reference`) computes the same pair as integrals.
 
 Because positions and velocities are linear in ``phi``, the element averages of eqs. (1)-(4)
 are the values at ``phi_e``, and the element drag of eq. (10) is
@@ -24,22 +24,12 @@ with the drag density (force per unit ``phi``) of :func:`drag_density`. The elem
 therefore midpoint rules for the integral of ``f_0``, the exact-norm density.
 
 How the density follows from the apparent velocity is the environment's drag law
-(``Environment.law``), one of ``DRAG_LAWS``:
-
-- ``note`` (:class:`NoteLaw`, the default): the note's eq. (10), the force along the full
-  apparent velocity with the perpendicular length, ``|f| = C_D (rho/2) d L |u_a|^2 sin(theta)``;
-- ``crossflow`` (:class:`CrossflowLaw`): the independence (cross-flow) principle of
-  KiteModels.jl, MoorDyn and Makani, the force along the apparent velocity's component
-  perpendicular to the element, ``|f| = C_D (rho/2) d L |u_a|^2 sin^2(theta)``, plus MoorDyn's
-  optional tangential term on the axial component,
-
-with ``theta`` the angle between the tether and the apparent wind. ``docs/environment.md``
-compares the two.
+(``Environment.law``), one of :data:`~tetherdrag_cli.physics.laws.DRAG_LAWS`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,128 +69,6 @@ class SegmentLoad:
             Segment vector ``t = q_u - q_l`` [m].
         """
         return np.cross(axis, self.first_moment - 0.5 * self.total)
-
-
-@dataclass(frozen=True)
-class NoteLaw:
-    """The note's drag law, eq. (10): force along the apparent velocity, projected length.
-
-    ``f = C_D (rho/2) d |u_a|_eps l_perp u_a`` [N] per unit ``phi``, with the perpendicular
-    length of the whole segment ``l_perp = sqrt(L^2 - (t . u_a/|u_a|_eps)^2 + s^2)`` [m] (eq. 9;
-    ``s`` the length smoothing, ``N_E eps`` for an element model). Its magnitude is
-    ``C_D (rho/2) d L |u_a|^2 sin(theta)`` (exact norms), ``theta`` the angle between the tether
-    and ``u_a``.
-    """
-
-    name: str = field(default="note", init=False, repr=False)
-
-    def force_density(
-        self,
-        apparent: NDArray[np.float64],
-        speed_squared: NDArray[np.float64],
-        axis: NDArray[np.float64],
-        cd: NDArray[np.float64],
-        density: NDArray[np.float64],
-        diameter: NDArray[np.float64],
-        epsilon: float,
-        length_smoothing: float,
-    ) -> NDArray[np.float64]:
-        """Drag per unit ``phi`` [N], shape (M, P, 3).
-
-        Parameters
-        ----------
-        apparent : ndarray, shape (M, P, 3)
-            Apparent velocity ``u_a`` [m/s].
-        speed_squared : ndarray, shape (M, P)
-            ``|u_a|_eps^2 = u_a . u_a + eps^2`` [m^2/s^2].
-        axis : ndarray, shape (M, 3)
-            Segment vector ``t`` [m].
-        cd : ndarray, shape (M, P)
-            Drag coefficient ``C_D`` [-].
-        density : ndarray, shape (M, P)
-            Air density ``rho`` [kg/m^3].
-        diameter : ndarray, shape (M, 1)
-            Tether diameter ``d`` [m].
-        epsilon : float
-            Smooth-norm parameter [m/s].
-        length_smoothing : float
-            Smoothing ``s`` of the perpendicular length [m].
-        """
-        t = axis
-        speed_sq = speed_squared
-        speed = np.sqrt(speed_sq)
-        # t.t - (t.e_ua)^2 with e_ua = u_a/|u_a|_eps, written as (|t x u_a|^2 + L^2 eps^2)/|u_a|_eps^2:
-        # the same value without the cancellation of the difference when t is nearly parallel to u_a.
-        normal = np.cross(apparent, t[:, None, :])
-        length_sq = np.einsum("mk,mk->m", t, t)[:, None]
-        numerator = np.einsum("mpk,mpk->mp", normal, normal) + length_sq * (epsilon * epsilon)
-        safe = np.where(speed_sq > 0.0, speed_sq, 1.0)
-        perp_sq = np.where(speed_sq > 0.0, numerator / safe, length_sq)
-        l_perp = np.sqrt(perp_sq + length_smoothing**2)
-        scale = cd * 0.5 * density * speed * diameter * l_perp  # the core's expression, in its order
-        return scale[..., None] * apparent
-
-
-@dataclass(frozen=True)
-class CrossflowLaw:
-    """The cross-flow (independence) principle, with MoorDyn's optional tangential drag.
-
-    Parameters
-    ----------
-    ct : float
-        Tangential (skin-friction) drag coefficient [-] on the axial component of the apparent
-        velocity, referred to the surface area ``pi d L`` as MoorDyn's ``Cdt``/``CdAx``;
-        0 (the default) for KiteModels.jl's and Makani's law.
-
-    Notes
-    -----
-    Per unit ``phi``,
-
-        f = C_D (rho/2) d L |u_perp|_eps u_perp + ct (rho/2) pi d L |u_par|_eps u_par     [N],
-
-    with ``u_perp = u_a - (u_a . e) e`` and ``u_par = (u_a . e) e``, computed as
-    ``u_perp = t x (u_a x t) / L^2`` and ``|u_perp|^2 = |u_a x t|^2 / L^2`` (the cross-product
-    form, without the cancellation of ``|u_a|^2 - (u_a . e)^2`` for a tether nearly parallel to
-    ``u_a``). Exact norms: ``|f| = C_D (rho/2) d L |u_a|^2 sin^2(theta)`` for ``ct = 0``, that is
-    ``sin(theta)`` times the note's law, and perpendicular to the tether. The element of ``N_E``
-    carries ``f(phi_e) / N_E`` (length ``L / N_E``); no length smoothing is needed.
-    """
-
-    ct: float = 0.0
-    name: str = field(default="crossflow", init=False, repr=False)
-
-    def force_density(
-        self,
-        apparent: NDArray[np.float64],
-        speed_squared: NDArray[np.float64],
-        axis: NDArray[np.float64],
-        cd: NDArray[np.float64],
-        density: NDArray[np.float64],
-        diameter: NDArray[np.float64],
-        epsilon: float,
-        length_smoothing: float,
-    ) -> NDArray[np.float64]:
-        """Drag per unit ``phi`` [N], shape (M, P, 3); parameters as :meth:`NoteLaw.force_density`
-        (``speed_squared`` and ``length_smoothing`` are unused: this law smooths the norms of the
-        perpendicular and axial components by ``epsilon`` itself)."""
-        half = 0.5 * density * diameter  # rho d / 2 [kg/m^2]
-        t = axis[:, None, :]
-        length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
-        length = np.sqrt(length_sq)
-        normal = np.cross(apparent, t)  # u_a x t, |u_a x t| = |u_perp| L
-        perpendicular = np.cross(t, normal) / length_sq[..., None]  # t x (u_a x t) / L^2 = u_perp
-        perp_speed = np.sqrt(np.einsum("mpk,mpk->mp", normal, normal) / length_sq + epsilon * epsilon)
-        f = (cd * half * length * perp_speed)[..., None] * perpendicular
-        if self.ct != 0.0:
-            axial = np.einsum("mpk,mpk->mp", apparent, np.broadcast_to(t, apparent.shape)) / length
-            axial_speed = np.sqrt(axial * axial + epsilon * epsilon)
-            # ct (rho d / 2) pi L |u_par| u_par with u_par = axial t / L
-            f = f + (self.ct * np.pi * half * axial_speed * axial)[..., None] * t
-        return f
-
-
-#: Drag laws by their case-file name (``[drag] law``).
-DRAG_LAWS: dict[str, type] = {"note": NoteLaw, "crossflow": CrossflowLaw}
 
 
 def _local_flow(
@@ -316,8 +184,8 @@ def drag_density(
     Uniform wind of 10 m/s across a 100 m vertical tether at rest, 1 cm thick, rho = 1.2 kg/m^3:
     ``f = C_D (rho/2) |u|^2 d L = 0.6 * 100 * 0.01 * 100 = 60 N`` everywhere:
 
-    >>> from tetherdrag_cli.environment import Environment, UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(10.0), UniformAir(1.2), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 150], [0, 0, 50], [0, 0, 0], [0, 0, 0], 0.01)
     >>> drag_density(s, np.array([0.0, 0.5, 1.0]), env)[0, :, 0].round(12).tolist()
@@ -357,8 +225,8 @@ def element_drag(
     The note's worked example: apparent speed 0 at the lower node, 8 m/s at the upper, one
     element gives ``C_D (rho/2) d L (4 m/s)^2``:
 
-    >>> from tetherdrag_cli.environment import Environment, UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
     >>> float(element_drag(s, env, 1, epsilon=0.0)[0, 0, 0])
@@ -379,8 +247,8 @@ def element_load(
 
     Examples
     --------
-    >>> from tetherdrag_cli.environment import Environment, UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
     >>> load = element_load(s, env, 2, epsilon=0.0)

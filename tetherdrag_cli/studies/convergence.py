@@ -2,7 +2,7 @@
 
 How many elements does a case need? :func:`convergence_study` sweeps ``N_E``, measures the
 normalised errors of the total drag, the two node forces and the moment against the reference
-(the same normalisation as :func:`tetherdrag_cli.models.normalised_errors`), and reads from the
+(the same normalisation as :func:`tetherdrag_cli.physics.models.normalised_errors`), and reads from the
 data
 
 - the **floor** under which an error no longer measures the discretisation: the smoothing bias
@@ -35,13 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .case import MAX_ELEMENTS, Case
-from .elements import element_load
-from .environment import Environment
-from .models import QUANTITIES, NodeForces, node_forces, normalised_errors
-from .reference import DEFAULT_RTOL, ReferenceResult, reference_load
-from .segment import SegmentStates
-from .split import DEFAULT_RULE, SPLIT_RULES
+from ..io.case import MAX_ELEMENTS, Case
+from ..physics.elements import element_load
+from ..physics.environment import Environment
+from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
+from ..physics.reference import DEFAULT_RTOL, ReferenceResult, reference_load
+from ..physics.segment import SegmentStates
+from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 
 #: Default sweep: powers of two from 1 to 1024.
 DEFAULT_ELEMENTS: tuple[int, ...] = tuple(2**k for k in range(11))
@@ -441,7 +441,7 @@ def convergence_study(
     The note's worked example (``epsilon = 0``): the errors of the total are
     ``(64/3 - m_N) / (64/3)`` with ``m_1 = 16``, ``m_2 = 20``, ``m_4 = 21``, i.e. ``1/(4 N_E^2)``:
 
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.case import load_case
     >>> case = load_case("cases/note-worked-example.toml")
     >>> c = convergence_study(case.states, case.environment, [1, 2, 4, 8], epsilon=case.epsilon)
     >>> [round(float(e), 12) for e in c.sweep.error["total"]]
@@ -671,7 +671,7 @@ def convergence_case(
 
     Examples
     --------
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.case import load_case
     >>> c = convergence_case(load_case("cases/note-worked-example.toml"))
     >>> c.fit.fit_range, round(c.fit.order["moment"], 6)
     ((1, 1024), 2.0)

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .drag_coefficient import DragCoefficientModel
+from .laws import NoteLaw
 
 if TYPE_CHECKING:
     from .segment import SegmentStates
@@ -74,7 +75,7 @@ class AirModel(Protocol):
 
 
 class DragLaw(Protocol):
-    """What the kernels need of a drag law (:mod:`tetherdrag_cli.elements` defines them)."""
+    """What the kernels need of a drag law (:mod:`tetherdrag_cli.physics.elements` defines them)."""
 
     @property
     def name(self) -> str:
@@ -92,7 +93,7 @@ class DragLaw(Protocol):
         epsilon: float,
         length_smoothing: float,
     ) -> NDArray[np.float64]:
-        """Drag per unit ``phi`` [N], shape (M, P, 3); see ``elements.NoteLaw``."""
+        """Drag per unit ``phi`` [N], shape (M, P, 3); see ``laws.NoteLaw``."""
         ...
 
 
@@ -432,12 +433,6 @@ WIND_PROFILES: dict[str, type] = {
 AIR_MODELS: dict[str, type] = {"uniform": UniformAir, "isa": IsaAir}
 
 
-def _note_law() -> DragLaw:
-    from .elements import NoteLaw  # the laws live with the element model; imported on first use
-
-    return NoteLaw()
-
-
 @dataclass(frozen=True)
 class Environment:
     """Everything the kernels need besides the segment's state.
@@ -453,11 +448,11 @@ class Environment:
     law : DragLaw
         How the drag follows from the apparent velocity: the note's eq. (10) (``NoteLaw``, the
         default) or the cross-flow principle (``CrossflowLaw``), see
-        :mod:`tetherdrag_cli.elements`.
+        :mod:`tetherdrag_cli.physics.laws`.
 
     Examples
     --------
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(LogWind(5.0), UniformAir(1.225), ConstantDragCoefficient(1.0))
     >>> env.wind.kink_heights
     (0.1,)
@@ -466,7 +461,7 @@ class Environment:
     wind: WindProfile
     air: AirModel
     drag_coefficient: DragCoefficientModel
-    law: DragLaw = field(default_factory=_note_law)
+    law: DragLaw = field(default_factory=NoteLaw)
 
 
 def environment_warnings(states: SegmentStates, environment: Environment) -> list[str]:

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InputError
-from .segment import SegmentStates
+from ..errors import InputError
+from ..physics.segment import SegmentStates
 
 #: The group of a state file and its datasets of shape (M, 3), in the order they are checked.
 STATE_GROUP = "states"

@@ -2,17 +2,17 @@
 
 For each state the loop computes the drag of ``N_E`` elements (eqs. 1-10) and of the one
 element of 'split' and 'single', sums them into the total drag ``D`` and its first moment
-``M1`` (:mod:`tetherdrag_cli.elements`), and turns them into the moment about the midpoint
+``M1`` (:mod:`tetherdrag_cli.physics.elements`), and turns them into the moment about the midpoint
 ``tau = t x (M1 - D/2)`` and the node forces of the split rule, without a temporary array of
 shape (M, N_E, 3). It is the same arithmetic, in the same order, as
-:func:`~tetherdrag_cli.elements.element_load` followed by :func:`~tetherdrag_cli.models.node_forces`;
+:func:`~tetherdrag_cli.physics.elements.element_load` followed by :func:`~tetherdrag_cli.physics.models.node_forces`;
 the tests hold the two to round-off (``tests/test_fast.py``).
 
 It covers the environments of the core: uniform, power-law and log wind, uniform air and a
 constant drag coefficient with the note's drag law. :func:`kernel_parameters` returns ``None``
 for anything else (an air model varying with height, a Reynolds-number drag coefficient, another
 drag law), and :func:`model_forces` then evaluates the generic numpy path,
-:func:`~tetherdrag_cli.models.evaluate_states`, which supports every option. It does the same
+:func:`~tetherdrag_cli.physics.models.evaluate_states`, which supports every option. It does the same
 when numba is not installed, or when the environment variable ``TETHERDRAG_NO_NUMBA`` is set to
 a value other than ``""`` or ``"0"``.
 
@@ -20,7 +20,7 @@ The compiled loop is numba's, built on first use with ``cache=True``: the machin
 written beside this module (or, where that is read-only, to numba's user cache) and loaded from
 there by later processes. Split rules other than ``equivalent``, ``lever`` and ``half`` (the
 note's printed ``document`` rule) are applied afterwards to ``D`` and ``M1`` by
-:data:`~tetherdrag_cli.split.SPLIT_RULES` itself.
+:data:`~tetherdrag_cli.physics.split.SPLIT_RULES` itself.
 """
 
 from __future__ import annotations
@@ -372,7 +372,7 @@ def numpy_model_forces(
     rule: str,
     models: Sequence[str],
 ) -> dict[str, NodeForces]:
-    """The models' node forces by :func:`~tetherdrag_cli.models.evaluate_states` (numpy).
+    """The models' node forces by :func:`~tetherdrag_cli.physics.models.evaluate_states` (numpy).
 
     The states are taken in runs of about :data:`NUMPY_ELEMENT_BUDGET` element evaluations,
     which bounds the memory of its (M, N_E, 3) temporaries; every state's result is the same
@@ -429,8 +429,8 @@ def model_forces(
     --------
     The note's worked example (16 N with one element, 21 N with four):
 
-    >>> from tetherdrag_cli.environment import Environment, UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
     >>> f = model_forces(s, env, 4, epsilon=0.0)

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .segment import SegmentStates
+from ..physics.segment import SegmentStates
 
 
 @dataclass(frozen=True)

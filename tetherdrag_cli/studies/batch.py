@@ -1,11 +1,11 @@
 """``tetherdrag batch`` as a library: the note's models (and the reference) over a state file.
 
 The driver streams: it reads the state file in chunks of ``chunk_size`` rows
-(:class:`~tetherdrag_cli.hdf5io.StateReader`, which checks every row), computes each chunk
-(:func:`compute_chunk`: the fused kernel of :mod:`tetherdrag_cli.fast`, and the reference of
-:mod:`tetherdrag_cli.reference` in runs of :data:`REFERENCE_STATES_PER_CALL` states), and writes
+(:class:`~tetherdrag_cli.io.hdf5io.StateReader`, which checks every row), computes each chunk
+(:func:`compute_chunk`: the fused kernel of :mod:`tetherdrag_cli.physics.fast`, and the reference of
+:mod:`tetherdrag_cli.physics.reference` in runs of :data:`REFERENCE_STATES_PER_CALL` states), and writes
 it in order to a temporary file renamed to the output at the end
-(:class:`~tetherdrag_cli.hdf5io.AtomicWriter`). At most ``2 W`` chunks are in memory at a time,
+(:class:`~tetherdrag_cli.io.hdf5io.AtomicWriter`). At most ``2 W`` chunks are in memory at a time,
 so peak memory depends on the chunk size and ``N_E``, not on the number of states ``M``.
 
 With ``workers = W > 1`` the chunks are computed by ``W`` processes
@@ -33,11 +33,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import __version__
-from .case import Case
-from .environment import Environment
-from .errors import InputError
-from .hdf5io import (
+from .. import __version__
+from ..errors import InputError
+from ..io.case import Case
+from ..io.hdf5io import (
     DEFAULT_COMPRESSION,
     AtomicWriter,
     DatasetSpec,
@@ -46,11 +45,12 @@ from .hdf5io import (
     state_arrays,
     state_specs,
 )
-from .models import MODEL_NAMES, QUANTITIES, NodeForces, node_forces, normalised_errors
-from .reference import DEFAULT_RTOL, reference_load
-from .segment import SegmentStates
-from .split import FRAME_TOLERANCE, SPLIT_RULES
-from .synthetic import CrosswindOrbit, orbit_states, sample_times
+from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
+from ..physics.environment import Environment
+from ..physics.models import MODEL_NAMES, QUANTITIES, NodeForces, node_forces, normalised_errors
+from ..physics.reference import DEFAULT_RTOL, reference_load
+from ..physics.segment import SegmentStates
+from ..physics.split import FRAME_TOLERANCE, SPLIT_RULES
 
 #: Rows read, computed and written at a time unless told otherwise.
 DEFAULT_CHUNK_SIZE = 65536
@@ -190,7 +190,7 @@ def compute_chunk(
 
     Pure: the same states give bit-identical arrays whatever else is computed with them.
     """
-    from .fast import model_forces, state_rows
+    from ..physics.fast import model_forces, state_rows
 
     forces = model_forces(
         states, environment, options.n_elements, options.epsilon, options.rule, options.models
@@ -394,7 +394,7 @@ def run_batch(
     Examples
     --------
     >>> import tempfile, pathlib
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.case import load_case
     >>> folder = pathlib.Path(tempfile.mkdtemp())
     >>> states = write_example(folder / "s.h5", 1000)
     >>> case = load_case("cases/crosswind-main-tether.toml")
@@ -405,7 +405,7 @@ def run_batch(
     began = time.perf_counter()
     if same_file(states_path, out_path):
         raise InputError(str(out_path), "", "the output file would overwrite the state file")
-    from .fast import kernel_name
+    from ..physics.fast import kernel_name
 
     environment = case.environment
     with StateReader(states_path, template_diameter(case)) as reader:
@@ -499,7 +499,7 @@ def write_example(
         "command_line": command_line,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "description": "synthetic batch: main tether of a pumping kite flying crosswind loops while "
-        "reeling out (tetherdrag_cli.synthetic); lower node at the ground station, upper at the kite",
+        "reeling out (tetherdrag_cli.io.synthetic); lower node at the ground station, upper at the kite",
         **orbit.as_attributes(),
     }
     with AtomicWriter(out_path, n_states, specs, attrs, compression=compression) as writer:

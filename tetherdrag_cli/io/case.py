@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .drag_coefficient import (
+from ..errors import InputError
+from ..physics.drag_coefficient import (
     CORRELATIONS,
     AweboxPiecewise,
     ConstantDragCoefficient,
@@ -24,8 +25,7 @@ from .drag_coefficient import (
     TableCorrelation,
     White,
 )
-from .elements import DRAG_LAWS, CrossflowLaw, NoteLaw
-from .environment import (
+from ..physics.environment import (
     AIR_MODELS,
     WIND_PROFILES,
     AirModel,
@@ -39,9 +39,9 @@ from .environment import (
     UniformWind,
     WindProfile,
 )
-from .errors import InputError
-from .segment import SegmentStates
-from .split import DEFAULT_RULE, SPLIT_RULES
+from ..physics.laws import DRAG_LAWS, CrossflowLaw, NoteLaw
+from ..physics.segment import SegmentStates
+from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 
 #: Default number of elements of 'multi' when ``[models] elements`` is absent.
 DEFAULT_ELEMENTS = 10

@@ -1,6 +1,6 @@
 """Generate ``docs/cli.md`` from the commands' own help, so the reference cannot drift.
 
-``python -m tetherdrag_cli.clidoc > docs/cli.md`` (``make docs``) writes it; a test fails when
+``python -m tetherdrag_cli.commands.clidoc > docs/cli.md`` (``make docs``) writes it; a test fails when
 the committed file differs from what this prints.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import click
 
-from .cli import COMMANDS, cli
+from .group import COMMANDS, cli
 
 
 def _help(command: click.Command, name: str) -> str:
@@ -23,7 +23,7 @@ def render() -> str:
     parts = [
         "# Command reference",
         "",
-        "Generated from the commands' `--help` by `make docs` (`python -m tetherdrag_cli.clidoc`);"
+        "Generated from the commands' `--help` by `make docs` (`python -m tetherdrag_cli.commands.clidoc`);"
         " do not edit by hand.",
         "",
         "## tetherdrag",

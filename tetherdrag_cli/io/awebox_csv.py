@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import InputError
-from .segment import SegmentStates
+from ..errors import InputError
+from ..physics.segment import SegmentStates
 
 _POSITION = re.compile(r"^x_q(\d+)_([012])$")
 _OUTPUT = re.compile(r"^outputs_tether_aero_([a-z_]+?)_(upper|lower)(\d+)_([012])$")

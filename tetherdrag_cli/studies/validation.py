@@ -2,7 +2,7 @@
 
 Every case file is one test suite, every check one test case (as in JUnit):
 
-- ``check[RULE]``: the split rule passes ``tetherdrag check`` (:mod:`tetherdrag_cli.checks`) on
+- ``check[RULE]``: the split rule passes ``tetherdrag check`` (:mod:`tetherdrag_cli.studies.checks`) on
   the case's ``N_E``-element drag: every criterion it promises within 1e-9. Run for the default
   rule ``equivalent``, and also for the case's ``[models] rule`` when that is another one.
 - ``split-equals-single``: 'split' and 'single' give the same total and node forces to
@@ -42,13 +42,14 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError, TetherDragError
+
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
-from .case import Case, _Table, load_case
+from ..io.case import Case, _Table, load_case
+from ..physics.models import QUANTITIES, Evaluation, evaluate_states
+from ..physics.reference import DEFAULT_RTOL
+from ..physics.split import DEFAULT_RULE
 from .checks import CRITERIA, RuleCheck, Tolerances, check_case
-from .errors import InputError, TetherDragError
-from .models import QUANTITIES, Evaluation, evaluate_states
-from .reference import DEFAULT_RTOL
-from .split import DEFAULT_RULE
 
 #: 'split' and 'single' must agree to this fraction of ``|D|``: they differ only by the
 #: floating-point operations of the split rule on a zero moment (measured on 1500 random

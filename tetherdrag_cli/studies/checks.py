@@ -1,9 +1,9 @@
 """Moment-equivalence checks of the split rules, computed from first principles.
 
-Every split rule of :mod:`tetherdrag_cli.split` is applied to the same ``N_E``-element drag,
+Every split rule of :mod:`tetherdrag_cli.physics.split` is applied to the same ``N_E``-element drag,
 and its node forces ``F_u``, ``F_l`` [N] are checked against the distributed drag without using
 the formula (or matrix) that produced them. The distributed side is computed element by element
-from the element drags ``D_e`` of :func:`~tetherdrag_cli.elements.element_drag` and the element
+from the element drags ``D_e`` of :func:`~tetherdrag_cli.physics.elements.element_drag` and the element
 midpoints ``qbar_e = q_l + phi_e t`` [m], ``v_e = dq_l + phi_e (dq_u - dq_l)`` [m/s]:
 
     D     = sum_e D_e                                     [N]
@@ -22,7 +22,7 @@ with ``P_perp`` the projection perpendicular to the tether, ``e = t / L`` the un
 ``phi``, so its norm is largest at a node). All residuals are dimensionless.
 
 Which criteria a rule is meant to satisfy is part of its definition
-(:data:`~tetherdrag_cli.split.RULE_PROMISES`): a rule passes when each criterion it promises is
+(:data:`~tetherdrag_cli.physics.split.RULE_PROMISES`): a rule passes when each criterion it promises is
 within its tolerance. No rule promises the power; it is reported, and :data:`POWER_MATCH` says
 when each rule matches it.
 
@@ -44,7 +44,7 @@ The note's worked example (``cases/note-worked-example.toml``, ``N_E = 4``): the
 split passes, eq. (14) as printed does not reproduce the moment it promises, and half-half
 misses the moment, which it does not promise:
 
->>> from tetherdrag_cli.case import load_case
+>>> from tetherdrag_cli.io.case import load_case
 >>> result = check_case(load_case("cases/note-worked-example.toml"))
 >>> [(name, r.status(0)) for name, r in result.rules.items()]
 [('equivalent', 'pass'), ('document', 'fail'), ('lever', 'pass'), ('half', 'pass')]
@@ -63,12 +63,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .case import Case
-from .elements import SegmentLoad, element_drag, element_midpoints
-from .environment import Environment
-from .errors import FrameUndefinedError
-from .segment import SegmentStates
-from .split import RULE_PROMISES, SPLIT_RULES
+from ..errors import FrameUndefinedError
+from ..io.case import Case
+from ..physics.elements import SegmentLoad, element_drag, element_midpoints
+from ..physics.environment import Environment
+from ..physics.segment import SegmentStates
+from ..physics.split import RULE_PROMISES, SPLIT_RULES
 
 #: The criteria a split rule may promise, in the order they are reported.
 CRITERIA = ("force", "moment", "axial")
@@ -432,7 +432,7 @@ def check_case(case: Case, elements: int | None = None, tolerances: Tolerances |
 
     Examples
     --------
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.case import load_case
     >>> result = check_case(load_case("cases/crosswind-main-tether.toml"))
     >>> bool(result.rules["equivalent"].moment_residual[0] < 1e-12), bool(result.rules["document"].moment_residual[0] > 0.1)
     (True, True)

@@ -1,13 +1,13 @@
 """Split rules: two node forces that stand in for the drag distributed along a segment.
 
 Every rule is a pure function ``rule(load, axis) -> (upper, lower)`` of the segment's
-:class:`~tetherdrag_cli.elements.SegmentLoad` (total drag ``D`` and first moment ``M1``, [N])
+:class:`~tetherdrag_cli.physics.elements.SegmentLoad` (total drag ``D`` and first moment ``M1``, [N])
 and its vector ``t = q_u - q_l`` [m], all of shape (M, 3); it returns the node forces
 ``F_u``, ``F_l`` [N], shape (M, 3), in the earth frame.
 
 ``SPLIT_RULES`` maps the names used in case files and on the command line to the functions,
 and ``RULE_PROMISES`` lists which criteria each rule is meant to satisfy (the check command of
-:mod:`tetherdrag_cli.checks` tests them from first principles).
+:mod:`tetherdrag_cli.studies.checks` tests them from first principles).
 
 With ``tau = t x (M1 - D/2)`` the physical moment about the segment midpoint:
 
@@ -28,8 +28,8 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import FrameUndefinedError
 from .elements import SegmentLoad
-from .errors import FrameUndefinedError
 
 Forces = tuple[NDArray[np.float64], NDArray[np.float64]]
 SplitRule = Callable[[SegmentLoad, NDArray[np.float64]], Forces]

@@ -1,7 +1,7 @@
 """The reference: the continuous drag integral by adaptive Gauss-Kronrod quadrature.
 
 The "true" segment drag of the note (section 3) is the integral of the exact-norm drag density
-``f_0`` of :func:`~tetherdrag_cli.elements.drag_density`,
+``f_0`` of :func:`~tetherdrag_cli.physics.elements.drag_density`,
 
     D*  = integral_0^1 f_0(phi) dphi,     M1* = integral_0^1 phi f_0(phi) dphi      [N],
 
@@ -188,8 +188,8 @@ def reference_load(
     --------
     The note's worked example, ``int_0^1 (8 phi)^2 dphi = 64/3`` in units of ``C_D rho/2 d L``:
 
-    >>> from tetherdrag_cli.environment import Environment, UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
     >>> ref = reference_load(s, env)

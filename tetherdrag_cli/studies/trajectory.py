@@ -1,7 +1,7 @@
 """Trajectories: every segment at every instant, errors along the orbit, drag power, N_E needed.
 
 The API behind ``tetherdrag trajectory``: pure computation on a
-:class:`~tetherdrag_cli.awebox_csv.Trajectory` and a template :class:`~tetherdrag_cli.case.Case`
+:class:`~tetherdrag_cli.io.awebox_csv.Trajectory` and a template :class:`~tetherdrag_cli.io.case.Case`
 (wind, air, drag, models). No printing, no files.
 """
 
@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .awebox_csv import Segment, Trajectory
-from .case import Case
-from .fast import model_forces
-from .models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states, normalised_errors
-from .reference import DEFAULT_RTOL
-from .segment import SegmentStates
+from ..io.awebox_csv import Segment, Trajectory
+from ..io.case import Case
+from ..physics.fast import model_forces
+from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states, normalised_errors
+from ..physics.reference import DEFAULT_RTOL
+from ..physics.segment import SegmentStates
 
 #: Quantities whose error along the orbit is reported.
 ORBIT_QUANTITIES = ("upper", "lower", "total")
@@ -249,8 +249,8 @@ def analyse_trajectory(
 
     Examples
     --------
-    >>> from tetherdrag_cli.awebox_csv import read_awebox_csv
-    >>> from tetherdrag_cli.case import load_case
+    >>> from tetherdrag_cli.io.awebox_csv import read_awebox_csv
+    >>> from tetherdrag_cli.io.case import load_case
     >>> traj = read_awebox_csv("tests/data/awebox-single-kite.csv", "tests/data/awebox-single-kite-tether-drag.csv")
     >>> (a,) = analyse_trajectory(traj, load_case("cases/awebox-single-kite.toml"))
     >>> a.segment.name, bool(max(a.awebox_deviation["multi"].values()) < 1e-9)

@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .convergence import Convergence
-from .errors import InputError
-from .models import QUANTITIES
+from ..errors import InputError
+from ..physics.models import QUANTITIES
+from ..studies.convergence import Convergence
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -223,8 +223,8 @@ def convergence_figure(results: Sequence[tuple[str, Convergence]], columns: int 
 
     Examples
     --------
-    >>> from tetherdrag_cli.case import load_case
-    >>> from tetherdrag_cli.convergence import convergence_case
+    >>> from tetherdrag_cli.io.case import load_case
+    >>> from tetherdrag_cli.studies.convergence import convergence_case
     >>> fig = convergence_figure([("example", convergence_case(load_case("cases/note-worked-example.toml")))])
     >>> sorted(l.get_gid() for l in fig.axes[0].get_lines() if str(l.get_gid()).startswith("error:"))
     ['error:lower', 'error:moment', 'error:total', 'error:upper']

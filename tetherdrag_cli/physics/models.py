@@ -4,7 +4,7 @@
 - 'single': one element through the split rule (the corrected equivalent split by default);
   its moment arm is zero, so it equals 'split' to round-off;
 - 'multi': ``N_E`` elements through the split rule;
-- the reference: the continuous integral (:mod:`tetherdrag_cli.reference`) through the same
+- the reference: the continuous integral (:mod:`tetherdrag_cli.physics.reference`) through the same
   split rule.
 
 Next to the models, estimates (``ESTIMATES``) that are not models of the note but rules of thumb
@@ -219,8 +219,8 @@ def quarter_estimate(states: SegmentStates, environment: Environment) -> NodeFor
 
     Examples
     --------
-    >>> from tetherdrag_cli.environment import UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
     >>> quarter_estimate(s, env).upper.tolist()  # 64 / 4 = 16, against the exact 16
@@ -300,8 +300,8 @@ def evaluate_states(
 
     Examples
     --------
-    >>> from tetherdrag_cli.environment import Environment, UniformWind, UniformAir
-    >>> from tetherdrag_cli.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
     >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
     >>> ev = evaluate_states(s, env, n_elements=4, epsilon=0.0)

@@ -1,6 +1,6 @@
 """Figures of the drag coefficient against the Reynolds number, and of the drag laws' angle
-dependence. Presentation only: the numbers come from :mod:`tetherdrag_cli.drag_coefficient`
-and :mod:`tetherdrag_cli.elements`; matplotlib is imported when a figure is drawn.
+dependence. Presentation only: the numbers come from :mod:`tetherdrag_cli.physics.drag_coefficient`
+and :mod:`tetherdrag_cli.physics.elements`; matplotlib is imported when a figure is drawn.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .drag_coefficient import EXPERIMENTAL_DATA, CorrelationCurve
-from .elements import CrossflowLaw, NoteLaw
+from ..physics.drag_coefficient import EXPERIMENTAL_DATA, CorrelationCurve
+from ..physics.laws import CrossflowLaw, NoteLaw
 
 #: Reynolds numbers of tethers of airborne wind energy systems (physics notes: about 1e3 to 1e5).
 TETHER_REYNOLDS = (1e3, 1e5)

@@ -1,0 +1,1 @@
+"""One state's drag and nothing else: environment, element model, split rules, reference."""

@@ -1,0 +1,144 @@
+"""The drag laws: how the drag per unit length follows from the apparent velocity.
+
+A law turns the local apparent velocity into a drag density (force per unit ``phi``); the element
+model (:mod:`tetherdrag_cli.physics.elements`) and the reference evaluate it. ``DRAG_LAWS``:
+
+- ``note`` (:class:`NoteLaw`, the default): the note's eq. (10), the force along the full
+  apparent velocity with the perpendicular length, ``|f| = C_D (rho/2) d L |u_a|^2 sin(theta)``;
+- ``crossflow`` (:class:`CrossflowLaw`): the independence (cross-flow) principle of
+  KiteModels.jl, MoorDyn and Makani, the force along the apparent velocity's component
+  perpendicular to the element, ``|f| = C_D (rho/2) d L |u_a|^2 sin^2(theta)``, plus MoorDyn's
+  optional tangential term on the axial component,
+
+with ``theta`` the angle between the tether and the apparent wind. ``docs/environment.md``
+compares the two.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class NoteLaw:
+    """The note's drag law, eq. (10): force along the apparent velocity, projected length.
+
+    ``f = C_D (rho/2) d |u_a|_eps l_perp u_a`` [N] per unit ``phi``, with the perpendicular
+    length of the whole segment ``l_perp = sqrt(L^2 - (t . u_a/|u_a|_eps)^2 + s^2)`` [m] (eq. 9;
+    ``s`` the length smoothing, ``N_E eps`` for an element model). Its magnitude is
+    ``C_D (rho/2) d L |u_a|^2 sin(theta)`` (exact norms), ``theta`` the angle between the tether
+    and ``u_a``.
+    """
+
+    name: str = field(default="note", init=False, repr=False)
+
+    def force_density(
+        self,
+        apparent: NDArray[np.float64],
+        speed_squared: NDArray[np.float64],
+        axis: NDArray[np.float64],
+        cd: NDArray[np.float64],
+        density: NDArray[np.float64],
+        diameter: NDArray[np.float64],
+        epsilon: float,
+        length_smoothing: float,
+    ) -> NDArray[np.float64]:
+        """Drag per unit ``phi`` [N], shape (M, P, 3).
+
+        Parameters
+        ----------
+        apparent : ndarray, shape (M, P, 3)
+            Apparent velocity ``u_a`` [m/s].
+        speed_squared : ndarray, shape (M, P)
+            ``|u_a|_eps^2 = u_a . u_a + eps^2`` [m^2/s^2].
+        axis : ndarray, shape (M, 3)
+            Segment vector ``t`` [m].
+        cd : ndarray, shape (M, P)
+            Drag coefficient ``C_D`` [-].
+        density : ndarray, shape (M, P)
+            Air density ``rho`` [kg/m^3].
+        diameter : ndarray, shape (M, 1)
+            Tether diameter ``d`` [m].
+        epsilon : float
+            Smooth-norm parameter [m/s].
+        length_smoothing : float
+            Smoothing ``s`` of the perpendicular length [m].
+        """
+        t = axis
+        speed_sq = speed_squared
+        speed = np.sqrt(speed_sq)
+        # t.t - (t.e_ua)^2 with e_ua = u_a/|u_a|_eps, written as (|t x u_a|^2 + L^2 eps^2)/|u_a|_eps^2:
+        # the same value without the cancellation of the difference when t is nearly parallel to u_a.
+        normal = np.cross(apparent, t[:, None, :])
+        length_sq = np.einsum("mk,mk->m", t, t)[:, None]
+        numerator = np.einsum("mpk,mpk->mp", normal, normal) + length_sq * (epsilon * epsilon)
+        safe = np.where(speed_sq > 0.0, speed_sq, 1.0)
+        perp_sq = np.where(speed_sq > 0.0, numerator / safe, length_sq)
+        l_perp = np.sqrt(perp_sq + length_smoothing**2)
+        scale = cd * 0.5 * density * speed * diameter * l_perp  # the core's expression, in its order
+        return scale[..., None] * apparent
+
+
+@dataclass(frozen=True)
+class CrossflowLaw:
+    """The cross-flow (independence) principle, with MoorDyn's optional tangential drag.
+
+    Parameters
+    ----------
+    ct : float
+        Tangential (skin-friction) drag coefficient [-] on the axial component of the apparent
+        velocity, referred to the surface area ``pi d L`` as MoorDyn's ``Cdt``/``CdAx``;
+        0 (the default) for KiteModels.jl's and Makani's law.
+
+    Notes
+    -----
+    Per unit ``phi``,
+
+        f = C_D (rho/2) d L |u_perp|_eps u_perp + ct (rho/2) pi d L |u_par|_eps u_par     [N],
+
+    with ``u_perp = u_a - (u_a . e) e`` and ``u_par = (u_a . e) e``, computed as
+    ``u_perp = t x (u_a x t) / L^2`` and ``|u_perp|^2 = |u_a x t|^2 / L^2`` (the cross-product
+    form, without the cancellation of ``|u_a|^2 - (u_a . e)^2`` for a tether nearly parallel to
+    ``u_a``). Exact norms: ``|f| = C_D (rho/2) d L |u_a|^2 sin^2(theta)`` for ``ct = 0``, that is
+    ``sin(theta)`` times the note's law, and perpendicular to the tether. The element of ``N_E``
+    carries ``f(phi_e) / N_E`` (length ``L / N_E``); no length smoothing is needed.
+    """
+
+    ct: float = 0.0
+    name: str = field(default="crossflow", init=False, repr=False)
+
+    def force_density(
+        self,
+        apparent: NDArray[np.float64],
+        speed_squared: NDArray[np.float64],
+        axis: NDArray[np.float64],
+        cd: NDArray[np.float64],
+        density: NDArray[np.float64],
+        diameter: NDArray[np.float64],
+        epsilon: float,
+        length_smoothing: float,
+    ) -> NDArray[np.float64]:
+        """Drag per unit ``phi`` [N], shape (M, P, 3); parameters as :meth:`NoteLaw.force_density`
+        (``speed_squared`` and ``length_smoothing`` are unused: this law smooths the norms of the
+        perpendicular and axial components by ``epsilon`` itself)."""
+        half = 0.5 * density * diameter  # rho d / 2 [kg/m^2]
+        t = axis[:, None, :]
+        length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
+        length = np.sqrt(length_sq)
+        normal = np.cross(apparent, t)  # u_a x t, |u_a x t| = |u_perp| L
+        perpendicular = np.cross(t, normal) / length_sq[..., None]  # t x (u_a x t) / L^2 = u_perp
+        perp_speed = np.sqrt(np.einsum("mpk,mpk->mp", normal, normal) / length_sq + epsilon * epsilon)
+        f = (cd * half * length * perp_speed)[..., None] * perpendicular
+        if self.ct != 0.0:
+            axial = np.einsum("mpk,mpk->mp", apparent, np.broadcast_to(t, apparent.shape)) / length
+            axial_speed = np.sqrt(axial * axial + epsilon * epsilon)
+            # ct (rho d / 2) pi L |u_par| u_par with u_par = axial t / L
+            f = f + (self.ct * np.pi * half * axial_speed * axial)[..., None] * t
+        return f
+
+
+#: Drag laws by their case-file name (``[drag] law``).
+DRAG_LAWS: dict[str, type] = {"note": NoteLaw, "crossflow": CrossflowLaw}
