@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .environment import Environment
+from .quadrature import midpoint_rule
 from .segment import SegmentStates
 
 
@@ -200,8 +201,8 @@ def drag_density(
 
 
 def element_midpoints(n_elements: int) -> NDArray[np.float64]:
-    """Element midpoints ``phi_e = (e + 1/2) / N_E`` [-], shape (N_E,)."""
-    return (np.arange(n_elements) + 0.5) / n_elements
+    """Element midpoints ``phi_e = (e + 1/2) / N_E`` [-], shape (N_E,): the midpoint rule's nodes."""
+    return midpoint_rule(n_elements).nodes
 
 
 def element_drag(
