@@ -225,7 +225,7 @@ def test_hand_worked_power_case(tmp_path: Path) -> None:
     # lever's axial residual |2 M1.e - D.e| / |D| = |-23.25 + 15.75| / 26.25 = 2/7.
     assert rules["lever"].axial_residual[0] == pytest.approx(2 / 7, rel=1e-14)
     assert rules["equivalent"].axial_residual[0] < 1e-15 and rules["equivalent"].moment_residual[0] < 1e-15
-    assert [r.status(0) for r in rules.values()] == ["pass", "fail", "pass", "pass"]
+    assert [r.status(0) for r in rules.values()] == ["pass", "fail", "pass", "pass", "fail"]
 
 
 def test_document_rule_on_the_note_example_by_hand() -> None:
@@ -289,7 +289,7 @@ def test_check_json_contract() -> None:
     data = json.loads(result.stdout)
     assert data["case"] == "crosswind-main-tether" and data["rule"] == "equivalent"
     assert data["passed"] is True and data["n_elements"] == 5
-    assert list(data["rules"]) == ["equivalent", "document", "lever", "half"]
+    assert list(data["rules"]) == ["equivalent", "document", "lever", "half", "awebox-equivalent"]
     for entry in data["rules"].values():
         for key in ("force_residual", "moment_residual", "axial_residual", "power_residual"):
             assert isinstance(entry[key], float) and entry[key] >= 0.0
@@ -299,6 +299,8 @@ def test_check_json_contract() -> None:
     assert data["rules"]["document"]["passed"] is False
     assert data["rules"]["document"]["failed"] == ["moment"]
     assert data["rules"]["document"]["moment_residual"] > 0.1
+    # awebox's 'equivalent' as coded fails the moment too, and only the moment.
+    assert data["rules"]["awebox-equivalent"]["failed"] == ["moment"]
     assert data["rules"]["lever"]["passed"] is True and data["rules"]["lever"]["axial_residual"] > 1e-3
     assert data["rules"]["lever"]["power_matched"] is True
     # The reeling tether (dL/dt != 0): the equivalent split matches force and moment, not power.

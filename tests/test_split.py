@@ -169,10 +169,14 @@ def test_invariants_hypothesis(qu, ql, vu, vl, n) -> None:
     for name, rule in SPLIT_RULES.items():
         if name == "document":
             continue
-        up, low = rule(load, states.axis)
+        try:
+            up, low = rule(load, states.axis)
+        except FrameUndefinedError:  # awebox's frame, tether parallel to y
+            assert name == "awebox-equivalent" and np.hypot(t[0], t[2]) < 1e-9 * np.linalg.norm(t)
+            continue
         force, moment, axial = residuals(states, load, up, low)
         assert force[0] < 1e-12
         if name in ("equivalent", "lever"):
             assert moment[0] < 1e-12
-        if name in ("equivalent", "half"):
+        if name in ("equivalent", "half", "awebox-equivalent"):
             assert axial[0] < 1e-12

@@ -15,7 +15,7 @@ from typing import Any
 import click
 
 #: Split-rule names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
-RULE_NAMES = ("equivalent", "document", "lever", "half")
+RULE_NAMES = ("equivalent", "document", "lever", "half", "awebox-equivalent")
 
 #: The largest N_E a command accepts for one model evaluation.
 MAX_ELEMENTS_OPTION = 1_000_000

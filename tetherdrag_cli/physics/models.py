@@ -9,7 +9,9 @@
 
 Next to the models, estimates (``ESTIMATES``) that are not models of the note but rules of thumb
 used in practice: 'quarter', the classic lumped rule of quasi-steady (QSM) codes, a quarter of
-the segment's drag at the upper node's apparent velocity, all of it at the upper node.
+the segment's drag at the upper node's apparent velocity, all of it at the upper node; and
+'trivial', the public awebox toolbox's model of that name, the drag of the whole segment at its
+average state with the full length (no perpendicular projection), half to each node.
 
 Errors are normalised as in the JSON contract: ``|x - x_ref| / |D_ref|`` for forces and
 ``|tau - tau_ref| / (|D_ref| L)`` for the moment.
@@ -27,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .awebox_models import trivial_forces
 from .drag_coefficient import outside_validity
 from .elements import (
     SegmentLoad,
@@ -236,10 +239,44 @@ def quarter_estimate(states: SegmentStates, environment: Environment) -> NodeFor
     return NodeForces(upper, moment, upper.copy(), np.zeros_like(upper))
 
 
-#: Rule-of-thumb estimates reported next to the models: name -> (function, formula in words).
-ESTIMATES: dict[str, tuple[Callable[[SegmentStates, Environment], NodeForces], str]] = {
-    "quarter": (quarter_estimate, "F_u = C_D (rho/2) d L |u_a,u| u_a,u / 4, F_l = 0"),
+def trivial_estimate(states: SegmentStates, environment: Environment, epsilon: float = 1e-6) -> NodeForces:
+    """awebox's 'trivial' model as an estimate: the segment's drag at its average state, full ``L``.
+
+    ``D = C_D (rho/2) |u_a|_eps u_a d L`` with ``u_a`` the apparent velocity at the segment
+    midpoint, ``F_u = F_l = D/2`` [N] (:func:`~tetherdrag_cli.physics.awebox_models.trivial_forces`);
+    moment about the midpoint 0. One element of the note's model with the perpendicular length
+    ``l_perp`` replaced by ``L``: its total is the 'split' total times ``L / l_perp``.
+
+    Examples
+    --------
+    The note's worked example (``u_a`` perpendicular to the tether, so ``l_perp = L``): 'split'.
+
+    >>> from tetherdrag_cli.physics.environment import UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+    >>> env = Environment(UniformWind(0.0), UniformAir(2.0), ConstantDragCoefficient(1.0))
+    >>> s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [-8, 0, 0], [0, 0, 0], 1.0)
+    >>> trivial_estimate(s, env, 0.0).total.tolist()  # (4 m/s)^2, as 'split'
+    [[16.0, 0.0, 0.0]]
+    """
+    upper, lower = trivial_forces(states, environment, epsilon)
+    return NodeForces(upper + lower, np.zeros_like(upper), upper, lower)
+
+
+def _quarter(states: SegmentStates, environment: Environment, epsilon: float) -> NodeForces:
+    return quarter_estimate(states, environment)  # exact norm by definition: epsilon unused
+
+
+#: Rule-of-thumb estimates reported next to the models: name -> (function of the states, the
+#: environment and the smoothing epsilon, formula in words).
+ESTIMATES: dict[str, tuple[Callable[[SegmentStates, Environment, float], NodeForces], str]] = {
+    "quarter": (_quarter, "F_u = C_D (rho/2) d L |u_a,u| u_a,u / 4, F_l = 0"),
+    "trivial": (
+        trivial_estimate,
+        "F_u = F_l = C_D (rho/2) d L |u_a|_eps u_a / 2 at the segment midpoint (awebox 'trivial', full L)",
+    ),
 }
+#: Where each estimate evaluates its Reynolds number: position phi along the segment.
+ESTIMATE_REYNOLDS_AT = {"quarter": 1.0, "trivial": 0.5}
 ESTIMATE_NAMES = tuple(ESTIMATES)
 
 
@@ -337,7 +374,7 @@ def evaluate_states(
         if name not in ESTIMATES:
             raise ValueError(f"unknown estimate {name!r}; known: {', '.join(ESTIMATES)}")
         function, formula = ESTIMATES[name]
-        forces = function(states, environment)
+        forces = function(states, environment, epsilon)
         error = normalised_errors(forces, ref_forces, length) if ref_forces is not None else None
         guesses[name] = EstimateResult(name, formula, forces, error)
     correlation = environment.drag_coefficient
@@ -349,8 +386,10 @@ def evaluate_states(
         for name in results:
             re = reynolds_numbers(states, positions[name], environment, epsilon)
             checks[name] = check_reynolds(re, correlation)
-        if "quarter" in guesses:
-            checks["quarter"] = check_reynolds(reynolds_numbers(states, np.ones(1), environment), correlation)
+        for name in guesses:
+            phi = np.full(1, ESTIMATE_REYNOLDS_AT[name])
+            smoothing = 0.0 if name == "quarter" else epsilon
+            checks[name] = check_reynolds(reynolds_numbers(states, phi, environment, smoothing), correlation)
         if reference:
             samples = np.linspace(0.0, 1.0, REFERENCE_REYNOLDS_SAMPLES)
             checks["reference"] = check_reynolds(
@@ -409,7 +448,7 @@ def reynolds_warnings(ev: Evaluation, state: int | None = None) -> list[str]:
             detail = f"{int(count.max())} of {check.points} element{'s' if check.points > 1 else ''}"
         else:
             what = f"'{name}' (estimate): Re outside {range_text}"
-            detail = "at the upper node"
+            detail = "at the upper node" if ESTIMATE_REYNOLDS_AT.get(name) == 1.0 else "at the midpoint"
         values = f"Re = {low:.3g}" if low == high else f"Re from {low:.3g} to {high:.3g}"
         messages.append(
             f"{what}{states_text} ({detail}, {values}); the correlation is evaluated there all the same"

@@ -19,6 +19,10 @@ With ``tau = t x (M1 - D/2)`` the physical moment about the segment midpoint:
 - ``lever``: ``F_u = M1``, ``F_l = D - M1``, as the public awebox toolbox's 'multi' model
   (commit 03adf95). Sum and perpendicular moment, axial force shared by lever.
 - ``half``: ``D/2`` to each node (the note's 'split').
+- ``awebox-equivalent``: the public awebox toolbox's 'equivalent' model (commit 03adf95, marked
+  there as a verification option) as it is coded: awebox's moment (arm ``qbar - qbar_e``, the
+  note's eq. 11 sign) in its frame, with the moment columns of its inverse matrix exchanged.
+  Kept to show that, like ``document``, it does not reproduce the moment it promises.
 """
 
 from __future__ import annotations
@@ -140,12 +144,77 @@ def document_split(load: SegmentLoad, axis: NDArray[np.float64]) -> Forces:
     return upper, lower
 
 
+def awebox_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The tether frame of awebox's 'equivalent' model, ``[e_x, e_y, e_z]``, shape (M, 3, 3).
+
+    ``e_x = (y x t)/|y x t|``, ``e_z = t/L`` (from the lower node to the upper) and
+    ``e_y = (e_z x e_x)/|e_z x e_x|``: a right-handed frame (columns the unit vectors). It is
+    not the note's frame (whose ``e_z`` points from upper to lower).
+
+    Raises
+    ------
+    FrameUndefinedError
+        When a tether is parallel to ``y`` (``|e_z x y| < FRAME_TOLERANCE``).
+    """
+    ez = axis / _length(axis)
+    y = np.array([0.0, 1.0, 0.0])
+    ex = np.cross(y, ez)
+    norm = np.linalg.norm(ex, axis=-1, keepdims=True)
+    bad = np.flatnonzero(norm[:, 0] < FRAME_TOLERANCE)
+    if bad.size:
+        raise FrameUndefinedError(
+            "awebox's tether frame is undefined: the tether is parallel to y"
+            + (f" (state {int(bad[0])})" if len(axis) > 1 else "")
+        )
+    ex = ex / norm
+    ey = np.cross(ez, ex)
+    ey = ey / np.linalg.norm(ey, axis=-1, keepdims=True)
+    return np.stack([ex, ey, ez], axis=-1)
+
+
+def awebox_equivalent_split(load: SegmentLoad, axis: NDArray[np.float64]) -> Forces:
+    """awebox's 'equivalent' model as coded (commit 03adf95) [N].
+
+    ``F_u = D/2 + (M_y e_x + M_x e_y)/L`` and ``F_l = D/2 - (M_y e_x + M_x e_y)/L``, with
+    ``M_x = M . e_x``, ``M_y = M . e_y`` the components in :func:`awebox_frame` of awebox's
+    moment ``M = sum_e (qbar - qbar_e) x D_e = -tau`` [N m] (its ``z`` component set to zero).
+    The node forces' moment about the midpoint is ``t x (M_y e_x + M_x e_y)/L =
+    -M_x e_x + M_y e_y``, where ``tau_perp = -M_x e_x - M_y e_y`` is needed: the part along
+    ``e_y`` comes out reversed, a moment residual of ``2 |tau . e_y| / (|D| L)``
+    (``docs/checks.md``). Sum and equal axial shares hold.
+
+    Raises
+    ------
+    FrameUndefinedError
+        When a tether is parallel to ``y``, where awebox's frame is undefined.
+
+    Examples
+    --------
+    The note's worked example (tether along z, drag along x, ``N_E = 4``): ``D = (21, 0, 0)``,
+    ``tau = (0, 5, 0)``, so ``M_y = -5``: the lower node gets the larger share, the wrong way round.
+
+    >>> load = SegmentLoad(np.array([[21.0, 0, 0]]), np.array([[15.5, 0, 0]]))
+    >>> up, low = awebox_equivalent_split(load, np.array([[0, 0, 1.0]]))
+    >>> up.tolist(), low.tolist()
+    ([[5.5, 0.0, 0.0]], [[15.5, 0.0, 0.0]])
+    """
+    frame = awebox_frame(axis)
+    length = _length(axis)
+    m = -load.moment(axis)  # awebox's arm qbar - qbar_e
+    mx = np.einsum("mk,mk->m", m, frame[:, :, 0])[:, None]
+    my = np.einsum("mk,mk->m", m, frame[:, :, 1])[:, None]
+    offset = (my * frame[:, :, 0] + mx * frame[:, :, 1]) / length
+    half = 0.5 * load.total
+    return half + offset, half - offset
+
+
 #: Split rules by name (``[models] rule``, ``--rule``).
 SPLIT_RULES: dict[str, SplitRule] = {
     "equivalent": equivalent_split,
     "document": document_split,
     "lever": lever_split,
     "half": half_split,
+    "awebox-equivalent": awebox_equivalent_split,
 }
 
 #: The criteria each rule is meant to satisfy: force sum, perpendicular moment, equal axial share.
@@ -154,7 +223,11 @@ RULE_PROMISES: dict[str, frozenset[str]] = {
     "document": frozenset({"force", "moment", "axial"}),
     "lever": frozenset({"force", "moment"}),
     "half": frozenset({"force", "axial"}),
+    "awebox-equivalent": frozenset({"force", "moment", "axial"}),
 }
+
+#: The rules that need a tether frame, undefined for a tether parallel to y.
+FRAME_RULES = frozenset({"document", "awebox-equivalent"})
 
 #: The rule used by 'single' and 'multi' unless a case or the command line says otherwise.
 DEFAULT_RULE = "equivalent"

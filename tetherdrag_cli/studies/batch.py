@@ -50,7 +50,7 @@ from ..physics.environment import Environment
 from ..physics.models import MODEL_NAMES, QUANTITIES, NodeForces, node_forces, normalised_errors
 from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
-from ..physics.split import FRAME_TOLERANCE, SPLIT_RULES
+from ..physics.split import FRAME_RULES, FRAME_TOLERANCE, SPLIT_RULES
 
 #: Rows read, computed and written at a time unless told otherwise.
 DEFAULT_CHUNK_SIZE = 65536
@@ -333,14 +333,14 @@ def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecuto
 def _chunks(reader: StateReader, size: int, rule: str) -> Iterator[tuple[int, SegmentStates]]:
     for start in range(0, reader.n_states, size):
         chunk = reader.read(start, min(start + size, reader.n_states))
-        if rule == "document":
-            _check_note_frame(reader.path, chunk.start, chunk.states)
+        if rule in FRAME_RULES:
+            _check_note_frame(reader.path, chunk.start, chunk.states, rule)
         yield chunk.start, chunk.states
 
 
-def _check_note_frame(path: str, start: int, states: SegmentStates) -> None:
-    """The 'document' rule needs the note's frame, undefined for a tether parallel to y: name
-    the first such row of the file (the criterion of ``split.note_frame``)."""
+def _check_note_frame(path: str, start: int, states: SegmentStates, rule: str = "document") -> None:
+    """The rules of ``FRAME_RULES`` need a tether frame, undefined for a tether parallel to y:
+    name the first such row of the file (the criterion of ``split.note_frame``)."""
     axis = states.axis
     ez = -axis / np.linalg.norm(axis, axis=-1, keepdims=True)
     norm = np.linalg.norm(np.cross(ez, np.array([0.0, 1.0, 0.0])), axis=-1)
@@ -349,7 +349,7 @@ def _check_note_frame(path: str, start: int, states: SegmentStates) -> None:
         raise InputError(
             path,
             f"/states/q_upper row {start + int(bad[0])}",
-            "the tether is parallel to y, where the note's frame of the split rule 'document' is "
+            f"the tether is parallel to y, where the frame of the split rule '{rule}' is "
             "undefined; choose another split rule (--rule)",
         )
 

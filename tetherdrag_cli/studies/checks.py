@@ -47,7 +47,7 @@ misses the moment, which it does not promise:
 >>> from tetherdrag_cli.io.case import load_case
 >>> result = check_case(load_case("cases/note-worked-example.toml"))
 >>> [(name, r.status(0)) for name, r in result.rules.items()]
-[('equivalent', 'pass'), ('document', 'fail'), ('lever', 'pass'), ('half', 'pass')]
+[('equivalent', 'pass'), ('document', 'fail'), ('lever', 'pass'), ('half', 'pass'), ('awebox-equivalent', 'fail')]
 >>> result.rules["document"].failed(0), bool(result.rules["half"].within("moment")[0])
 (['moment'], False)
 >>> round(float(result.rules["half"].moment_residual[0]), 12)  # |M1 - D/2| / |D| = 5 / 21
@@ -83,6 +83,7 @@ POWER_MATCH: dict[str, str] = {
     "document": "not in general (the printed matrix does not reproduce the moment)",
     "lever": "always: F_u = M1 are the consistent nodal loads of the linear velocity field",
     "half": "only when M1 = D/2 (N_E = 1, or drag symmetric about the midpoint)",
+    "awebox-equivalent": "not in general (its matrix reverses one component of the moment)",
 }
 
 
