@@ -11,7 +11,12 @@ The export is a CSV file with one row per instant and one column per scalar. Wha
   the kite list (empty below); used to split ``{node}{parent}`` names and to tell kites;
 - ``outputs_tether_aero_{model}_{upper,lower}{node}_{0,1,2}`` [N]: awebox's own tether-drag node
   forces on the segment ending at ``node``, when present (here or in a companion file with a
-  ``time`` column).
+  ``time`` column): ``split``, ``multi``, ``equivalent``, ``trivial``, ``kite_only`` and
+  ``homotopy`` (the model in use) in a recent awebox; an export may hold any subset;
+- ``outputs_aerodynamics_{dyn_pressure,alpha,airspeed}{kite}_0`` and
+  ``outputs_aerodynamics_{ehat_chord,ehat_span}{kite}_{0,1,2}``: each kite's dynamic pressure
+  [Pa], angle of attack [rad], airspeed [m/s] and body axes, which awebox's ``kite_only`` model
+  uses; read when all are present (``airspeed`` may be replaced by ``air_velocity``).
 
 Segments: one per tethered node, from its parent (lower node) to it (upper node). Main tether:
 the segments from the ground and those between intermediate nodes; secondary tether: the
@@ -32,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from ..physics.awebox_models import KiteAerodynamics
 from ..physics.segment import SegmentStates
 
 _POSITION = re.compile(r"^x_q(\d+)_([012])$")
@@ -50,12 +56,15 @@ class Segment:
         'main' or 'secondary': which diameter parameter applies.
     diameter : float
         Tether diameter [m].
+    kite : bool
+        Whether the upper node is a kite.
     """
 
     node: int
     parent: int
     kind: str
     diameter: float
+    kite: bool = False
 
     @property
     def name(self) -> str:
@@ -80,6 +89,9 @@ class Trajectory:
     awebox_forces : dict
         awebox's own tether-drag outputs: ``{(model, node): {"upper": (T, 3), "lower": (T, 3)}}``
         [N], for each model it exported (e.g. 'multi', 'split').
+    kite_aerodynamics : dict of int to KiteAerodynamics
+        The aerodynamics outputs of each kite whose export holds all of them (see the module
+        docstring); absent kites are missing.
     """
 
     path: str
@@ -88,6 +100,7 @@ class Trajectory:
     positions: dict[int, NDArray[np.float64]]
     velocities: dict[int, NDArray[np.float64]]
     awebox_forces: dict[tuple[str, int], dict[str, NDArray[np.float64]]] = field(default_factory=dict)
+    kite_aerodynamics: dict[int, KiteAerodynamics] = field(default_factory=dict)
 
     def states(self, segment: Segment) -> SegmentStates:
         """The segment's states at every instant, shape (T, 3) arrays."""
@@ -225,6 +238,44 @@ def _awebox_outputs(
     return out
 
 
+#: The kite aerodynamics columns awebox's 'kite_only' model needs (``{k}``: the kite node).
+KITE_AERODYNAMICS_COLUMNS = (
+    "outputs_aerodynamics_dyn_pressure{k}_0",
+    "outputs_aerodynamics_alpha{k}_0",
+    "outputs_aerodynamics_ehat_chord{k}_{{0,1,2}}",
+    "outputs_aerodynamics_ehat_span{k}_{{0,1,2}}",
+    "outputs_aerodynamics_airspeed{k}_0",
+)
+
+
+def _kite_aerodynamics(
+    path: str, header: list[str], body: list[list[str]], kite: int
+) -> KiteAerodynamics | None:
+    prefix = "outputs_aerodynamics_"
+    scalars = [f"{prefix}{name}{kite}_0" for name in ("dyn_pressure", "alpha")]
+    vectors = [f"{prefix}{name}{kite}" for name in ("ehat_chord", "ehat_span")]
+    needed = scalars + [f"{v}_{k}" for v in vectors for k in range(3)]
+    if any(c not in header for c in needed):
+        return None
+
+    def vector(name: str) -> NDArray[np.float64]:
+        return np.stack([_column(path, header, body, f"{name}_{k}") for k in range(3)], axis=-1)
+
+    if f"{prefix}airspeed{kite}_0" in header:
+        airspeed = _column(path, header, body, f"{prefix}airspeed{kite}_0")
+    elif all(f"{prefix}air_velocity{kite}_{k}" in header for k in range(3)):
+        airspeed = np.linalg.norm(vector(f"{prefix}air_velocity{kite}"), axis=-1)
+    else:
+        return None
+    return KiteAerodynamics(
+        dynamic_pressure=_column(path, header, body, scalars[0]),
+        alpha=_column(path, header, body, scalars[1]),
+        ehat_chord=vector(vectors[0]),
+        ehat_span=vector(vectors[1]),
+        airspeed=airspeed,
+    )
+
+
 def read_awebox_csv(path: str | Path, companion: str | Path | None = None) -> Trajectory:
     """Read an awebox ``write_to_csv`` export.
 
@@ -281,7 +332,7 @@ def read_awebox_csv(path: str | Path, companion: str | Path | None = None) -> Tr
             raise InputError(
                 source, f"column {column}", f"missing: needed for the {kind} tether segment {name}"
             )
-        segments.append(Segment(node, parent, kind, diameter))
+        segments.append(Segment(node, parent, kind, diameter, node in kites))
     for node, _ in pairs:
         length = np.linalg.norm(positions[node] - positions[dict(pairs)[node]], axis=-1)
         if np.any(length == 0.0):
@@ -297,4 +348,9 @@ def read_awebox_csv(path: str | Path, companion: str | Path | None = None) -> Tr
         if ctime.shape != time.shape or not np.allclose(ctime, time, rtol=1e-12, atol=1e-12):
             raise InputError(csrc, "column time", f"does not match the times of {source}")
         outputs.update(_awebox_outputs(csrc, cheader, cbody, ctime))
-    return Trajectory(source, time, segments, positions, velocities, outputs)
+    aerodynamics = {}
+    for kite in sorted(kites):
+        found = _kite_aerodynamics(source, header, body, kite)
+        if found is not None:
+            aerodynamics[kite] = found
+    return Trajectory(source, time, segments, positions, velocities, outputs, aerodynamics)

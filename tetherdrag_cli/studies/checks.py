@@ -315,6 +315,70 @@ def _apply(
     return upper, lower, defined, message
 
 
+def node_residuals(
+    states: SegmentStates,
+    upper: NDArray[np.float64],
+    lower: NDArray[np.float64],
+    total: NDArray[np.float64],
+    moment: NDArray[np.float64],
+    power: NDArray[np.float64],
+) -> dict[str, NDArray[np.float64]]:
+    """Residuals of node forces against a distributed drag, from first principles [-].
+
+    Parameters
+    ----------
+    states : SegmentStates
+        ``M`` segment states.
+    upper, lower : ndarray, shape (M, 3)
+        Node forces ``F_u``, ``F_l`` [N].
+    total, moment : ndarray, shape (M, 3)
+        The distributed drag ``D`` [N] and its moment ``tau`` about the midpoint, physical
+        sign [N m].
+    power : ndarray, shape (M,)
+        The power of the distributed drag ``P`` [W].
+
+    Returns
+    -------
+    dict of str to ndarray, shape (M,)
+        'force', 'moment', 'axial', 'power' as in the module docstring (NaN where ``|D| = 0``;
+        power 0 where both nodes are at rest), and 'node_power' ``F_u . dq_u + F_l . dq_l`` [W].
+    """
+    t = states.axis
+    length = states.length
+    unit = t / length[:, None]
+    qbar = states.midpoint
+    scale = np.linalg.norm(total, axis=-1)
+    scale = np.where(scale > 0.0, scale, np.nan)  # |D| = 0: residuals undefined
+
+    force = np.linalg.norm(upper + lower - total, axis=-1) / scale
+    node_moment = np.cross(states.upper_position - qbar, upper) + np.cross(
+        states.lower_position - qbar, lower
+    )
+    diff = node_moment - moment
+    diff = diff - np.einsum("mk,mk->m", diff, unit)[:, None] * unit
+    moment_residual = np.linalg.norm(diff, axis=-1) / (scale * length)
+    axial = np.abs(np.einsum("mk,mk->m", upper, unit) - np.einsum("mk,mk->m", lower, unit)) / scale
+
+    node_power = np.einsum("mk,mk->m", upper, states.upper_velocity) + np.einsum(
+        "mk,mk->m", lower, states.lower_velocity
+    )
+    speed = np.maximum(
+        np.linalg.norm(states.upper_velocity, axis=-1), np.linalg.norm(states.lower_velocity, axis=-1)
+    )
+    power_diff = np.abs(node_power - power)
+    # Both nodes at rest: both powers are exactly zero (every v_e = 0), so the residual is 0.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        power_residual = np.where(speed > 0.0, power_diff / (scale * np.where(speed > 0.0, speed, 1.0)), 0.0)
+    power_residual = np.where(np.isnan(scale), np.nan, power_residual)
+    return {
+        "force": force,
+        "moment": moment_residual,
+        "axial": axial,
+        "power": power_residual,
+        "node_power": node_power,
+    }
+
+
 def check_rule(
     rule: str, states: SegmentStates, distributed: DistributedLoad, tolerances: Tolerances | None = None
 ) -> RuleCheck:
@@ -338,36 +402,10 @@ def check_rule(
     if rule not in SPLIT_RULES:
         raise ValueError(f"unknown split rule {rule!r}; known: {', '.join(SPLIT_RULES)}")
     tolerances = tolerances or Tolerances()
-    t = states.axis
-    length = states.length
-    unit = t / length[:, None]
-    qbar = states.midpoint
-    upper, lower, defined, message = _apply(rule, distributed.load, t)
-
-    d = distributed.total
-    scale = np.linalg.norm(d, axis=-1)
-    scale = np.where(scale > 0.0, scale, np.nan)  # |D| = 0: residuals undefined
-
-    force = np.linalg.norm(upper + lower - d, axis=-1) / scale
-    node_moment = np.cross(states.upper_position - qbar, upper) + np.cross(
-        states.lower_position - qbar, lower
-    )
-    diff = node_moment - distributed.moment
-    diff = diff - np.einsum("mk,mk->m", diff, unit)[:, None] * unit
-    moment = np.linalg.norm(diff, axis=-1) / (scale * length)
-    axial = np.abs(np.einsum("mk,mk->m", upper, unit) - np.einsum("mk,mk->m", lower, unit)) / scale
-
-    node_power = np.einsum("mk,mk->m", upper, states.upper_velocity) + np.einsum(
-        "mk,mk->m", lower, states.lower_velocity
-    )
-    speed = np.maximum(
-        np.linalg.norm(states.upper_velocity, axis=-1), np.linalg.norm(states.lower_velocity, axis=-1)
-    )
-    power_diff = np.abs(node_power - distributed.power)
-    # Both nodes at rest: both powers are exactly zero (every v_e = 0), so the residual is 0.
-    with np.errstate(invalid="ignore", divide="ignore"):
-        power = np.where(speed > 0.0, power_diff / (scale * np.where(speed > 0.0, speed, 1.0)), 0.0)
-    power = np.where(np.isnan(scale) | ~defined, np.nan, power)
+    upper, lower, defined, message = _apply(rule, distributed.load, states.axis)
+    residuals = node_residuals(states, upper, lower, distributed.total, distributed.moment, distributed.power)
+    force, moment, axial, node_power = (residuals[k] for k in ("force", "moment", "axial", "node_power"))
+    power = np.where(defined, residuals["power"], np.nan)
     return RuleCheck(
         rule=rule,
         promises=RULE_PROMISES[rule],
