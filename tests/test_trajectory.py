@@ -203,8 +203,9 @@ def test_cli_table_reads_without_the_docs() -> None:
         "error against the reference along the orbit",
         "drag power dissipated by the tether",
         "energy over the cycle [kJ]",  # units survive rich's markup
-        "awebox's own outputs against the tool",
-        "agree (<= 1e-9)",
+        "awebox's own tether forces on this orbit",
+        "to <= 1e-09: split, multi, equivalent, trivial, kite_only, homotopy",
+        "* in use: 'multi'",
         "N_E 'multi' needs",
     ):
         assert text in out, text

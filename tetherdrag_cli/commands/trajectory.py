@@ -157,34 +157,6 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
             p.add_row(name, f"{e / 1e3:.4f}", f"{e / period / 1e3:.4f}", rel)
         console.print(p)
 
-        if a.awebox_deviation:
-            w = Table(
-                title="awebox's own outputs against the tool, evaluated like awebox", title_justify="left"
-            )
-            for col in (
-                "awebox model",
-                "tool",
-                "upper: largest |dF|/|D_ref|",
-                "lower: largest |dF|/|D_ref|",
-                "verdict",
-            ):
-                w.add_column(col, justify="left" if col in ("awebox model", "tool", "verdict") else "right")
-            for model, dev in a.awebox_deviation.items():
-                tool = (
-                    "split, half-half, N_E = 1"
-                    if model == "split"
-                    else f"multi, lever rule, N_E = {models['multi'].n_elements}"
-                )
-                worst = max(dev.values())
-                verdict = "agree (<= 1e-9)" if worst <= 1e-9 else "DIFFER"
-                w.add_row(model, tool, f"{dev['upper']:.2e}", f"{dev['lower']:.2e}", verdict)
-            w.caption = (
-                "Both sides evaluate the same interpolated states; a difference means different physics "
-                "(air, wind, N_E, C_D) in the template."
-            )
-            w.caption_justify = "left"
-            console.print(w)
-
         if a.sweep:
             n = Table(
                 title="N_E 'multi' needs so that the worst instant of the orbit meets the tolerance",
@@ -211,6 +183,118 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
             )
             n.caption_justify = "left"
             console.print(n)
+        console.print()
+
+
+def awebox_audit_json(audit: Any) -> dict[str, Any]:
+    """``segments[i].awebox`` of ``trajectory --json``, one dictionary per segment of the audit.
+
+    Each ``{MODEL: {"upper", "lower", "residuals": {"force", "moment", "power"}, "own":
+    {"force", "moment"}, "n_elements", "note"}}`` (``equals`` for 'homotopy'), the largest values
+    over the orbit (:mod:`tetherdrag_cli.studies.audit`); ``None`` where undefined.
+    """
+    from .report import finite_or_none
+
+    def num(x: float | None) -> float | None:
+        return None if x is None else finite_or_none(x)
+
+    out = []
+    for seg in audit.segments:
+        entry: dict[str, Any] = {}
+        for name, m in seg.models.items():
+            entry[name] = {
+                "upper": num(m.upper),
+                "lower": num(m.lower),
+                "residuals": {q: num(v) for q, v in m.residuals.items()},
+                "own": {q: num(v) for q, v in m.own.items()},
+                "n_elements": m.n_elements,
+                "note": m.note or None,
+            }
+            if name == "homotopy":
+                entry[name]["equals"] = m.equals
+        out.append(entry)
+    return out
+
+
+def _verdict(m: Any) -> str:
+    """In words: what the model conserves of its own element drag."""
+    return {
+        ("force", "moment"): "force, moment",
+        ("force",): "force only",
+        ("moment",): "moment only",
+    }.get(m.conserves, "neither")
+
+
+def awebox_audit_tables(audit: Any, console: Any) -> None:
+    """One table per segment: awebox's exported tether forces, reproduced and judged."""
+    from rich.table import Table
+
+    from ..studies.audit import CONSERVED_TOLERANCE, REPRODUCED_TOLERANCE
+
+    def cell(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.2e}"
+
+    for seg in audit.segments:
+        if not seg.models:
+            continue
+        s = seg.segment
+        t = Table(
+            title=f"segment {s.name}: awebox's own tether forces on this orbit (largest over the orbit)",
+            title_justify="left",
+        )
+        for col in (
+            "model",
+            "N_E",
+            "reproduced",
+            "own: force",
+            "moment",
+            "conserves",
+            "truth: force",
+            "moment",
+            "power",
+        ):
+            t.add_column(col, justify="left" if col in ("model", "conserves") else "right")
+        notes = []
+        for name, m in seg.models.items():
+            label = name + (" *" if name == audit.in_use else "")
+            if name == "homotopy" and m.equals:
+                label = f"homotopy = {m.equals}"
+            worst = None if m.upper is None or m.lower is None else max(m.upper, m.lower)
+            t.add_row(
+                label,
+                str(m.n_elements),
+                cell(worst),
+                cell(m.own["force"]),
+                cell(m.own["moment"]),
+                _verdict(m),
+                cell(m.residuals["force"]),
+                cell(m.residuals["moment"]),
+                cell(m.residuals["power"]),
+            )
+            if m.note and name != "homotopy":
+                notes.append(f"{name}: not reproduced: {m.note}")
+        missed = [n for n, m in seg.models.items() if m.upper is not None and not m.reproduced]
+        reproduced = [n for n, m in seg.models.items() if m.reproduced]
+        notes.insert(
+            0,
+            f"reproduced: max(upper, lower) of |F_tool - F_awebox| / |D_ref|; to <= {REPRODUCED_TOLERANCE:g}: "
+            + (", ".join(reproduced) or "none")
+            + (f"; DIFFER: {', '.join(missed)}" if missed else ""),
+        )
+        notes.append(
+            "own: the exported forces against the model's own N_E-element drag, truth: against the reference; "
+            "residuals as `check` (force / |D|, moment / (|D| L), power / (|D| |v|max)); conserves: own "
+            f"residual <= {CONSERVED_TOLERANCE:g}"
+        )
+        if audit.in_use:
+            notes.append(f"* in use: '{audit.in_use}' (awebox's 'homotopy' output equals it)")
+        elif "homotopy" in seg.models:
+            notes.append("in use: 'homotopy' equals none of the models exported beside it")
+        if seg.absent:
+            notes.append(f"absent from the export: {', '.join(seg.absent)}")
+        t.caption = "\n".join(notes)
+        t.caption_justify = "left"
+        console.print(t)
         console.print()
 
 
@@ -321,6 +405,7 @@ def trajectory(
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
+    from ..studies.audit import audit_trajectory
     from ..studies.trajectory import analyse_trajectory
     from .console import make_console
 
@@ -347,9 +432,15 @@ def trajectory(
         written = write_figures(traj, analyses, plot_dir)
         if not as_json:
             err.print(f"wrote {len(written)} figures to {plot_dir}")
+    audit = audit_trajectory(traj, case, [a.evaluation.reference.load for a in analyses])
     if as_json:
-        emit_json(trajectory_json(traj, case, analyses, companion))
+        payload = trajectory_json(traj, case, analyses, companion)
+        for entry, models in zip(payload["segments"], awebox_audit_json(audit), strict=True):
+            entry["awebox"] = models
+        payload["awebox_in_use"], payload["awebox_absent"] = audit.in_use, list(audit.absent)
+        emit_json(payload)
         return
     _tables(traj, analyses, make_console())
+    awebox_audit_tables(audit, make_console())
     if out:
         err.print(f"wrote {out}")
