@@ -204,7 +204,7 @@ def test_cli_table_reads_without_the_docs() -> None:
         "drag power dissipated by the tether",
         "energy over the cycle [kJ]",  # units survive rich's markup
         "awebox's own tether forces on this orbit",
-        "to <= 1e-09: split, multi, equivalent, trivial, kite_only, homotopy",
+        "homotopy = multi",
         "* in use: 'multi'",
         "N_E 'multi' needs",
     ):
