@@ -73,8 +73,9 @@ share and power from the node positions and velocities, never through the rule i
         "tetherdrag check cases/crosswind-main-tether.toml",
     ),
     (
-        """The note's printed eq. (14) (`document`) fails the moment; the corrected split and awebox's
-lever rule pass ([checks.md](checks.md)). The exit code is 0 when the case's own rule passes.
+        """The note's printed eq. (14) (`document`) fails the moment, and so does awebox's
+'equivalent' model as it is coded (`awebox-equivalent`, the moment along one frame axis
+reversed); the corrected split and awebox's lever rule pass ([checks.md](checks.md)). The exit code is 0 when the case's own rule passes.
 
 ## 5. A CI job
 
@@ -95,14 +96,18 @@ key named).
 ## 6. A whole orbit
 
 `trajectory` reads an awebox export (`trial.write_to_csv`), evaluates every segment at every
-instant, compares awebox's own exported tether forces with the tool's, and answers which N_E
-the orbit needs. The template case supplies wind, air and drag (awebox does not export them):""",
+instant, audits every one of awebox's own tether-drag models the export holds, and answers which
+N_E the orbit needs. The template case supplies wind, air and drag (awebox does not export them):""",
         "tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml "
         "--sweep 1,2,4,8,16,32 --plot-dir out/tutorial/fig",
     ),
     (
-        """awebox's 'split' and 'multi' outputs agree with the tool to about 1e-12 of the drag: the
-awebox run's tether drag is what the note's equations say. Its N_E = 5 leaves 1.6 % at the kite
+        """The last table is the audit: the tool reproduces each of awebox's six exported models from
+the states to about 1e-12 of the drag, so the export holds what their formulas say; `homotopy`
+equals `multi`, the model in use. Judged from first principles, `multi` keeps the force and
+moment of its own 5 elements, while `equivalent` misses their moment by half of `|D| L`, and
+`trivial` and `kite_only` are about as far from the truth (27 % and 31 % in force) as one
+element, `split` ([checks.md](checks.md#auditing-an-awebox-export)). The run's N_E = 5 leaves 1.6 % at the kite
 node; 0.1 % would need 21 elements. The figures: node forces, errors and drag power over the
 cycle, and the orbit coloured by the error of 'multi':
 
