@@ -186,7 +186,7 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
         console.print()
 
 
-def awebox_audit_json(audit: Any) -> dict[str, Any]:
+def awebox_audit_json(audit: Any) -> list[dict[str, Any]]:
     """``segments[i].awebox`` of ``trajectory --json``, one dictionary per segment of the audit.
 
     Each ``{MODEL: {"upper", "lower", "residuals": {"force", "moment", "power"}, "own":
@@ -432,7 +432,8 @@ def trajectory(
         written = write_figures(traj, analyses, plot_dir)
         if not as_json:
             err.print(f"wrote {len(written)} figures to {plot_dir}")
-    audit = audit_trajectory(traj, case, [a.evaluation.reference.load for a in analyses])
+    refs = [a.evaluation.reference.load for a in analyses if a.evaluation.reference is not None]
+    audit = audit_trajectory(traj, case, refs if len(refs) == len(analyses) else None)
     if as_json:
         payload = trajectory_json(traj, case, analyses, companion)
         for entry, models in zip(payload["segments"], awebox_audit_json(audit), strict=True):
