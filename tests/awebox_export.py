@@ -198,7 +198,8 @@ def dual_kite_export(
 ) -> dict[str, list[float]]:
     """Write a dual-kite awebox-style export to ``path``; return its columns.
 
-    ``in_use`` is the model 'homotopy' equals; ``models`` the tether outputs written;
+    ``in_use`` is the model 'homotopy' equals, or 'blend' for the mean of 'split' and 'multi'
+    (awebox's homotopy half way, ``tau = 1/2``); ``models`` the tether outputs written;
     ``kite_aerodynamics`` whether the kites' aerodynamics outputs are written.
     """
     parents = {1: 0, 2: 1, 3: 1}
@@ -248,7 +249,12 @@ def dual_kite_export(
                 "trivial": trivial(qu, ql, vu, vl, d, air) if node in kites else zero,
                 "kite_only": kite_only(qu, ql, d, *aero[node], air) if node in kites else zero,
             }
-            forces["homotopy"] = forces[in_use]
+            if in_use == "blend":
+                forces["homotopy"] = tuple(
+                    _mul(0.5, _add(a, b)) for a, b in zip(forces["split"], forces["multi"], strict=True)
+                )
+            else:
+                forces["homotopy"] = forces[in_use]
             for model in models:
                 for side, f in zip(("upper", "lower"), forces[model], strict=True):
                     for k in range(3):

@@ -333,3 +333,51 @@ def test_cli_dual_kite_table_names_absent_models(tmp_path: Path) -> None:
     result = CliRunner().invoke(cli, ["trajectory", str(path), "--case", str(TEMPLATE)])
     assert result.exit_code == 0, result.output
     assert "absent from the export: equivalent, trivial, kite_only, homotopy" in result.stdout
+
+
+def test_homotopy_equal_to_no_model(tmp_path: Path) -> None:
+    # Half way through awebox's homotopy (the mean of split and multi): no model in use is
+    # named, homotopy is not reproduced but still judged from first principles.
+    path = tmp_path / "b.csv"
+    ax.dual_kite_export(path, ax.Air(ax.log_wind()), in_use="blend", instants=9)
+    audit = audit_trajectory(read_awebox_csv(path), load_case(TEMPLATE, require_segment=False))
+    assert audit.in_use is None and min(audit.homotopy_deviation.values()) > 1e-3
+    h = audit.segments[1].models["homotopy"]
+    assert h.upper is None and h.equals is None and "equals none" in h.note
+    # Its total is (D_1 + D_5)/2, so against the reference its force residual is at most the
+    # mean of split's and multi's (triangle inequality); and above multi's on this orbit, where
+    # both miss the drag on the same side (fewer elements, less drag), so the mean is between.
+    split = audit.segments[1].models["split"]
+    multi = audit.segments[1].models["multi"]
+    assert (
+        multi.residuals["force"]
+        < h.residuals["force"]
+        <= 0.5 * (split.residuals["force"] + multi.residuals["force"]) + 1e-12
+    )
+
+
+def test_equivalent_frame_undefined_on_an_export(tmp_path: Path) -> None:
+    # A main tether along y: awebox's frame (y x t = 0) is undefined; the audit says so.
+    from test_awebox_csv import _write_export
+
+    cols = {"time": ["0", "1"], "theta_diam_t_0": ["0.004", ""]}
+    for k, (q, v) in enumerate(zip((0.0, 100.0, 50.0), (0.0, 0.0, 0.0), strict=True)):
+        cols[f"x_q10_{k}"] = [repr(q), repr(q)]
+        cols[f"x_dq10_{k}"] = [repr(v), repr(v)]
+    cols["x_q10_2"] = ["0.0", "0.0"]  # along y exactly, at ground level
+    for side in ("upper", "lower"):
+        for k in range(3):
+            cols[f"outputs_tether_aero_equivalent_{side}1_{k}"] = ["1.0", "1.0"]
+    path = tmp_path / "y.csv"
+    _write_export(path, cols)
+    case = load_case(CASES / "crosswind-main-tether.toml", require_segment=False)
+    audit = audit_trajectory(read_awebox_csv(path), case)
+    eq = audit.segments[0].models["equivalent"]
+    assert eq.upper is None and "parallel to y" in eq.note
+
+
+def test_element_model_forces_names_its_models() -> None:
+    from tetherdrag_cli.physics.awebox_models import element_model_forces
+
+    with pytest.raises(ValueError, match="not one of awebox's element models"):
+        element_model_forces("trivial", load_case(CASES / "note-worked-example.toml").states, make_env(), 4)
