@@ -400,16 +400,18 @@ def test_bad_command_lines(tmp_path: Path, template: Path, rng: np.random.Genera
     assert not Path(out).exists() and leftovers(tmp_path) == []
 
 
-def test_document_rule_on_a_tether_parallel_to_y(tmp_path: Path, template: Path, rng) -> None:
-    # The note's frame is undefined there (docs/theory.md): named by row, exit 2.
+@pytest.mark.parametrize("rule", ["document", "awebox-equivalent"])
+def test_frame_rules_on_a_tether_parallel_to_y(tmp_path: Path, template: Path, rng, rule: str) -> None:
+    # The note's frame, and awebox's, are undefined there (docs/theory.md): named by row, exit 2.
     states = random_states(rng, 300)
     qu = states.upper_position.copy()
     qu[211] = states.lower_position[211] + [0.0, 50.0, 0.0]
     path = write_states(tmp_path / "s.h5", states, q_upper=qu)
     out = tmp_path / "r.h5"
-    result = run("batch", str(path), "--case", str(template), "--out", str(out), "--rule", "document")
+    result = run("batch", str(path), "--case", str(template), "--out", str(out), "--rule", rule)
     assert result.exit_code == 2, result.output
     assert "/states/q_upper row 211: the tether is parallel to y" in result.stderr
+    assert f"split rule '{rule}'" in result.stderr
     assert not out.exists() and leftovers(tmp_path) == []
     assert run("batch", str(path), "--case", str(template), "--out", str(out)).exit_code == 0
 

@@ -251,6 +251,9 @@ def test_tether_parallel_to_y() -> None:
     assert "parallel to y" in doc.reason(0) and "1 of 2 states" in doc.reason(0)
     assert doc.reason(1) == ""
     assert np.isnan(doc.moment_residual[0]) and np.isfinite(doc.moment_residual[1])
+    # awebox's frame (e_x = normalise(y x t)) is undefined there too.
+    aw = result.rules["awebox-equivalent"]
+    assert aw.status(0) == "undefined" and aw.status(1) == "fail" and "awebox's tether frame" in aw.reason(0)
     for name in ("equivalent", "lever", "half"):
         assert result.rules[name].status(0) == "pass", name
     assert result.rules["equivalent"].moment_residual[0] < ROUND
