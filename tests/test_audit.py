@@ -381,3 +381,15 @@ def test_element_model_forces_names_its_models() -> None:
 
     with pytest.raises(ValueError, match="not one of awebox's element models"):
         element_model_forces("trivial", load_case(CASES / "note-worked-example.toml").states, make_env(), 4)
+
+
+def test_cli_export_without_awebox_outputs(tmp_path: Path) -> None:
+    path = tmp_path / "bare.csv"
+    ax.dual_kite_export(path, ax.Air(ax.log_wind()), models=(), instants=5)
+    result = CliRunner().invoke(cli, ["trajectory", str(path), "--case", str(TEMPLATE)])
+    assert result.exit_code == 0, result.output
+    assert "none in the export" in result.stdout
+    data = json.loads(
+        CliRunner().invoke(cli, ["trajectory", str(path), "--case", str(TEMPLATE), "--json"]).stdout
+    )
+    assert data["awebox_absent"] == list(MODELS) and all(s["awebox"] == {} for s in data["segments"])

@@ -234,6 +234,11 @@ def awebox_audit_tables(audit: Any, console: Any) -> None:
     def cell(x: float | None) -> str:
         return "n/a" if x is None else f"{x:.2e}"
 
+    if all(not seg.models for seg in audit.segments):
+        console.print(
+            "awebox's own tether forces: none in the export (outputs_tether_aero_*), nothing to audit"
+        )
+        console.print()
     for seg in audit.segments:
         if not seg.models:
             continue
