@@ -35,3 +35,25 @@ class InputError(TetherDragError):
 
 class FrameUndefinedError(TetherDragError):
     """The note's tether frame (section 2.1) is undefined: the tether is parallel to y."""
+
+
+def did_you_mean(word: str, candidates: object) -> str:
+    """``"; did you mean 'X'?"`` when ``word`` is close to one of ``candidates`` (difflib), else ``""``.
+
+    Shared by the case files (unknown keys and tables, values of enumerated keys) and the
+    command line (command names, choices), so that every misspelling is answered alike.
+
+    Examples
+    --------
+    >>> did_you_mean("diamter", ["diameter", "upper", "lower"])
+    "; did you mean 'diameter'?"
+    >>> did_you_mean("cdd", ["cd", "ct", "model"])
+    "; did you mean 'cd'?"
+    >>> did_you_mean("zzz", ["cd", "ct"])
+    ''
+    """
+    import difflib
+
+    names = [str(c) for c in candidates]  # type: ignore[attr-defined]
+    close = difflib.get_close_matches(word, names, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""

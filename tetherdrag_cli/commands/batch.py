@@ -12,6 +12,7 @@ from typing import Any
 import click
 
 from .options import (
+    SuggestingChoice,
     elements_option,
     handle_input_errors,
     reference_tolerance_option,
@@ -137,7 +138,7 @@ def _progress_bar(console: Any) -> Any:
 )
 @click.option(
     "--compression",
-    type=click.Choice(COMPRESSION_CHOICES),
+    type=SuggestingChoice(COMPRESSION_CHOICES),
     default="gzip",
     show_default=True,
     help="Compression of the datasets written: gzip is read everywhere; lzf (h5py, PyTables) "

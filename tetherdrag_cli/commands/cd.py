@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import (
+    SuggestingChoice,
     emit_json,
     handle_input_errors,
     json_option,
@@ -25,7 +26,7 @@ PLOT_POINTS = 600
     "-c",
     "names",
     multiple=True,
-    type=click.Choice(CORRELATION_NAMES),
+    type=SuggestingChoice(CORRELATION_NAMES),
     help="A correlation to show (repeatable; default: awebox-piecewise and white). "
     "'table' needs points: give a case with --case.",
 )

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from importlib import import_module
+from typing import IO, Any
 
 import click
 
 from .. import __version__
+from ..errors import did_you_mean
 
 #: The commands, as ``name: "module:function"`` below ``tetherdrag_cli.commands``; loaded on use.
 COMMANDS = {
@@ -20,8 +22,44 @@ COMMANDS = {
 }
 
 
+class OneLineUsageError(click.UsageError):
+    """A usage error shown on one line, with a hint to ``--help``, instead of click's block of three
+    (usage, hint, error): bad input on the command line reads like bad input in a file."""
+
+    def __init__(self, error: click.UsageError) -> None:
+        super().__init__(error.format_message(), error.ctx)
+        self.exit_code = error.exit_code
+
+    def show(self, file: IO[Any] | None = None) -> None:
+        hint = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
+        message = " ".join(self.format_message().split())  # click's messages may hold line breaks
+        click.echo(f"Error: {message}{hint}", file=file if file is not None else click.get_text_stream("stderr"))
+
+
 class LazyGroup(click.Group):
-    """A group whose commands live in their own modules, imported when used or listed."""
+    """A group whose commands live in their own modules, imported when used or listed.
+
+    A misspelt command name gets a suggestion (``tetherdrag evalute``: did you mean
+    'evaluate'?), and every usage error, of the group or of a command, is one line.
+    """
+
+    def make_context(self, info_name: str | None, args: list[str], parent: click.Context | None = None, **extra: Any) -> click.Context:
+        try:
+            return super().make_context(info_name, args, parent, **extra)
+        except click.UsageError as exc:
+            raise _one_line(exc) from None
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except click.UsageError as exc:
+            raise _one_line(exc) from None
+
+    def resolve_command(self, ctx: click.Context, args: list[str]) -> tuple[str | None, click.Command | None, list[str]]:
+        name = args[0] if args else ""
+        if name and not name.startswith("-") and name not in COMMANDS:
+            ctx.fail(f"no such command {name!r}{did_you_mean(name, COMMANDS)}")
+        return super().resolve_command(ctx, args)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(COMMANDS)
@@ -50,3 +88,10 @@ def cli() -> None:
       tetherdrag evaluate cases/crosswind-main-tether.toml
       tetherdrag evaluate cases/*.toml --elements 40 --json
     """
+
+
+def _one_line(error: click.UsageError) -> click.UsageError:
+    # A bare ``tetherdrag`` shows the help (click's NoArgsIsHelpError): left as it is.
+    if isinstance(error, OneLineUsageError | click.exceptions.NoArgsIsHelpError):
+        return error
+    return OneLineUsageError(error)

@@ -67,9 +67,27 @@ def elements_option(text: str) -> Decorator:
     )
 
 
+class SuggestingChoice(click.Choice):  # type: ignore[type-arg]
+    """A ``click.Choice`` that answers a misspelt value with the closest choice (difflib)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        try:
+            return super().convert(value, param, ctx)
+        except click.BadParameter as exc:
+            from ..errors import did_you_mean
+
+            hint = did_you_mean(str(value), [str(c) for c in self.choices])
+            self.fail(exc.message.rstrip(".") + hint, param, ctx)
+
+
 def _check_rule(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
     if value is not None and value not in RULE_NAMES:
-        raise InputFailure(f"--rule: unknown split rule {value!r}; expected one of {', '.join(RULE_NAMES)}")
+        from ..errors import did_you_mean
+
+        raise InputFailure(
+            f"--rule: unknown split rule {value!r}; expected one of {', '.join(RULE_NAMES)}"
+            + did_you_mean(value, RULE_NAMES)
+        )
     return value
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
+from ..errors import InputError, did_you_mean
 from ..physics.drag_coefficient import (
     CORRELATIONS,
     AweboxPiecewise,
@@ -77,6 +77,9 @@ class Case:
         Split rule of 'single' and 'multi' (``[models] rule``).
     extra : dict
         Tables other commands read (``[validate]``), passed through as parsed.
+    diameter : float or None
+        ``[segment] diameter`` [m]; a batch template may give it without the nodes (then
+        ``states`` is ``None``). ``None`` without ``[segment]``.
 
     Examples
     --------
@@ -94,6 +97,7 @@ class Case:
     epsilon: float
     rule: str = DEFAULT_RULE
     extra: dict[str, Any] = field(default_factory=dict)
+    diameter: float | None = None
 
 
 class _Table:
@@ -115,6 +119,31 @@ class _Table:
     def error(self, key: str, message: str) -> InputError:
         return InputError(self.source, self._key(key), message)
 
+    def _label(self, key: str) -> str:
+        """``[name] key`` for a key, ``[name.key]`` for a table."""
+        if isinstance(self.data.get(key), dict):
+            return f"[{self.name}.{key}]" if self.name else f"[{key}]"
+        return self._key(key)
+
+    def _unknown(self, key: str, suggestion: str) -> InputError:
+        kind = "table" if isinstance(self.data.get(key), dict) else "key"
+        return InputError(self.source, self._label(key), f"unknown {kind}{suggestion}")
+
+    def missing(self, key: str, what: str = "key") -> InputError:
+        """The error for a required ``key`` that is absent.
+
+        An unknown key (or table) of this table that is close to ``key`` (difflib) is reported
+        first, as the misspelling it probably is: ``[segment] diamter: unknown key; did you
+        mean 'diameter'?`` rather than ``[segment] diameter: missing``.
+        """
+        for other in sorted(set(self.data) - self.seen - {key}):
+            if did_you_mean(other, [key]):
+                return self._unknown(other, did_you_mean(other, [key]))
+        if what == "table":
+            name = f"{self.name}.{key}" if self.name else key
+            return InputError(self.source, f"[{name}]", "missing (a required table)")
+        return self.error(key, "missing (a required key)")
+
     def has(self, key: str) -> bool:
         return key in self.data
 
@@ -127,7 +156,7 @@ class _Table:
         name = f"{self.name}.{key}" if self.name else key
         if key not in self.data:
             if required:
-                raise InputError(self.source, f"[{name}]", "missing (a required table)")
+                raise self.missing(key, "table")
             return None
         return _Table(self.source, name, self.data[key])
 
@@ -141,7 +170,7 @@ class _Table:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, "missing (a required key)")
+                raise self.missing(key)
             return default
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -168,20 +197,23 @@ class _Table:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, "missing (a required key)")
+                raise self.missing(key)
             return default
         value = self.data[key]
         if not isinstance(value, str):
             raise self.error(key, f"must be a string, got {_describe(value)}")
         if choices and value not in choices:
-            raise self.error(key, f"unknown value {value!r}; expected one of {', '.join(choices)}")
+            raise self.error(
+                key,
+                f"unknown value {value!r}; expected one of {', '.join(choices)}{did_you_mean(value, choices)}",
+            )
         return value
 
     def vector(self, key: str, default: tuple[float, float, float] | None = None) -> tuple[float, ...]:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, "missing (a required key)")
+                raise self.missing(key)
             return default
         value = self.data[key]
         if (
@@ -198,7 +230,7 @@ class _Table:
         """A required list of at least ``min_length`` finite numbers."""
         self.seen.add(key)
         if key not in self.data:
-            raise self.error(key, "missing (a required key)")
+            raise self.missing(key)
         value = self.data[key]
         if not isinstance(value, list) or any(
             isinstance(v, bool) or not isinstance(v, int | float) for v in value
@@ -211,7 +243,7 @@ class _Table:
         """A required list of at least ``min_length`` lists of ``width`` finite numbers."""
         self.seen.add(key)
         if key not in self.data:
-            raise self.error(key, "missing (a required key)")
+            raise self.missing(key)
         value = self.data[key]
         if not isinstance(value, list):
             raise self.error(key, f"must be a list of {what}, got {_describe(value)}")
@@ -233,9 +265,12 @@ class _Table:
             raise self.error(key, why)
 
     def finish(self) -> None:
+        """Raise on the first key never read: an unknown key (or table), with a suggestion when
+        it is close to a key this table takes (those with a suggestion first)."""
         unknown = sorted(set(self.data) - self.seen)
-        if unknown:
-            raise self.error(unknown[0], "unknown key")
+        hints = {k: did_you_mean(k, sorted(self.seen)) for k in unknown}
+        for key in sorted(unknown, key=lambda k: not hints[k]):
+            raise self._unknown(key, hints[key])
 
 
 def _describe(value: Any) -> str:
@@ -305,17 +340,22 @@ def _node(table: _Table, key: str) -> tuple[tuple[float, ...], tuple[float, ...]
     return position, velocity
 
 
-def _segment(top: _Table) -> SegmentStates | None:
+def _segment(top: _Table, require_nodes: bool) -> tuple[SegmentStates | None, float | None]:
+    """The segment state and its diameter [m]; a template (``require_nodes`` false) may give the
+    diameter alone, without ``upper`` and ``lower``."""
     seg = top.table("segment", required=False)
     if seg is None:
-        return None
+        return None, None
     diameter = seg.number("diameter", check=_positive, expect="> 0 (metres)")
+    if not require_nodes and not seg.has("upper") and not seg.has("lower"):
+        seg.finish()
+        return None, diameter
     qu, vu = _node(seg, "upper")
     ql, vl = _node(seg, "lower")
     seg.finish()
     if math.dist(qu, ql) == 0.0:
         raise seg.error("upper", "zero-length segment: upper and lower positions coincide")
-    return SegmentStates.from_arrays(qu, ql, vu, vl, diameter)
+    return SegmentStates.from_arrays(qu, ql, vu, vl, diameter), diameter
 
 
 #: Keys of the parametric profiles (uniform, power, log); not used by the table profile.
@@ -590,9 +630,9 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     top = _Table(source, "", data)
     name = top.string("name", Path(source).stem)
     description = top.string("description", "")
-    states = _segment(top)
+    states, diameter = _segment(top, require_segment)
     if states is None and require_segment:
-        raise InputError(source, "[segment]", "missing (a required table)")
+        raise top.missing("segment", "table")
     drag = top.table("drag", required=False) or _Table(source, "drag", {})
     cd_model = drag.string("model", "constant", choices=tuple(_DRAG_READERS))
     drag_coefficient = _DRAG_READERS[cd_model](drag)
@@ -610,7 +650,9 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
         extra["validate"] = top.raw("validate")
     top.finish()
     environment = Environment(wind=wind, air=air, drag_coefficient=drag_coefficient, law=law)
-    return Case(name, description, source, states, environment, n_elements, epsilon, rule, extra)
+    return Case(
+        name, description, source, states, environment, n_elements, epsilon, rule, extra, diameter=diameter
+    )
 
 
 def load_case(path: str | Path, require_segment: bool = True) -> Case:

@@ -169,6 +169,8 @@ def options_for(
 
 def template_diameter(case: Case) -> float | None:
     """The template's ``[segment] diameter`` [m], used when a state file has none."""
+    if case.diameter is not None:
+        return case.diameter
     return None if case.states is None else float(case.states.diameter[0])
 
 

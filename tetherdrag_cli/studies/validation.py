@@ -89,6 +89,7 @@ def validate_tolerances(case: Case) -> ValidateTolerances:
     if "validate" not in case.extra:
         return ValidateTolerances()
     table = _Table(case.path, "validate", case.extra["validate"])
+    table.seen.update(VALIDATE_KEYS)  # the keys it takes, for the suggestion on a misspelt one
     values = {
         key: table.number(key, math.inf, lambda x: x > 0.0, "> 0") if table.has(key) else None
         for key in VALIDATE_KEYS
