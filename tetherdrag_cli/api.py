@@ -12,8 +12,8 @@ Examples
 from __future__ import annotations
 
 from .io.case import Case
-from .physics.environment import environment_warnings
-from .physics.models import Evaluation, evaluate_states, reynolds_warnings
+from .physics.models import Evaluation, evaluate_states
+from .physics.plausibility import input_warnings
 from .physics.reference import DEFAULT_RTOL
 
 
@@ -55,10 +55,12 @@ def evaluate_case(
 def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) -> list[str]:
     """What a command should say on stderr about an evaluation of ``case``, one line each.
 
-    The environment's height warnings (a segment leaving a wind table, or the ISA troposphere;
-    :func:`~tetherdrag_cli.physics.environment.environment_warnings`) and the Reynolds numbers outside
-    the correlation's range of validity (:func:`~tetherdrag_cli.physics.models.reynolds_warnings`). Not
-    included: the reference's convergence, which the commands report themselves.
+    The environment's height warnings (a segment leaving a wind table, or the ISA troposphere),
+    the implausible values (a diameter above 0.1 m, a node below the ground, ...:
+    :mod:`~tetherdrag_cli.physics.plausibility`) and the Reynolds numbers outside the
+    correlation's range of validity (:func:`~tetherdrag_cli.physics.models.reynolds_warnings`);
+    see :func:`~tetherdrag_cli.physics.plausibility.input_warnings`. Not included: the
+    reference's convergence, which the commands report themselves.
 
     Parameters
     ----------
@@ -72,9 +74,44 @@ def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) ->
     Examples
     --------
     >>> from tetherdrag_cli.io.case import load_case
-    >>> case = load_case("cases/note-worked-example.toml")
+    >>> case = load_case("cases/crosswind-main-tether.toml")
     >>> evaluation_warnings(case, evaluate_case(case))
     []
+    >>> case = load_case("cases/note-worked-example.toml")  # a thought experiment: d = 1 m
+    >>> evaluation_warnings(case, evaluate_case(case))[0]
+    'diameter 1 m is above 0.1 m (millimetres given as metres?)'
     """
-    states = ev.states if state is None else ev.states.take([state])
-    return environment_warnings(states, case.environment) + reynolds_warnings(ev, state)
+    return input_warnings(ev.states, case.environment, case.epsilon, ev, state)
+
+
+def case_warnings(
+    case: Case,
+    elements: int | None = None,
+    models: tuple[str, ...] = ("split", "single", "multi"),
+    reference: bool = True,
+) -> list[str]:
+    """The warnings of :func:`evaluation_warnings` for a command that does not evaluate the case
+    itself: the case's segment evaluated with ``models`` at ``elements`` (default the case's
+    ``N_E``), and the reference's Reynolds numbers when ``reference``; no estimates unless the
+    three models are asked for.
+
+    Examples
+    --------
+    >>> from tetherdrag_cli.io.case import load_case
+    >>> case = load_case("cases/cd-table-main-tether.toml")  # the table starts at Re = 1380
+    >>> [m.split(":")[0] for m in case_warnings(case, models=("multi",), reference=False)]
+    ["'multi'"]
+    """
+    if case.states is None:
+        return []
+    ev = evaluate_states(
+        case.states,
+        case.environment,
+        n_elements=elements if elements is not None else case.n_elements,
+        epsilon=case.epsilon,
+        rule=case.rule,
+        models=models,
+        reference=reference,
+        estimates=() if set(models) != {"split", "single", "multi"} else ("quarter",),
+    )
+    return evaluation_warnings(case, ev)

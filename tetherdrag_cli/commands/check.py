@@ -9,8 +9,11 @@ import click
 from .options import (
     elements_option,
     emit_json,
+    exit_if_strict,
     handle_input_errors,
     json_option,
+    print_warnings,
+    strict_option,
 )
 
 if TYPE_CHECKING:
@@ -37,8 +40,8 @@ def _length_rate(result: CheckResult) -> Any:
     return np.einsum("mk,mk->m", unit, s.upper_velocity - s.lower_velocity)
 
 
-def check_json(case: Case, result: CheckResult, i: int = 0) -> dict[str, Any]:
-    """The JSON object of ``check --json`` for state ``i``."""
+def check_json(case: Case, result: CheckResult, i: int = 0, warnings: list[str] | None = None) -> dict[str, Any]:
+    """The JSON object of ``check --json`` for state ``i``; ``warnings``: the lines printed on stderr."""
     from ..studies.checks import POWER_MATCH
     from .report import finite_or_none
 
@@ -81,6 +84,7 @@ def check_json(case: Case, result: CheckResult, i: int = 0) -> dict[str, Any]:
             "power": finite_or_none(d.power[i]),
         },
         "rules": rules,
+        "warnings": list(warnings or []),
     }
 
 
@@ -145,6 +149,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 @_tolerance_option("axial", "Largest accepted axial-share residual.")
 @_tolerance_option("power", "Power residual below which a rule is said to match the power (not pass/fail).")
 @json_option()
+@strict_option()
 @handle_input_errors
 def check(
     cases: tuple[str, ...],
@@ -154,6 +159,7 @@ def check(
     axial_tolerance: float,
     power_tolerance: float,
     as_json: bool,
+    strict: bool,
 ) -> None:
     """Check the node forces of every split rule from first principles.
 
@@ -169,6 +175,7 @@ def check(
       tetherdrag check cases/crosswind-main-tether.toml
       tetherdrag check cases/*.toml --elements 40 --json
     """
+    from ..api import case_warnings
     from ..io.case import load_cases
     from ..studies.checks import Tolerances, check_case
     from .console import make_console
@@ -177,12 +184,16 @@ def check(
     loaded = load_cases(list(cases))
     results = [check_case(c, elements, tolerances) for c in loaded]
     passed = all(bool(r.rules[c.rule].passed[0]) for c, r in zip(loaded, results, strict=True))
+    # The Reynolds numbers of the N_E elements checked, and the implausible input.
+    warnings = [case_warnings(c, r.n_elements, models=("multi",), reference=False) for c, r in zip(loaded, results, strict=True)]
+    for case, messages in zip(loaded, warnings, strict=True):
+        print_warnings(case.path, messages)
     if as_json:
-        payload = [check_json(c, r) for c, r in zip(loaded, results, strict=True)]
+        payload = [check_json(c, r, 0, w) for c, r, w in zip(loaded, results, warnings, strict=True)]
         emit_json(payload[0] if len(payload) == 1 else payload)
     else:
         out = make_console()
         for case, result in zip(loaded, results, strict=True):
             out.print(check_table(case, result))
             out.print()
-    click.get_current_context().exit(0 if passed else 1)
+    exit_if_strict(strict, sum(len(w) for w in warnings), 0 if passed else 1)

@@ -15,11 +15,14 @@ import click
 from .options import (
     InputFailure,
     emit_json,
+    exit_if_strict,
     handle_input_errors,
     json_option,
     plot_dir_option,
     plot_option,
+    print_warnings,
     rule_option,
+    strict_option,
 )
 
 if TYPE_CHECKING:
@@ -70,7 +73,8 @@ def parse_elements(text: str | None) -> list[int]:
             ) from None
         for v in values:
             if not 1 <= v <= MAX_ELEMENTS:
-                raise InputFailure(f"--elements: {v} is out of range 1..{MAX_ELEMENTS}")
+                # Quote what was typed: the doubling of A..B reaches numbers the user never wrote.
+                raise InputFailure(f"--elements: {part} is out of range 1..{MAX_ELEMENTS}")
         out.extend(values)
     return sorted(set(out))
 
@@ -363,6 +367,7 @@ def _safe_name(name: str) -> str:
     show_default=True,
     help="Format of the --plot-dir figures: png, svg or pdf.",
 )
+@strict_option()
 @handle_input_errors
 def convergence(
     cases: tuple[str, ...],
@@ -374,6 +379,7 @@ def convergence(
     plot_path: str | None,
     plot_dir: str | None,
     plot_format: str,
+    strict: bool,
 ) -> None:
     """How many elements does a case need? Sweep N_E of 'multi' and analyse the errors.
 
@@ -390,6 +396,7 @@ def convergence(
       tetherdrag convergence cases/*.toml --elements 1..4096 -t 1e-5 --json > conv.json
       tetherdrag convergence cases/*.toml --plot-dir figures --csv conv.csv
     """
+    from ..api import case_warnings
     from ..io.case import load_cases
     from ..studies.convergence import convergence_case
     from .console import make_console, stderr_is_terminal
@@ -426,6 +433,10 @@ def convergence(
                 f"warning: {case.path}: the reference did not reach its tolerance "
                 f"{c.reference.tolerance:g} (estimate {c.reference.error_estimate:.2e})"
             )
+    # Implausible input; Reynolds numbers of N_E = 1 ('split'), the largest N_E and the reference.
+    warnings = [case_warnings(case, max(ns), models=("split", "multi")) for case, _ in results]
+    for (case, _), messages in zip(results, warnings, strict=True):
+        print_warnings(case.path, messages)
     if csv_path is not None:
         write_csv(csv_path, results)
     if plot_path is not None or plot_dir is not None:
@@ -447,8 +458,9 @@ def convergence(
                 used.add(stem)
                 save_figure(convergence_figure([(case.name, c)]), directory / f"{stem}.{plot_format}")
     if as_json:
-        payload = [convergence_json(case, c) for case, c in results]
+        payload = [{**convergence_json(case, c), "warnings": w} for (case, c), w in zip(results, warnings, strict=True)]
         emit_json(payload[0] if len(payload) == 1 else payload)
+        exit_if_strict(strict, sum(map(len, warnings)))
         return
     out = make_console()
     for case, c in results:
@@ -456,3 +468,4 @@ def convergence(
             out.print(part)
             if k % 2:
                 out.print()
+    exit_if_strict(strict, sum(map(len, warnings)))

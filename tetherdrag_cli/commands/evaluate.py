@@ -7,10 +7,13 @@ import click
 from .options import (
     elements_option,
     emit_json,
+    exit_if_strict,
     handle_input_errors,
     json_option,
     reference_tolerance_option,
+    print_warnings,
     rule_option,
+    strict_option,
 )
 
 
@@ -20,9 +23,15 @@ from .options import (
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
 @reference_tolerance_option()
 @json_option()
+@strict_option()
 @handle_input_errors
 def evaluate(
-    cases: tuple[str, ...], elements: int | None, rule: str | None, reference_tolerance: float, as_json: bool
+    cases: tuple[str, ...],
+    elements: int | None,
+    rule: str | None,
+    reference_tolerance: float,
+    as_json: bool,
+    strict: bool,
 ) -> None:
     """Evaluate the three drag models and the reference on CASE files.
 
@@ -43,6 +52,7 @@ def evaluate(
     loaded = load_cases(list(cases))
     results = [evaluate_case(c, elements, rule, reference_tolerance) for c in loaded]
     err = make_console(stderr=True)
+    n_warnings = 0
     for case, ev in zip(loaded, results, strict=True):
         assert ev.reference is not None
         if not ev.reference.converged[0]:
@@ -50,13 +60,16 @@ def evaluate(
                 f"warning: {case.path}: the reference did not reach its tolerance "
                 f"{reference_tolerance:g} (estimate {ev.reference.error_estimate[0]:.2e})"
             )
-        for message in evaluation_warnings(case, ev):  # wind table, troposphere, Reynolds range
-            err.print(f"warning: {case.path}: {message}", markup=False, highlight=False, soft_wrap=True)
+        # wind table, troposphere, implausible input, Reynolds range
+        messages = evaluation_warnings(case, ev)
+        print_warnings(case.path, messages)
+        n_warnings += len(messages)
     if as_json:
         payload = [evaluation_json(c, ev) for c, ev in zip(loaded, results, strict=True)]
         emit_json(payload[0] if len(payload) == 1 else payload)
-        return
-    out = make_console()
-    for case, ev in zip(loaded, results, strict=True):
-        out.print(evaluation_table(case, ev))
-        out.print()
+    else:
+        out = make_console()
+        for case, ev in zip(loaded, results, strict=True):
+            out.print(evaluation_table(case, ev))
+            out.print()
+    exit_if_strict(strict, n_warnings)

@@ -139,3 +139,37 @@ def plot_dir_option(text: str) -> Decorator:
     return click.option(
         "--plot-dir", "plot_dir", metavar="DIR", type=click.Path(file_okay=False), default=None, help=text
     )
+
+
+def strict_option() -> Decorator:
+    """``--strict``: a warning (implausible input, Re outside a correlation) is exit code 2."""
+    return click.option(
+        "--strict",
+        is_flag=True,
+        help="Treat warnings (implausible input, Reynolds numbers outside the correlation's "
+        "range) as errors: the output is complete, the exit code is 2 (for CI).",
+    )
+
+
+def print_warnings(path: str, messages: list[str]) -> None:
+    """Each warning on stderr, one line: ``warning: PATH: MESSAGE``."""
+    if not messages:
+        return
+    from .console import make_console
+
+    err = make_console(stderr=True)
+    for message in messages:
+        err.print(f"warning: {path}: {message}", markup=False, highlight=False, soft_wrap=True)
+
+
+def exit_if_strict(strict: bool, n_warnings: int, code: int = 0) -> None:
+    """End the command: exit code 2 under ``--strict`` when there was a warning, else ``code``."""
+    if strict and n_warnings:
+        from .console import make_console
+
+        make_console(stderr=True).print(
+            f"Error: --strict: {n_warnings} warning(s), exit code 2", markup=False, highlight=False
+        )
+        click.get_current_context().exit(2)
+    if code:
+        click.get_current_context().exit(code)

@@ -10,6 +10,8 @@ from .options import (
     InputFailure,
     emit_json,
     json_option,
+    print_warnings,
+    strict_option,
 )
 
 if TYPE_CHECKING:
@@ -59,6 +61,11 @@ def _print_summary(report: ValidationReport) -> None:
         out.print()
         for case, test in problems:
             out.print(f"{test.status.upper()} {case.path} {test.name}: {test.message}", **plain)
+    notes = [c for c in report.cases if c.note]
+    if notes:
+        out.print()
+        for case in notes:
+            out.print(f"note: {case.path}: {case.note}", **plain)
     out.print()
     slowest = sorted(report.cases, key=lambda c: c.seconds, reverse=True)[:SLOWEST]
     out.print("slowest cases: " + ", ".join(f"{c.path} {c.seconds:.3f} s" for c in slowest), **plain)
@@ -82,13 +89,15 @@ def _print_summary(report: ValidationReport) -> None:
 )
 @json_option("Print a JSON summary on stdout and nothing else.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first check that fails or errors.")
-def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool) -> None:
+@strict_option()
+def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool, strict: bool) -> None:
     """Run the checks and the [validate] tolerances of case files.
 
     PATH is a case file or a folder, searched recursively for *.toml. Every case gets the
     built-in checks (the default split rule passes `tetherdrag check`; 'split' equals 'single'
     to round-off; the reference meets its tolerance) and the tolerances of its [validate]
-    table (multi, split, reference). A bad case file is reported as errored (one line on
+    table (multi, split, reference); a case without [validate] is noted as having run only the
+    built-in checks. A bad case file is reported as errored (one line on
     stderr) and the other cases still run. Exit code 0 when every check passes, 1 when any
     fails, 2 when an input is bad.
 
@@ -108,6 +117,7 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
         errors = [t for t in case.tests if t.status == "error"]
         if errors:
             err.print(f"Error: {errors[0].message}", soft_wrap=True, markup=False, highlight=False)
+        print_warnings(case.path, case.warnings)
 
     report = run_validation(paths, fail_fast=fail_fast, progress=progress)
     if junit is not None:
@@ -119,4 +129,8 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
         emit_json(report_json(report))
     else:
         _print_summary(report)
+    n_warnings = sum(len(c.warnings) for c in report.cases)
+    if strict and n_warnings and report.exit_code != 2:
+        err.print(f"Error: --strict: {n_warnings} warning(s), exit code 2", markup=False, highlight=False)
+        click.get_current_context().exit(2)
     click.get_current_context().exit(report.exit_code)

@@ -47,6 +47,7 @@ from ..errors import InputError, TetherDragError
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
 from ..io.case import Case, _Table, load_case
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
+from ..physics.plausibility import input_warnings
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.split import DEFAULT_RULE
 from .checks import CRITERIA, RuleCheck, Tolerances, check_case
@@ -147,12 +148,26 @@ class CaseResult:
         The checks run, in order.
     seconds : float
         Wall time of the whole case [s].
+    warnings : list of str
+        Implausible input and Reynolds numbers outside the correlation's range
+        (:func:`~tetherdrag_cli.physics.plausibility.input_warnings`); they fail no check.
+    tolerances : bool
+        Whether the case has a ``[validate]`` table; without it only the built-in checks ran.
     """
 
     path: str
     name: str
     tests: list[TestResult]
     seconds: float
+    warnings: list[str] = field(default_factory=list)
+    tolerances: bool = True
+
+    @property
+    def note(self) -> str:
+        """What the reader should know beyond the checks: a case without ``[validate]``."""
+        if self.tolerances or any(t.name == "load" for t in self.tests):
+            return ""
+        return "no [validate] table: ran only the built-in checks (check, split-equals-single, reference)"
 
     @property
     def status(self) -> str:
@@ -340,8 +355,11 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     start = time.perf_counter()
     tests: list[TestResult] = []
 
+    warnings: list[str] = []
+    has_table = True
+
     def done(name: str) -> CaseResult:
-        return CaseResult(path, name, tests, time.perf_counter() - start)
+        return CaseResult(path, name, tests, time.perf_counter() - start, warnings, has_table)
 
     def add(test: TestResult) -> bool:
         tests.append(test)
@@ -355,6 +373,7 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
             TestResult("load", ERROR, str(exc), seconds=time.perf_counter() - start, kind="InputError")
         )
         return done(Path(path).stem)
+    has_table = "validate" in case.extra
 
     t0 = time.perf_counter()
     checked = check_case(case, tolerances=Tolerances())
@@ -381,6 +400,7 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
                 break
         return done(case.name)
     seconds = time.perf_counter() - t0
+    warnings.extend(input_warnings(case.states, case.environment, case.epsilon, ev))
 
     planned: list[Callable[[], TestResult]] = [
         lambda: _split_single_test(ev),
@@ -473,6 +493,9 @@ def report_json(report: ValidationReport) -> dict[str, Any]:
                 "case": c.name,
                 "status": c.status,
                 "seconds": c.seconds,
+                "validate_table": c.tolerances,
+                "note": c.note or None,
+                "warnings": list(c.warnings),
                 "tests": [
                     {
                         "name": t.name,
@@ -526,12 +549,16 @@ def junit_tree(report: ValidationReport) -> ET.ElementTree:
         )
         properties = ET.SubElement(suite, "properties")
         ET.SubElement(properties, "property", name="case", value=case.name)
+        if case.note:
+            ET.SubElement(properties, "property", name="note", value=case.note)
+        for k, warning in enumerate(case.warnings):
+            ET.SubElement(properties, "property", name=f"warning{k + 1}", value=warning)
         for test in case.tests:
             element = ET.SubElement(
                 suite,
                 "testcase",
                 name=test.name,
-                classname=case.name,
+                classname=case.path,  # the file: two cases may share a name
                 file=case.path,
                 time=_seconds(test.seconds),
             )
