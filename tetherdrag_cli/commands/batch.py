@@ -14,9 +14,12 @@ import click
 from .options import (
     SuggestingChoice,
     elements_option,
+    exit_if_strict,
     handle_input_errors,
+    print_warnings,
     reference_tolerance_option,
     rule_option,
+    strict_option,
 )
 
 #: Model names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
@@ -159,6 +162,7 @@ def _progress_bar(console: Any) -> Any:
     show_default=True,
     help="Number of states of --example.",
 )
+@strict_option()
 @handle_input_errors
 def batch(
     states: str | None,
@@ -175,6 +179,7 @@ def batch(
     quiet: bool,
     example: str | None,
     n_states: int,
+    strict: bool,
 ) -> None:
     """Evaluate the models on every state of an HDF5 file STATES and write RESULTS.
 
@@ -245,6 +250,7 @@ def batch(
                 summary = run_batch(states, case, out, options, command_line, progress)
         else:
             summary = run_batch(states, case, out, options, command_line)
+    print_warnings(states, list(summary.warnings))  # implausible states, Reynolds range
     if summary.not_converged:
         err.print(
             f"warning: the reference missed its tolerance {options.rtol:g} on {summary.not_converged:,} "
@@ -261,3 +267,4 @@ def batch(
             f"{summary.seconds:.1f} s ({rate:,.0f} states/s, {summary.kernel} kernel)",
             soft_wrap=True,
         )
+    exit_if_strict(strict, len(summary.warnings))

@@ -40,7 +40,9 @@ def _length_rate(result: CheckResult) -> Any:
     return np.einsum("mk,mk->m", unit, s.upper_velocity - s.lower_velocity)
 
 
-def check_json(case: Case, result: CheckResult, i: int = 0, warnings: list[str] | None = None) -> dict[str, Any]:
+def check_json(
+    case: Case, result: CheckResult, i: int = 0, warnings: list[str] | None = None
+) -> dict[str, Any]:
     """The JSON object of ``check --json`` for state ``i``; ``warnings``: the lines printed on stderr."""
     from ..studies.checks import POWER_MATCH
     from .report import finite_or_none
@@ -185,7 +187,10 @@ def check(
     results = [check_case(c, elements, tolerances) for c in loaded]
     passed = all(bool(r.rules[c.rule].passed[0]) for c, r in zip(loaded, results, strict=True))
     # The Reynolds numbers of the N_E elements checked, and the implausible input.
-    warnings = [case_warnings(c, r.n_elements, models=("multi",), reference=False) for c, r in zip(loaded, results, strict=True)]
+    warnings = [
+        case_warnings(c, r.n_elements, models=("multi",), reference=False)
+        for c, r in zip(loaded, results, strict=True)
+    ]
     for case, messages in zip(loaded, warnings, strict=True):
         print_warnings(case.path, messages)
     if as_json:

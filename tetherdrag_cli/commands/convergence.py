@@ -458,7 +458,10 @@ def convergence(
                 used.add(stem)
                 save_figure(convergence_figure([(case.name, c)]), directory / f"{stem}.{plot_format}")
     if as_json:
-        payload = [{**convergence_json(case, c), "warnings": w} for (case, c), w in zip(results, warnings, strict=True)]
+        payload = [
+            {**convergence_json(case, c), "warnings": w}
+            for (case, c), w in zip(results, warnings, strict=True)
+        ]
         emit_json(payload[0] if len(payload) == 1 else payload)
         exit_if_strict(strict, sum(map(len, warnings)))
         return

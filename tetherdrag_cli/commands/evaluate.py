@@ -10,8 +10,8 @@ from .options import (
     exit_if_strict,
     handle_input_errors,
     json_option,
-    reference_tolerance_option,
     print_warnings,
+    reference_tolerance_option,
     rule_option,
     strict_option,
 )

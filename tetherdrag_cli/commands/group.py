@@ -33,7 +33,9 @@ class OneLineUsageError(click.UsageError):
     def show(self, file: IO[Any] | None = None) -> None:
         hint = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
         message = " ".join(self.format_message().split())  # click's messages may hold line breaks
-        click.echo(f"Error: {message}{hint}", file=file if file is not None else click.get_text_stream("stderr"))
+        click.echo(
+            f"Error: {message}{hint}", file=file if file is not None else click.get_text_stream("stderr")
+        )
 
 
 class LazyGroup(click.Group):
@@ -43,7 +45,9 @@ class LazyGroup(click.Group):
     'evaluate'?), and every usage error, of the group or of a command, is one line.
     """
 
-    def make_context(self, info_name: str | None, args: list[str], parent: click.Context | None = None, **extra: Any) -> click.Context:
+    def make_context(
+        self, info_name: str | None, args: list[str], parent: click.Context | None = None, **extra: Any
+    ) -> click.Context:
         try:
             return super().make_context(info_name, args, parent, **extra)
         except click.UsageError as exc:
@@ -55,7 +59,9 @@ class LazyGroup(click.Group):
         except click.UsageError as exc:
             raise _one_line(exc) from None
 
-    def resolve_command(self, ctx: click.Context, args: list[str]) -> tuple[str | None, click.Command | None, list[str]]:
+    def resolve_command(
+        self, ctx: click.Context, args: list[str]
+    ) -> tuple[str | None, click.Command | None, list[str]]:
         name = args[0] if args else ""
         if name and not name.startswith("-") and name not in COMMANDS:
             ctx.fail(f"no such command {name!r}{did_you_mean(name, COMMANDS)}")

@@ -14,10 +14,13 @@ from .options import (
     InputFailure,
     elements_option,
     emit_json,
+    exit_if_strict,
     handle_input_errors,
     json_option,
     plot_dir_option,
+    print_warnings,
     rule_option,
+    strict_option,
 )
 
 
@@ -291,6 +294,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 )
 @plot_dir_option("Write figures (PNG) into this folder.")
 @json_option()
+@strict_option()
 @handle_input_errors
 def trajectory(
     export: str,
@@ -303,6 +307,7 @@ def trajectory(
     out: str | None,
     plot_dir: str | None,
     as_json: bool,
+    strict: bool,
 ) -> None:
     """Evaluate every tether segment of an awebox trajectory export at every instant.
 
@@ -321,6 +326,7 @@ def trajectory(
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
+    from ..physics.plausibility import input_warnings
     from ..studies.trajectory import analyse_trajectory
     from .console import make_console
 
@@ -339,6 +345,13 @@ def trajectory(
                 f"warning: segment {a.segment.name}: the reference missed its tolerance at "
                 f"{int((~ref.converged).sum())} instants (largest estimate {float(ref.error_estimate.max()):.2e})"
             )
+    # Implausible states and Reynolds numbers outside the correlation, per segment over the orbit.
+    warnings = [
+        f"segment {a.segment.name}: {m}"
+        for a in analyses
+        for m in input_warnings(a.evaluation.states, case.environment, case.epsilon, a.evaluation)
+    ]
+    print_warnings(export, warnings)
     if out:
         _write_results(out, traj, case, analyses)
     if plot_dir:
@@ -348,8 +361,10 @@ def trajectory(
         if not as_json:
             err.print(f"wrote {len(written)} figures to {plot_dir}")
     if as_json:
-        emit_json(trajectory_json(traj, case, analyses, companion))
+        emit_json({**trajectory_json(traj, case, analyses, companion), "warnings": warnings})
+        exit_if_strict(strict, len(warnings))
         return
     _tables(traj, analyses, make_console())
     if out:
         err.print(f"wrote {out}")
+    exit_if_strict(strict, len(warnings))

@@ -36,7 +36,7 @@ from .segment import SegmentStates
 #: quantity -> (lowest plausible, highest plausible, unit, label, what a value outside suggests).
 PLAUSIBLE: dict[str, tuple[float, float, str, str, str]] = {
     "diameter": (0.0, 0.1, "m", "diameter", "millimetres given as metres?"),
-    "height": (0.0, math.inf, "m", "node height", "the wind profiles are zero there"),
+    "height": (0.0, math.inf, "m", "node height", "the power and log wind profiles are zero there"),
     "length": (0.0, 10e3, "m", "segment length", "a segment longer than 10 km"),
     "speed": (0.0, 300.0, "m/s", "node speed", "faster than any kite flies"),
     "density": (0.3, 1.5, "kg/m^3", "air density", "not the density of air below 10 km"),
@@ -81,17 +81,19 @@ class Implausible:
         """One line: the value, the range it leaves, and how many states."""
         lowest, highest, unit, label, hint = PLAUSIBLE[self.quantity]
         u = f" {unit}" if unit else ""
-        value = f"{self.low:.4g}{u}" if self.low == self.high else f"from {self.low:.4g} to {self.high:.4g}{u}"
+        value = (
+            f"{self.low:.4g}{u}" if self.low == self.high else f"from {self.low:.4g} to {self.high:.4g}{u}"
+        )
         if self.quantity == "height":
-            where = f"{label} {value} is below the ground (z < 0): {hint}"
+            relation = "is below the ground (z < 0)"
         elif self.low > highest:
-            where = f"{label} {value} is above {highest:g}{u} ({hint})"
+            relation = f"is above {highest:g}{u}"
         elif self.high < lowest:
-            where = f"{label} {value} is below {lowest:g}{u} ({hint})"
+            relation = f"is below {lowest:g}{u}"
         else:
-            where = f"{label} {value} is outside {lowest:g} to {highest:g}{u} ({hint})"
+            relation = f"is outside {lowest:g} to {highest:g}{u}"
         states = "" if self.n_states == 1 else f" in {self.count:,} of {self.n_states:,} states"
-        return where + states
+        return f"{label} {value} {relation}{states} ({hint})"
 
 
 def _outside(quantity: str, values: NDArray[np.float64]) -> Implausible | None:
@@ -106,7 +108,9 @@ def _outside(quantity: str, values: NDArray[np.float64]) -> Implausible | None:
     return Implausible(quantity, int(per_state.sum()), len(values), float(chosen.min()), float(chosen.max()))
 
 
-def find_implausible(states: SegmentStates, environment: Environment, epsilon: float = 0.0) -> list[Implausible]:
+def find_implausible(
+    states: SegmentStates, environment: Environment, epsilon: float = 0.0
+) -> list[Implausible]:
     """Every rule of :data:`PLAUSIBLE` on ``M`` segment states in an environment.
 
     Parameters

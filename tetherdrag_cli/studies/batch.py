@@ -46,8 +46,18 @@ from ..io.hdf5io import (
     state_specs,
 )
 from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
+from ..physics.elements import element_midpoints, reynolds_numbers
 from ..physics.environment import Environment
-from ..physics.models import MODEL_NAMES, QUANTITIES, NodeForces, node_forces, normalised_errors
+from ..physics.models import (
+    MODEL_NAMES,
+    QUANTITIES,
+    REFERENCE_REYNOLDS_SAMPLES,
+    NodeForces,
+    check_reynolds,
+    node_forces,
+    normalised_errors,
+)
+from ..physics.plausibility import Implausible, find_implausible, merge_findings, with_total
 from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import FRAME_TOLERANCE, SPLIT_RULES
@@ -142,6 +152,9 @@ class BatchSummary:
         States whose reference missed its tolerance; ``None`` without reference.
     worst_estimate : float or None
         Largest error estimate of the reference [-]; ``None`` without reference.
+    warnings : tuple of str
+        Implausible states and Reynolds numbers outside the correlation's range, aggregated
+        over the file (:class:`InputTally`); they change no number.
     """
 
     path: Path
@@ -150,6 +163,74 @@ class BatchSummary:
     kernel: str
     not_converged: int | None
     worst_estimate: float | None
+    warnings: tuple[str, ...] = ()
+
+
+class InputTally:
+    """What the commands warn about, tallied chunk by chunk over a state file.
+
+    The rules of :mod:`~tetherdrag_cli.physics.plausibility`, and the Reynolds numbers of every
+    model asked for (at its element midpoints) and of the reference (at its sample points)
+    outside the correlation's range, in the words of
+    :func:`~tetherdrag_cli.physics.models.reynolds_warnings`.
+    """
+
+    def __init__(self, environment: Environment, options: BatchOptions) -> None:
+        self.environment = environment
+        self.options = options
+        self.n_states = 0
+        self.findings: list[Implausible] = []
+        self.correlation = environment.drag_coefficient
+        self.valid: tuple[float, float] | None = getattr(self.correlation, "valid_reynolds", None)
+        self.positions: dict[str, NDArray[np.float64]] = {}
+        if self.valid is not None:
+            for name in options.models:
+                self.positions[name] = element_midpoints(options.n_elements if name == "multi" else 1)
+            if options.reference:
+                self.positions["reference"] = np.linspace(0.0, 1.0, REFERENCE_REYNOLDS_SAMPLES)
+        # per name: states with any point outside, most points outside in a state, low, high
+        self.reynolds: dict[str, list[float]] = {n: [0, 0, np.inf, -np.inf] for n in self.positions}
+
+    def add(self, states: SegmentStates) -> None:
+        """Tally one chunk."""
+        self.n_states += len(states)
+        self.findings = merge_findings(
+            self.findings, find_implausible(states, self.environment, self.options.epsilon)
+        )
+        for name, phi in self.positions.items():
+            eps = 0.0 if name == "reference" else self.options.epsilon
+            check = check_reynolds(reynolds_numbers(states, phi, self.environment, eps), self.correlation)
+            bad = check.out_of_range > 0
+            if bad.any():
+                tally = self.reynolds[name]
+                tally[0] += int(bad.sum())
+                tally[1] = max(tally[1], int(check.out_of_range.max()))
+                tally[2] = min(tally[2], float(np.nanmin(check.low[bad])))
+                tally[3] = max(tally[3], float(np.nanmax(check.high[bad])))
+
+    def warnings(self) -> list[str]:
+        """One line per implausible quantity and per model with Reynolds numbers out of range."""
+        messages = [f.message for f in with_total(self.findings, self.n_states)]
+        if self.valid is None:
+            return messages
+        name_of = getattr(self.correlation, "name", "correlation")
+        range_text = f"the range of '{name_of}' ({self.valid[0]:g} to {self.valid[1]:g})"
+        for name, (count, most, low, high) in self.reynolds.items():
+            if not count:
+                continue
+            points = len(self.positions[name])
+            if name == "reference":
+                what = f"the reference: Re leaves {range_text} along part of the segment"
+                detail = f"{int(most)} of {points} sampled points"
+            else:
+                what = f"'{name}': Re outside {range_text}"
+                detail = f"{int(most)} of {points} element{'s' if points > 1 else ''}"
+            values = f"Re = {low:.3g}" if low == high else f"Re from {low:.3g} to {high:.3g}"
+            states = "" if self.n_states == 1 else f" in {int(count):,} of {self.n_states:,} states"
+            messages.append(
+                f"{what}{states} ({detail}, {values}); the correlation is evaluated there all the same"
+            )
+        return messages
 
 
 def options_for(
@@ -451,9 +532,11 @@ def run_batch(
                 return pool.submit(task, states)
 
             pending: deque[tuple[int, Future[dict[str, NDArray[Any]]]]] = deque()
+            tally = InputTally(environment, options)
             try:
                 for start, states in _chunks(reader, options.chunk_size, options.rule):
                     pending.append((start, submit(states)))
+                    tally.add(states)  # while the pool computes
                     while len(pending) >= 2 * options.workers:
                         first, future = pending.popleft()
                         store(first, future.result())
@@ -474,6 +557,7 @@ def run_batch(
         kernel,
         not_converged if options.reference else None,
         worst if options.reference else None,
+        tuple(tally.warnings()),
     )
 
 
