@@ -37,6 +37,11 @@ BAD = EXAMPLE.replace("split = 0.4 ", "spilt = 0.4 ")
 N_BUILT_IN = 3  # check[equivalent], split-equals-single, reference
 
 
+def _errors(stderr: str) -> list[str]:
+    """The lines of stderr besides the warnings (the worked example warns: d = 1 m, rho = 2 kg/m^3)."""
+    return [line for line in stderr.strip().splitlines() if not line.startswith("warning:")]
+
+
 def run(*args: str):
     return CliRunner().invoke(cli, list(args))
 
@@ -156,8 +161,12 @@ def test_folder_with_failing_passing_and_bad_case(mixed: Path, tmp_path: Path) -
     assert data["tests"] == {"total": 11, "passed": 9, "failed": 1, "errored": 1}
     assert data["cases"] == {"total": 3, "passed": 1, "failed": 1, "errored": 1}
     # stderr: one line for the bad case, naming the file and the key; no traceback.
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "c-bad.toml" in lines[0] and "[validate] spilt: unknown key" in lines[0]
+    lines = _errors(result.stderr)
+    assert (
+        len(lines) == 1
+        and "c-bad.toml" in lines[0]
+        and "[validate] spilt: unknown key; did you mean 'split'?" in lines[0]
+    )
     assert "Traceback" not in result.stderr
 
     root = ET.parse(junit).getroot()
@@ -204,7 +213,7 @@ def test_missing_path_and_empty_folder(tmp_path: Path) -> None:
     assert [r["status"] for r in data["results"]] == ["error", "error", "passed"]
     assert "file not found" in data["results"][0]["tests"][0]["message"]
     assert "no case files" in data["results"][1]["tests"][0]["message"]
-    assert len(result.stderr.strip().splitlines()) == 2
+    assert len(_errors(result.stderr)) == 2
 
 
 def test_fail_fast(tmp_path: Path) -> None:
@@ -244,7 +253,7 @@ def test_junit_unwritable_is_one_line(tmp_path: Path) -> None:
     good = write(tmp_path, "p.toml", PASSING)
     result = run("validate", str(good), "--junit", str(blocker / "r.xml"))
     assert result.exit_code == 2
-    lines = result.stderr.strip().splitlines()
+    lines = _errors(result.stderr)
     assert len(lines) == 1 and "--junit" in lines[0] and "Traceback" not in result.stderr
 
 

@@ -15,6 +15,7 @@ from .io.case import Case
 from .physics.models import Evaluation, evaluate_states
 from .physics.plausibility import input_warnings
 from .physics.reference import DEFAULT_RTOL
+from .physics.split import DEFAULT_RULE
 
 
 def evaluate_case(
@@ -109,7 +110,7 @@ def case_warnings(
         case.environment,
         n_elements=elements if elements is not None else case.n_elements,
         epsilon=case.epsilon,
-        rule=case.rule,
+        rule=DEFAULT_RULE,  # the Reynolds numbers do not depend on the rule; 'document' may be undefined
         models=models,
         reference=reference,
         estimates=() if set(models) != {"split", "single", "multi"} else ("quarter",),

@@ -33,9 +33,7 @@ class OneLineUsageError(click.UsageError):
     def show(self, file: IO[Any] | None = None) -> None:
         hint = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
         message = " ".join(self.format_message().split())  # click's messages may hold line breaks
-        click.echo(
-            f"Error: {message}{hint}", file=file if file is not None else click.get_text_stream("stderr")
-        )
+        click.echo(f"Error: {message}{hint}", file=file, err=file is None)
 
 
 class LazyGroup(click.Group):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import math
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -655,16 +655,64 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     )
 
 
-def load_case(path: str | Path, require_segment: bool = True) -> Case:
-    """Read and validate a case file.
+def load_case(source: str | Path | Mapping[str, Any], require_segment: bool = True) -> Case:
+    """Read and validate a case: a file, a TOML string, or a dict of the same tables.
+
+    Parameters
+    ----------
+    source : str, Path or dict
+        A path to a case file; or TOML text (a ``str`` holding a newline or an ``=``, that is
+        not the name of an existing file); or a dict as parsed TOML would give. Error messages
+        name the file, or ``<string>`` and ``<dict>``; a wind-table ``file`` of a string or a
+        dict is relative to the working directory.
+    require_segment : bool
+        Whether ``[segment]`` must be present (a batch or trajectory template may omit it).
+
+    Raises
+    ------
+    InputError
+        On the first problem found, naming the source and the key.
 
     Examples
     --------
     >>> case = load_case("cases/note-worked-example.toml")
     >>> case.name, case.n_elements
     ('note-worked-example', 4)
+    >>> text = '''
+    ... name = "from-text"
+    ... [segment]
+    ... diameter = 0.005
+    ... upper = { position = [0.0, 0.0, 100.0] }
+    ... lower = { position = [0.0, 0.0, 0.0] }
+    ... [wind]
+    ... profile = "uniform"
+    ... speed = 10.0
+    ... '''
+    >>> load_case(text).name
+    'from-text'
+    >>> data = {"segment": {"diameter": 0.005, "upper": {"position": [0, 0, 100]},
+    ...                     "lower": {"position": [0, 0, 0]}},
+    ...         "wind": {"profile": "uniform", "speed": 10.0}}
+    >>> case = load_case(data)
+    >>> case.path, round(float(case.states.length[0]), 1)
+    ('<dict>', 100.0)
     """
-    return case_from_dict(read_toml(path), str(path), require_segment)
+    if isinstance(source, Mapping):
+        return case_from_dict(dict(source), "<dict>", require_segment)
+    if isinstance(source, str) and _is_toml_text(source):
+        try:
+            data = tomllib.loads(source)
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError("<string>", "", f"invalid TOML: {exc}") from None
+        return case_from_dict(data, "<string>", require_segment)
+    return case_from_dict(read_toml(source), str(source), require_segment)
+
+
+def _is_toml_text(text: str) -> bool:
+    """Whether a string given as a case is TOML text rather than a file name."""
+    if "\n" not in text and "=" not in text:
+        return False
+    return not Path(text).is_file()
 
 
 def load_cases(paths: list[str], require_segment: bool = True) -> list[Case]:
