@@ -712,7 +712,10 @@ def _is_toml_text(text: str) -> bool:
     """Whether a string given as a case is TOML text rather than a file name."""
     if "\n" not in text and "=" not in text:
         return False
-    return not Path(text).is_file()
+    try:
+        return not Path(text).is_file()
+    except OSError:  # e.g. a name too long for the file system: text
+        return True
 
 
 def load_cases(paths: list[str], require_segment: bool = True) -> list[Case]:
