@@ -276,7 +276,7 @@ def test_chunks_merge_to_the_whole() -> None:
 def test_every_rule_is_documented() -> None:
     text = (ROOT / "docs" / "case-format.md").read_text()
     assert "## Warnings" in text
-    for quantity, (low, high, unit, label, _) in PLAUSIBLE.items():
+    for quantity, (*_, label, _hint) in PLAUSIBLE.items():
         assert label in text, quantity
 
 
