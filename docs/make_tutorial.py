@@ -1,4 +1,5 @@
-"""Write docs/tutorial.md: the tutorial's prose with the real output of every command in it.
+"""Write docs/tutorial.md: the tutorial's prose with the real output of every command in it;
+check the session of docs/api.md and write its figure.
 
 Run from the repository root (``make docs`` does): ``.venv/bin/python docs/make_tutorial.py``.
 Each command runs with ``TETHERDRAG_PLAIN=1`` (no colour, 120 columns), as a user's would in a
@@ -41,6 +42,16 @@ element gives 16, two give 20, four give 21, and the integral is 64/3 = 21.33 (i
 segment midpoint. 'split' and 'single' agree (one element has no moment arm), 'multi' with 4
 elements gives 21, and the reference is the integral to 1e-16. The errors are normalised by the
 reference drag (and by `|D_ref| L` for the moment), so they can be compared across quantities.
+The two warnings are right: a thought experiment in units chosen for round numbers has a 1 m
+tether in air of 2 kg/m^3. Valid but implausible input is always computed as given and said on
+stderr (and in the JSON `warnings`); `--strict` turns it into exit code 2
+([case-format.md](case-format.md#warnings)).
+
+A misspelt key is answered with what was probably meant, in one line, exit code 2:""",
+        "tetherdrag evaluate tests/data/misspelt.toml",
+    ),
+    (
+        """
 
 ## 2. A real case
 
@@ -86,11 +97,12 @@ writes JUnit XML that CI systems display:""",
         """In a CI configuration this is one line, for example in GitHub Actions:
 
 ```yaml
-- run: pip install . && tetherdrag validate cases/ --junit report.xml
+- run: pip install . && tetherdrag validate my-cases/ --strict --junit out/report.xml
 ```
 
 It exits 1 when a model leaves its tolerance and 2 when a case file is bad (with the file and
-key named).
+key named), and with `--strict` also 2 when a case warned (the worked example above would). The
+summary notes the cases without a `[validate]` table, which ran only the built-in checks.
 
 ## 6. A whole orbit
 
@@ -141,12 +153,16 @@ The commands are thin layers over the package's functions:""",
 ]
 
 
+#: Commands shown for their error (exit code 2).
+EXIT_2 = {"tetherdrag evaluate tests/data/misspelt.toml"}
+
+
 def run(command: str) -> str:
     env = dict(os.environ, TETHERDRAG_PLAIN="1", PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}")
     proc = subprocess.run(
         shlex.split(command), cwd=ROOT, env=env, capture_output=True, text=True, check=False
     )
-    if proc.returncode not in (0, 1):
+    if proc.returncode not in (0, 1) and command not in EXIT_2:
         raise SystemExit(f"{command}: exit {proc.returncode}\n{proc.stderr}")
     text = proc.stdout + (proc.stderr if proc.stderr.strip() else "")
     return "\n".join(line.rstrip() for line in text.rstrip().splitlines())
@@ -161,6 +177,21 @@ def main() -> None:
         if command:
             parts.append(f"```\n$ {command}\n{run(command)}\n```")
     (ROOT / "docs" / "tutorial.md").write_text("\n\n".join(parts) + "\n")
+    api_page()
+
+
+def api_page() -> None:
+    """Run the session of docs/api.md as a doctest (its outputs are real) and keep its figure."""
+    import doctest
+    import shutil
+
+    (ROOT / "out" / "api").mkdir(parents=True, exist_ok=True)
+    os.chdir(ROOT)
+    flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+    failed, _ = doctest.testfile(str(ROOT / "docs" / "api.md"), module_relative=False, optionflags=flags)
+    if failed:
+        raise SystemExit("docs/api.md: the session's outputs are stale (see above)")
+    shutil.copyfile(ROOT / "out" / "api" / "convergence.png", ROOT / "docs" / "figures" / "api-convergence.png")
 
 
 if __name__ == "__main__":

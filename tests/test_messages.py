@@ -444,3 +444,23 @@ def test_load_case_from_path_string_and_dict() -> None:
         load_case("a = = 1")
     with pytest.raises(InputError, match="file not found"):
         load_case("no-such-case.toml")
+
+
+def test_api_page_is_a_working_session(monkeypatch: pytest.MonkeyPatch) -> None:
+    # docs/api.md shows a session with its outputs; they are what the code prints today.
+    import doctest
+
+    monkeypatch.chdir(ROOT)
+    (ROOT / "out" / "api").mkdir(parents=True, exist_ok=True)
+    flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+    failed, tried = doctest.testfile(str(ROOT / "docs" / "api.md"), module_relative=False, optionflags=flags)
+    assert tried > 15 and failed == 0
+
+
+def test_readme_links_the_api_page() -> None:
+    assert "docs/api.md" in (ROOT / "README.md").read_text()
+
+
+def test_tutorial_misspelt_case() -> None:
+    line = one_error_line(run("evaluate", str(ROOT / "tests" / "data" / "misspelt.toml")))
+    assert line.endswith("[segment] diamter: unknown key; did you mean 'diameter'?")
