@@ -51,9 +51,7 @@ A misspelt key is answered with what was probably meant, in one line, exit code 
         "tetherdrag evaluate tests/data/misspelt.toml",
     ),
     (
-        """
-
-## 2. A real case
+        """## 2. A real case
 
 `cases/crosswind-main-tether.toml` is an instant of a power cycle optimised by the awebox
 toolbox: the kite at 46 m/s on a 156 m tether in a log wind. The same command, with 20 elements
