@@ -189,7 +189,9 @@ def api_page() -> None:
     failed, _ = doctest.testfile(str(ROOT / "docs" / "api.md"), module_relative=False, optionflags=flags)
     if failed:
         raise SystemExit("docs/api.md: the session's outputs are stale (see above)")
-    shutil.copyfile(ROOT / "out" / "api" / "convergence.png", ROOT / "docs" / "figures" / "api-convergence.png")
+    shutil.copyfile(
+        ROOT / "out" / "api" / "convergence.png", ROOT / "docs" / "figures" / "api-convergence.png"
+    )
 
 
 if __name__ == "__main__":

@@ -28,6 +28,8 @@ COMPRESSION_CHOICES = ("gzip", "lzf", "none")
 
 
 def _parse_models(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    from ..errors import did_you_mean
+
     names = tuple(v.strip() for v in value.split(",") if v.strip())
     if not names:
         raise click.BadParameter("name at least one of split, single, multi")
@@ -35,6 +37,7 @@ def _parse_models(ctx: click.Context, param: click.Parameter, value: str) -> tup
         if name not in MODEL_CHOICES:
             raise click.BadParameter(
                 f"unknown model {name!r}; expected a comma-separated subset of split,single,multi"
+                + did_you_mean(name, MODEL_CHOICES)
             )
     if len(set(names)) != len(names):
         raise click.BadParameter(f"a model is repeated in {value!r}")

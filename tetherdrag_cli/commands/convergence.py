@@ -404,7 +404,12 @@ def convergence(
     ns = parse_elements(elements)
     tols = parse_tolerances(tolerances)
     if plot_format not in PLOT_FORMATS:
-        raise InputFailure(f"--plot-format: unknown format {plot_format!r}; expected png, svg or pdf")
+        from ..errors import did_you_mean
+
+        raise InputFailure(
+            f"--plot-format: unknown format {plot_format!r}; expected png, svg or pdf"
+            + did_you_mean(plot_format, PLOT_FORMATS)
+        )
     if plot_path is not None:
         from ..figures.convergence import plot_format as check_suffix
 
