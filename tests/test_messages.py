@@ -167,8 +167,10 @@ def test_usage_errors_are_one_line(args: list[str], message: str) -> None:
 
 
 def test_usage_error_points_to_the_commands_help() -> None:
+    # CliRunner names the group after its function, 'cli'; the console script says 'tetherdrag'
+    # (test_real_console_script_usage_error_is_one_line).
     line = one_error_line(run("evaluate", "--elemnts", "3", "x.toml"))
-    assert line.endswith("(see 'cli evaluate --help')") or line.endswith("(see 'tetherdrag evaluate --help')")
+    assert line.endswith("(see 'cli evaluate --help')")
 
 
 def test_rule_suggestion() -> None:
@@ -464,3 +466,39 @@ def test_readme_links_the_api_page() -> None:
 def test_tutorial_misspelt_case() -> None:
     line = one_error_line(run("evaluate", str(ROOT / "tests" / "data" / "misspelt.toml")))
     assert line.endswith("[segment] diamter: unknown key; did you mean 'diameter'?")
+
+
+def test_misspelt_table_is_reported_before_other_errors(tmp_path: Path) -> None:
+    # [modles] holds the rule; the wind error would come first in reading order.
+    text = GOOD.replace("[models]", "[modles]").replace("speed = 10.0", "speed = -1.0")
+    line = one_error_line(run("evaluate", write(tmp_path, text)))
+    assert "[modles]: unknown table; did you mean 'models'?" in line
+
+
+def test_top_level_keys_are_those_read() -> None:
+    # TOP_LEVEL, which finds misspelt tables first, names every table a case file may hold.
+    from tetherdrag_cli.io.case import TOP_LEVEL
+
+    text = (ROOT / "docs" / "case-format.md").read_text()
+    for key in TOP_LEVEL[2:]:
+        assert f"## `[{key}]`" in text, key
+
+
+def test_template_misspelt_node(tmp_path: Path) -> None:
+    text = '[segment]\ndiameter = 0.005\nuper = { position = [0.0, 0.0, 1.0] }\n[wind]\nprofile = "uniform"\nspeed = 1.0\n'
+    with pytest.raises(InputError, match=r"\[segment.uper\]: unknown table; did you mean 'upper'\?"):
+        load_case(write(tmp_path, text), require_segment=False)
+
+
+def test_real_console_script_usage_error_is_one_line() -> None:
+    import subprocess
+    import sys
+
+    script = Path(sys.executable).parent / "tetherdrag"
+    proc = subprocess.run(
+        [str(script), "evaluate", "--elemnts", "3", "x.toml"], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.splitlines() == [
+        "Error: No such option '--elemnts'. Did you mean '--elements'? (see 'tetherdrag evaluate --help')"
+    ]

@@ -264,6 +264,14 @@ class _Table:
         if key in self.data:
             raise self.error(key, why)
 
+    def misspelt_first(self, known: tuple[str, ...]) -> None:
+        """Raise at once on an unknown key (or table) close to one of ``known``: a misspelt table
+        is reported before any error its absence would cause elsewhere."""
+        for key in sorted(set(self.data) - set(known)):
+            hint = did_you_mean(key, known)
+            if hint:
+                raise self._unknown(key, hint)
+
     def finish(self) -> None:
         """Raise on the first key never read: an unknown key (or table), with a suggestion when
         it is close to a key this table takes (those with a suggestion first)."""
@@ -348,6 +356,7 @@ def _segment(top: _Table, require_nodes: bool) -> tuple[SegmentStates | None, fl
         return None, None
     diameter = seg.number("diameter", check=_positive, expect="> 0 (metres)")
     if not require_nodes and not seg.has("upper") and not seg.has("lower"):
+        seg.seen.update(("upper", "lower"))  # absent, but what a misspelt key may have meant
         seg.finish()
         return None, diameter
     qu, vu = _node(seg, "upper")
@@ -610,6 +619,10 @@ def _law(drag: _Table) -> DragLaw:
     return NoteLaw()
 
 
+#: The keys and tables of a case file's top level.
+TOP_LEVEL = ("name", "description", "segment", "drag", "air", "wind", "models", "validate")
+
+
 def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = True) -> Case:
     """Validate parsed TOML ``data`` from ``source`` into a :class:`Case`.
 
@@ -628,6 +641,7 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
         On the first problem found, naming ``source`` and the key.
     """
     top = _Table(source, "", data)
+    top.misspelt_first(TOP_LEVEL)
     name = top.string("name", Path(source).stem)
     description = top.string("description", "")
     states, diameter = _segment(top, require_segment)
