@@ -4,6 +4,7 @@ errors on one line, implausible input warned about (never changed), --strict for
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -501,4 +502,45 @@ def test_real_console_script_usage_error_is_one_line() -> None:
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.splitlines() == [
         "Error: No such option '--elemnts'. Did you mean '--elements'? (see 'tetherdrag evaluate --help')"
+    ]
+
+
+def test_batch_reports_reynolds_like_evaluate(tmp_path: Path) -> None:
+    # The same template through evaluate (its one segment) and batch (a file holding that segment
+    # twice): the same Reynolds-range lines, batch's with "in 2 of 2 states".
+    text = REYNOLDS.replace("diameter = 0.005", "diameter = 0.2")
+    template = write(tmp_path, text)
+    case = load_case(template)
+    with h5py.File(tmp_path / "s.h5", "w") as f:
+        for key, value in (
+            ("q_upper", case.states.upper_position),
+            ("q_lower", case.states.lower_position),
+            ("dq_upper", case.states.upper_velocity),
+            ("dq_lower", case.states.lower_velocity),
+        ):
+            f[f"states/{key}"] = np.repeat(value, 2, axis=0)
+    ev = json.loads(run("evaluate", template, "--json").stdout)["warnings"]
+    result = run(
+        "batch",
+        str(tmp_path / "s.h5"),
+        "--case",
+        template,
+        "--out",
+        str(tmp_path / "r.h5"),
+        "-q",
+        "--reference",
+    )
+    assert result.exit_code == 0, result.output
+    lines = [w.split(": ", 2)[2] for w in warnings_of(result)]
+    # evaluate says "... (1 of 8 elements, Re = ...)"; batch the same with " in 2 of 2 states"
+    # before the parenthesis. Not the 'quarter' estimate: batch does not compute it.
+    expected = [
+        re.sub(r" \((\d+ of \d+ (elements?|sampled))", r" in 2 of 2 states (\1", w, count=1)
+        for w in ev
+        if "(estimate)" not in w and not w.startswith("diameter")
+    ]
+    assert len(expected) == 4  # split, single, multi, the reference
+    assert lines == [
+        "diameter 0.2 m is above 0.1 m in 2 of 2 states (millimetres given as metres?)",
+        *expected,
     ]
