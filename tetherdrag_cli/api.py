@@ -82,7 +82,7 @@ def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) ->
     >>> evaluation_warnings(case, evaluate_case(case))[0]
     'diameter 1 m is above 0.1 m (millimetres given as metres?)'
     """
-    return input_warnings(ev.states, case.environment, case.epsilon, ev, state)
+    return input_warnings(ev.states, case.environment, ev, state)
 
 
 def case_warnings(

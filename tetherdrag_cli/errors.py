@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 
 class TetherDragError(Exception):
     """Base class of every error the library raises on purpose."""
@@ -37,7 +39,7 @@ class FrameUndefinedError(TetherDragError):
     """The note's tether frame (section 2.1) is undefined: the tether is parallel to y."""
 
 
-def did_you_mean(word: str, candidates: object) -> str:
+def did_you_mean(word: str, candidates: Iterable[str]) -> str:
     """``"; did you mean 'X'?"`` when ``word`` is close to one of ``candidates`` (difflib), else ``""``.
 
     Shared by the case files (unknown keys and tables, values of enumerated keys) and the
@@ -54,6 +56,6 @@ def did_you_mean(word: str, candidates: object) -> str:
     """
     import difflib
 
-    names = [str(c) for c in candidates]  # type: ignore[attr-defined]
+    names = [str(c) for c in candidates]
     close = difflib.get_close_matches(word, names, n=1, cutoff=0.6)
     return f"; did you mean {close[0]!r}?" if close else ""

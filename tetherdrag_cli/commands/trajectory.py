@@ -349,7 +349,7 @@ def trajectory(
     warnings = [
         f"segment {a.segment.name}: {m}"
         for a in analyses
-        for m in input_warnings(a.evaluation.states, case.environment, case.epsilon, a.evaluation)
+        for m in input_warnings(a.evaluation.states, case.environment, a.evaluation)
     ]
     print_warnings(export, warnings)
     if out:

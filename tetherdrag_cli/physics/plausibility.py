@@ -108,9 +108,7 @@ def _outside(quantity: str, values: NDArray[np.float64]) -> Implausible | None:
     return Implausible(quantity, int(per_state.sum()), len(values), float(chosen.min()), float(chosen.max()))
 
 
-def find_implausible(
-    states: SegmentStates, environment: Environment, epsilon: float = 0.0
-) -> list[Implausible]:
+def find_implausible(states: SegmentStates, environment: Environment) -> list[Implausible]:
     """Every rule of :data:`PLAUSIBLE` on ``M`` segment states in an environment.
 
     Parameters
@@ -122,9 +120,6 @@ def find_implausible(
         gave it: a constant, or the points of a C_D table; a published correlation's C_D at a
         Reynolds number is what it is (its range of validity is checked elsewhere:
         :func:`~tetherdrag_cli.physics.models.reynolds_warnings`), e.g. about 10 at Re = 1.
-    epsilon : float
-        Smooth-norm parameter of the element models [m/s] (kept for rules that need the
-        apparent flow; unused by the rules of :data:`PLAUSIBLE`).
 
     Returns
     -------
@@ -185,15 +180,14 @@ def with_total(findings: Iterable[Implausible], n_states: int) -> list[Implausib
     return [Implausible(f.quantity, f.count, n_states, f.low, f.high) for f in findings]
 
 
-def plausibility_warnings(states: SegmentStates, environment: Environment, epsilon: float = 0.0) -> list[str]:
+def plausibility_warnings(states: SegmentStates, environment: Environment) -> list[str]:
     """:func:`find_implausible` as lines of text, one per quantity."""
-    return [f.message for f in find_implausible(states, environment, epsilon)]
+    return [f.message for f in find_implausible(states, environment)]
 
 
 def input_warnings(
     states: SegmentStates,
     environment: Environment,
-    epsilon: float = 0.0,
     evaluation: Evaluation | None = None,
     state: int | None = None,
 ) -> list[str]:
@@ -211,15 +205,13 @@ def input_warnings(
         The states (all of them; ``state`` selects one).
     environment : Environment
         The models.
-    epsilon : float
-        Smooth-norm parameter [m/s].
     evaluation : Evaluation, optional
         An evaluation of ``states``, for the Reynolds numbers.
     state : int, optional
         Only that state; default all, aggregated.
     """
     chosen = states if state is None else states.take([state])
-    messages = environment_warnings(chosen, environment) + plausibility_warnings(chosen, environment, epsilon)
+    messages = environment_warnings(chosen, environment) + plausibility_warnings(chosen, environment)
     if evaluation is not None:
         messages += reynolds_warnings(evaluation, state)
     return messages

@@ -194,9 +194,7 @@ class InputTally:
     def add(self, states: SegmentStates) -> None:
         """Tally one chunk."""
         self.n_states += len(states)
-        self.findings = merge_findings(
-            self.findings, find_implausible(states, self.environment, self.options.epsilon)
-        )
+        self.findings = merge_findings(self.findings, find_implausible(states, self.environment))
         for name, phi in self.positions.items():
             eps = 0.0 if name == "reference" else self.options.epsilon
             check = check_reynolds(reynolds_numbers(states, phi, self.environment, eps), self.correlation)

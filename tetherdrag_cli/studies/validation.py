@@ -400,7 +400,7 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
                 break
         return done(case.name)
     seconds = time.perf_counter() - t0
-    warnings.extend(input_warnings(case.states, case.environment, case.epsilon, ev))
+    warnings.extend(input_warnings(case.states, case.environment, ev))
 
     planned: list[Callable[[], TestResult]] = [
         lambda: _split_single_test(ev),
