@@ -544,3 +544,13 @@ def test_batch_reports_reynolds_like_evaluate(tmp_path: Path) -> None:
         "diameter 0.2 m is above 0.1 m in 2 of 2 states (millimetres given as metres?)",
         *expected,
     ]
+
+
+def test_published_correlation_is_not_a_cd_warning() -> None:
+    # White's C_D is 11 at Re = 1 (its formula, 1 + 10 / Re^(2/3)): physical at low Re, and the
+    # Reynolds-range check speaks for it; the C_D rule is for numbers the user wrote.
+    from tetherdrag_cli.physics.drag_coefficient import White
+
+    assert float(White()(1.0)) == pytest.approx(11.0, rel=1e-12)
+    env = Environment(UniformWind(1e-4), UniformAir(), White())
+    assert find_implausible(_segment(), env) == []

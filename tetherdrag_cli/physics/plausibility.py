@@ -119,7 +119,8 @@ def find_implausible(states: SegmentStates, environment: Environment) -> list[Im
         The air density [kg/m^3] is taken at both node heights. C_D is checked where the user
         gave it: a constant, or the points of a C_D table; a published correlation's C_D at a
         Reynolds number is what it is (its range of validity is checked elsewhere:
-        :func:`~tetherdrag_cli.physics.models.reynolds_warnings`), e.g. about 10 at Re = 1.
+        :func:`~tetherdrag_cli.physics.models.reynolds_warnings`): White's is 11 at Re = 1, as a
+        cylinder's should be.
 
     Returns
     -------
