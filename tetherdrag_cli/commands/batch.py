@@ -12,10 +12,14 @@ from typing import Any
 import click
 
 from .options import (
+    SuggestingChoice,
     elements_option,
+    exit_if_strict,
     handle_input_errors,
+    print_warnings,
     reference_tolerance_option,
     rule_option,
+    strict_option,
 )
 
 #: Model names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
@@ -24,6 +28,8 @@ COMPRESSION_CHOICES = ("gzip", "lzf", "none")
 
 
 def _parse_models(ctx: click.Context, param: click.Parameter, value: str) -> tuple[str, ...]:
+    from ..errors import did_you_mean
+
     names = tuple(v.strip() for v in value.split(",") if v.strip())
     if not names:
         raise click.BadParameter("name at least one of split, single, multi")
@@ -31,6 +37,7 @@ def _parse_models(ctx: click.Context, param: click.Parameter, value: str) -> tup
         if name not in MODEL_CHOICES:
             raise click.BadParameter(
                 f"unknown model {name!r}; expected a comma-separated subset of split,single,multi"
+                + did_you_mean(name, MODEL_CHOICES)
             )
     if len(set(names)) != len(names):
         raise click.BadParameter(f"a model is repeated in {value!r}")
@@ -137,7 +144,7 @@ def _progress_bar(console: Any) -> Any:
 )
 @click.option(
     "--compression",
-    type=click.Choice(COMPRESSION_CHOICES),
+    type=SuggestingChoice(COMPRESSION_CHOICES),
     default="gzip",
     show_default=True,
     help="Compression of the datasets written: gzip is read everywhere; lzf (h5py, PyTables) "
@@ -158,6 +165,7 @@ def _progress_bar(console: Any) -> Any:
     show_default=True,
     help="Number of states of --example.",
 )
+@strict_option()
 @handle_input_errors
 def batch(
     states: str | None,
@@ -174,6 +182,7 @@ def batch(
     quiet: bool,
     example: str | None,
     n_states: int,
+    strict: bool,
 ) -> None:
     """Evaluate the models on every state of an HDF5 file STATES and write RESULTS.
 
@@ -244,6 +253,7 @@ def batch(
                 summary = run_batch(states, case, out, options, command_line, progress)
         else:
             summary = run_batch(states, case, out, options, command_line)
+    print_warnings(states, list(summary.warnings))  # implausible states, Reynolds range
     if summary.not_converged:
         err.print(
             f"warning: the reference missed its tolerance {options.rtol:g} on {summary.not_converged:,} "
@@ -260,3 +270,4 @@ def batch(
             f"{summary.seconds:.1f} s ({rate:,.0f} states/s, {summary.kernel} kernel)",
             soft_wrap=True,
         )
+    exit_if_strict(strict, len(summary.warnings))

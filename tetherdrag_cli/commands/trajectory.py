@@ -14,10 +14,13 @@ from .options import (
     InputFailure,
     elements_option,
     emit_json,
+    exit_if_strict,
     handle_input_errors,
     json_option,
     plot_dir_option,
+    print_warnings,
     rule_option,
+    strict_option,
 )
 
 
@@ -380,6 +383,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 )
 @plot_dir_option("Write figures (PNG) into this folder.")
 @json_option()
+@strict_option()
 @handle_input_errors
 def trajectory(
     export: str,
@@ -392,6 +396,7 @@ def trajectory(
     out: str | None,
     plot_dir: str | None,
     as_json: bool,
+    strict: bool,
 ) -> None:
     """Evaluate every tether segment of an awebox trajectory export at every instant.
 
@@ -410,6 +415,7 @@ def trajectory(
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
+    from ..physics.plausibility import input_warnings
     from ..studies.audit import audit_trajectory
     from ..studies.trajectory import analyse_trajectory
     from .console import make_console
@@ -429,6 +435,13 @@ def trajectory(
                 f"warning: segment {a.segment.name}: the reference missed its tolerance at "
                 f"{int((~ref.converged).sum())} instants (largest estimate {float(ref.error_estimate.max()):.2e})"
             )
+    # Implausible states and Reynolds numbers outside the correlation, per segment over the orbit.
+    warnings = [
+        f"segment {a.segment.name}: {m}"
+        for a in analyses
+        for m in input_warnings(a.evaluation.states, case.environment, a.evaluation)
+    ]
+    print_warnings(export, warnings)
     if out:
         _write_results(out, traj, case, analyses)
     if plot_dir:
@@ -444,9 +457,11 @@ def trajectory(
         for entry, models in zip(payload["segments"], awebox_audit_json(audit), strict=True):
             entry["awebox"] = models
         payload["awebox_in_use"], payload["awebox_absent"] = audit.in_use, list(audit.absent)
-        emit_json(payload)
+        emit_json({**payload, "warnings": warnings})
+        exit_if_strict(strict, len(warnings))
         return
     _tables(traj, analyses, make_console())
     awebox_audit_tables(audit, make_console())
     if out:
         err.print(f"wrote {out}")
+    exit_if_strict(strict, len(warnings))

@@ -11,12 +11,12 @@ from __future__ import annotations
 import csv
 import math
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
+from ..errors import InputError, did_you_mean
 from ..physics.drag_coefficient import (
     CORRELATIONS,
     AweboxPiecewise,
@@ -77,6 +77,9 @@ class Case:
         Split rule of 'single' and 'multi' (``[models] rule``).
     extra : dict
         Tables other commands read (``[validate]``), passed through as parsed.
+    diameter : float or None
+        ``[segment] diameter`` [m]; a batch template may give it without the nodes (then
+        ``states`` is ``None``). ``None`` without ``[segment]``.
 
     Examples
     --------
@@ -94,6 +97,7 @@ class Case:
     epsilon: float
     rule: str = DEFAULT_RULE
     extra: dict[str, Any] = field(default_factory=dict)
+    diameter: float | None = None
 
 
 class _Table:
@@ -115,6 +119,31 @@ class _Table:
     def error(self, key: str, message: str) -> InputError:
         return InputError(self.source, self._key(key), message)
 
+    def _label(self, key: str) -> str:
+        """``[name] key`` for a key, ``[name.key]`` for a table."""
+        if isinstance(self.data.get(key), dict):
+            return f"[{self.name}.{key}]" if self.name else f"[{key}]"
+        return self._key(key)
+
+    def _unknown(self, key: str, suggestion: str) -> InputError:
+        kind = "table" if isinstance(self.data.get(key), dict) else "key"
+        return InputError(self.source, self._label(key), f"unknown {kind}{suggestion}")
+
+    def missing(self, key: str, what: str = "key") -> InputError:
+        """The error for a required ``key`` that is absent.
+
+        An unknown key (or table) of this table that is close to ``key`` (difflib) is reported
+        first, as the misspelling it probably is: ``[segment] diamter: unknown key; did you
+        mean 'diameter'?`` rather than ``[segment] diameter: missing``.
+        """
+        for other in sorted(set(self.data) - self.seen - {key}):
+            if did_you_mean(other, [key]):
+                return self._unknown(other, did_you_mean(other, [key]))
+        if what == "table":
+            name = f"{self.name}.{key}" if self.name else key
+            return InputError(self.source, f"[{name}]", "missing (a required table)")
+        return self.error(key, "missing (a required key)")
+
     def has(self, key: str) -> bool:
         return key in self.data
 
@@ -127,7 +156,7 @@ class _Table:
         name = f"{self.name}.{key}" if self.name else key
         if key not in self.data:
             if required:
-                raise InputError(self.source, f"[{name}]", "missing (a required table)")
+                raise self.missing(key, "table")
             return None
         return _Table(self.source, name, self.data[key])
 
@@ -141,7 +170,7 @@ class _Table:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, "missing (a required key)")
+                raise self.missing(key)
             return default
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int | float):
@@ -168,20 +197,23 @@ class _Table:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, "missing (a required key)")
+                raise self.missing(key)
             return default
         value = self.data[key]
         if not isinstance(value, str):
             raise self.error(key, f"must be a string, got {_describe(value)}")
         if choices and value not in choices:
-            raise self.error(key, f"unknown value {value!r}; expected one of {', '.join(choices)}")
+            raise self.error(
+                key,
+                f"unknown value {value!r}; expected one of {', '.join(choices)}{did_you_mean(value, choices)}",
+            )
         return value
 
     def vector(self, key: str, default: tuple[float, float, float] | None = None) -> tuple[float, ...]:
         self.seen.add(key)
         if key not in self.data:
             if default is None:
-                raise self.error(key, "missing (a required key)")
+                raise self.missing(key)
             return default
         value = self.data[key]
         if (
@@ -198,7 +230,7 @@ class _Table:
         """A required list of at least ``min_length`` finite numbers."""
         self.seen.add(key)
         if key not in self.data:
-            raise self.error(key, "missing (a required key)")
+            raise self.missing(key)
         value = self.data[key]
         if not isinstance(value, list) or any(
             isinstance(v, bool) or not isinstance(v, int | float) for v in value
@@ -211,7 +243,7 @@ class _Table:
         """A required list of at least ``min_length`` lists of ``width`` finite numbers."""
         self.seen.add(key)
         if key not in self.data:
-            raise self.error(key, "missing (a required key)")
+            raise self.missing(key)
         value = self.data[key]
         if not isinstance(value, list):
             raise self.error(key, f"must be a list of {what}, got {_describe(value)}")
@@ -232,10 +264,21 @@ class _Table:
         if key in self.data:
             raise self.error(key, why)
 
+    def misspelt_first(self, known: tuple[str, ...]) -> None:
+        """Raise at once on an unknown key (or table) close to one of ``known``: a misspelt table
+        is reported before any error its absence would cause elsewhere."""
+        for key in sorted(set(self.data) - set(known)):
+            hint = did_you_mean(key, known)
+            if hint:
+                raise self._unknown(key, hint)
+
     def finish(self) -> None:
+        """Raise on the first key never read: an unknown key (or table), with a suggestion when
+        it is close to a key this table takes (those with a suggestion first)."""
         unknown = sorted(set(self.data) - self.seen)
-        if unknown:
-            raise self.error(unknown[0], "unknown key")
+        hints = {k: did_you_mean(k, sorted(self.seen)) for k in unknown}
+        for key in sorted(unknown, key=lambda k: not hints[k]):
+            raise self._unknown(key, hints[key])
 
 
 def _describe(value: Any) -> str:
@@ -305,17 +348,23 @@ def _node(table: _Table, key: str) -> tuple[tuple[float, ...], tuple[float, ...]
     return position, velocity
 
 
-def _segment(top: _Table) -> SegmentStates | None:
+def _segment(top: _Table, require_nodes: bool) -> tuple[SegmentStates | None, float | None]:
+    """The segment state and its diameter [m]; a template (``require_nodes`` false) may give the
+    diameter alone, without ``upper`` and ``lower``."""
     seg = top.table("segment", required=False)
     if seg is None:
-        return None
+        return None, None
     diameter = seg.number("diameter", check=_positive, expect="> 0 (metres)")
+    if not require_nodes and not seg.has("upper") and not seg.has("lower"):
+        seg.seen.update(("upper", "lower"))  # absent, but what a misspelt key may have meant
+        seg.finish()
+        return None, diameter
     qu, vu = _node(seg, "upper")
     ql, vl = _node(seg, "lower")
     seg.finish()
     if math.dist(qu, ql) == 0.0:
         raise seg.error("upper", "zero-length segment: upper and lower positions coincide")
-    return SegmentStates.from_arrays(qu, ql, vu, vl, diameter)
+    return SegmentStates.from_arrays(qu, ql, vu, vl, diameter), diameter
 
 
 #: Keys of the parametric profiles (uniform, power, log); not used by the table profile.
@@ -570,6 +619,10 @@ def _law(drag: _Table) -> DragLaw:
     return NoteLaw()
 
 
+#: The keys and tables of a case file's top level.
+TOP_LEVEL = ("name", "description", "segment", "drag", "air", "wind", "models", "validate")
+
+
 def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = True) -> Case:
     """Validate parsed TOML ``data`` from ``source`` into a :class:`Case`.
 
@@ -588,11 +641,12 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
         On the first problem found, naming ``source`` and the key.
     """
     top = _Table(source, "", data)
+    top.misspelt_first(TOP_LEVEL)
     name = top.string("name", Path(source).stem)
     description = top.string("description", "")
-    states = _segment(top)
+    states, diameter = _segment(top, require_segment)
     if states is None and require_segment:
-        raise InputError(source, "[segment]", "missing (a required table)")
+        raise top.missing("segment", "table")
     drag = top.table("drag", required=False) or _Table(source, "drag", {})
     cd_model = drag.string("model", "constant", choices=tuple(_DRAG_READERS))
     drag_coefficient = _DRAG_READERS[cd_model](drag)
@@ -610,19 +664,72 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
         extra["validate"] = top.raw("validate")
     top.finish()
     environment = Environment(wind=wind, air=air, drag_coefficient=drag_coefficient, law=law)
-    return Case(name, description, source, states, environment, n_elements, epsilon, rule, extra)
+    return Case(
+        name, description, source, states, environment, n_elements, epsilon, rule, extra, diameter=diameter
+    )
 
 
-def load_case(path: str | Path, require_segment: bool = True) -> Case:
-    """Read and validate a case file.
+def load_case(source: str | Path | Mapping[str, Any], require_segment: bool = True) -> Case:
+    """Read and validate a case: a file, a TOML string, or a dict of the same tables.
+
+    Parameters
+    ----------
+    source : str, Path or dict
+        A path to a case file; or TOML text (a ``str`` holding a newline or an ``=``, that is
+        not the name of an existing file); or a dict as parsed TOML would give. Error messages
+        name the file, or ``<string>`` and ``<dict>``; a wind-table ``file`` of a string or a
+        dict is relative to the working directory.
+    require_segment : bool
+        Whether ``[segment]`` must be present (a batch or trajectory template may omit it).
+
+    Raises
+    ------
+    InputError
+        On the first problem found, naming the source and the key.
 
     Examples
     --------
     >>> case = load_case("cases/note-worked-example.toml")
     >>> case.name, case.n_elements
     ('note-worked-example', 4)
+    >>> text = '''
+    ... name = "from-text"
+    ... [segment]
+    ... diameter = 0.005
+    ... upper = { position = [0.0, 0.0, 100.0] }
+    ... lower = { position = [0.0, 0.0, 0.0] }
+    ... [wind]
+    ... profile = "uniform"
+    ... speed = 10.0
+    ... '''
+    >>> load_case(text).name
+    'from-text'
+    >>> data = {"segment": {"diameter": 0.005, "upper": {"position": [0, 0, 100]},
+    ...                     "lower": {"position": [0, 0, 0]}},
+    ...         "wind": {"profile": "uniform", "speed": 10.0}}
+    >>> case = load_case(data)
+    >>> case.path, round(float(case.states.length[0]), 1)
+    ('<dict>', 100.0)
     """
-    return case_from_dict(read_toml(path), str(path), require_segment)
+    if isinstance(source, Mapping):
+        return case_from_dict(dict(source), "<dict>", require_segment)
+    if isinstance(source, str) and _is_toml_text(source):
+        try:
+            data = tomllib.loads(source)
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError("<string>", "", f"invalid TOML: {exc}") from None
+        return case_from_dict(data, "<string>", require_segment)
+    return case_from_dict(read_toml(source), str(source), require_segment)
+
+
+def _is_toml_text(text: str) -> bool:
+    """Whether a string given as a case is TOML text rather than a file name."""
+    if "\n" not in text and "=" not in text:
+        return False
+    try:
+        return not Path(text).is_file()
+    except OSError:  # e.g. a name too long for the file system: text
+        return True
 
 
 def load_cases(paths: list[str], require_segment: bool = True) -> list[Case]:
