@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import InputError
+from ..io.outputs import Transaction, atomic_file
 from ..physics.models import QUANTITIES
 from ..studies.convergence import Convergence
 
@@ -246,16 +247,21 @@ def convergence_figure(results: Sequence[tuple[str, Convergence]], columns: int 
     return fig
 
 
-def save_figure(fig: Figure, path: str | Path) -> None:
-    """Write ``fig`` to ``path`` as PNG, SVG or PDF, by the suffix.
+def save_figure(
+    fig: Figure, path: str | Path, transaction: Transaction | None = None, option: str = "--plot"
+) -> None:
+    """Write ``fig`` to ``path`` as PNG, SVG or PDF, by the suffix, atomically
+    (:mod:`tetherdrag_cli.io.outputs`): with ``transaction``, renamed into place when it commits.
 
     Raises
     ------
     InputError
-        For an unknown suffix, or when the file cannot be written.
+        For an unknown suffix, or when the file cannot be written (a full disk included).
     """
     fmt = plot_format(path)
-    try:
-        fig.savefig(path, format=fmt, dpi=150)
-    except OSError as exc:
-        raise InputError(str(path), "", f"cannot write the plot ({exc.strerror or exc})") from None
+    if transaction is None:
+        with atomic_file(path, "wb", option) as handle:
+            fig.savefig(handle, format=fmt, dpi=150)
+    else:
+        with transaction.file(path, "wb", option) as handle:
+            fig.savefig(handle, format=fmt, dpi=150)

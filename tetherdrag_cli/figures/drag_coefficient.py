@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,13 +35,15 @@ def _split_runs(mask: NDArray[np.bool_]) -> list[slice]:
     return [slice(max(a - 1, 0), b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
-def plot_correlations(curves: Sequence[CorrelationCurve], path: str | Path, title: str = "") -> None:
+def plot_correlations(
+    curves: Sequence[CorrelationCurve], path: str | Path | IO[bytes], title: str = "", fmt: str | None = None
+) -> None:
     """Draw ``C_D`` against ``Re`` (log-log) for ``curves`` and write the figure to ``path``.
 
     Each curve is solid inside its range of validity and dotted outside it. The measured points
     a curve's source gives (``CorrelationCurve.data``) are drawn as markers labelled as data.
     The band of tether Reynolds numbers (``TETHER_REYNOLDS``) is shaded. The format follows the
-    file's suffix (png, pdf, svg).
+    file's suffix (png, pdf, svg), or ``fmt`` when ``path`` is a binary file object.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8.0, 5.0), dpi=150)
@@ -109,7 +111,7 @@ def plot_correlations(curves: Sequence[CorrelationCurve], path: str | Path, titl
     ax.plot([], [], color="0.3", linestyle=":", label="outside the range of validity")
     ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, format=fmt)
     plt.close(fig)
 
 

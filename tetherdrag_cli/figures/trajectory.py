@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..io.awebox_csv import Trajectory
+from ..io.outputs import Transaction, atomic_file
 from ..studies.trajectory import ORBIT_QUANTITIES, SegmentAnalysis
 
 #: Colours and line styles of the models, the same in every figure.
@@ -151,16 +152,34 @@ def orbit_figure(
 FIGURES = {"forces": forces_figure, "errors": errors_figure, "power": power_figure, "orbit": orbit_figure}
 
 
-def write_figures(
-    trajectory: Trajectory, analyses: list[SegmentAnalysis], directory: str | Path, fmt: str = "png"
-) -> list[Path]:
-    """Write every figure of every segment as ``DIR/segment-{name}-{figure}.{fmt}``."""
+def figure_paths(names: list[str], directory: str | Path, fmt: str = "png") -> list[Path]:
+    """The files :func:`write_figures` writes for segments named ``names``, in its order."""
     out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
+    return [out / f"segment-{name}-{key}.{fmt}" for name in names for key in FIGURES]
+
+
+def write_figures(
+    trajectory: Trajectory,
+    analyses: list[SegmentAnalysis],
+    directory: str | Path,
+    fmt: str = "png",
+    transaction: Transaction | None = None,
+) -> list[Path]:
+    """Write every figure of every segment as ``DIR/segment-{name}-{figure}.{fmt}``.
+
+    Each file is written atomically (:mod:`tetherdrag_cli.io.outputs`); with ``transaction``,
+    they are renamed into place when it commits, else each at once.
+    """
     written = []
     for analysis in analyses:
         for key, make in FIGURES.items():
-            path = out / f"segment-{analysis.segment.name}-{key}.{fmt}"
-            make(trajectory, analysis).savefig(path, dpi=130)
+            path = Path(directory) / f"segment-{analysis.segment.name}-{key}.{fmt}"
+            figure = make(trajectory, analysis)
+            if transaction is None:
+                with atomic_file(path, "wb", "--plot-dir") as handle:
+                    figure.savefig(handle, format=fmt, dpi=130)
+            else:
+                with transaction.file(path, "wb", "--plot-dir") as handle:
+                    figure.savefig(handle, format=fmt, dpi=130)
             written.append(path)
     return written

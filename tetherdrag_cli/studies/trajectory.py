@@ -16,9 +16,10 @@ from numpy.typing import NDArray
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
 from ..physics.fast import model_forces
-from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states, normalised_errors
+from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, normalised_errors
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
+from .memory import evaluate_in_chunks
 
 #: Quantities whose error along the orbit is reported.
 ORBIT_QUANTITIES = ("upper", "lower", "total")
@@ -185,7 +186,9 @@ def analyse_segment(
     states = trajectory.states(segment)
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
-    ev = evaluate_states(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+    # In chunks of instants that fit the memory budget: N_E = 10^6 over 400 instants in one
+    # call would need about 95 GiB of temporaries.
+    ev = evaluate_in_chunks(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
     assert ev.reference_forces is not None
     time = trajectory.time
     errors = {name: _orbit_errors(res.error or {}, time) for name, res in ev.models.items()}

@@ -31,8 +31,8 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import math
-import os
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterable
@@ -46,6 +46,7 @@ from ..errors import InputError, TetherDragError
 
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
 from ..io.case import Case, _Table, load_case
+from ..io.outputs import Transaction
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.split import DEFAULT_RULE
@@ -546,25 +547,21 @@ def junit_tree(report: ValidationReport) -> ET.ElementTree:
     return ET.ElementTree(root)
 
 
-def write_junit(report: ValidationReport, path: str | Path) -> None:
-    """Write the JUnit XML of ``report`` to ``path`` atomically.
+def write_junit(report: ValidationReport, path: str | Path, transaction: Transaction | None = None) -> None:
+    """Write the JUnit XML of ``report`` to ``path`` atomically (:mod:`tetherdrag_cli.io.outputs`).
 
-    The XML goes to a temporary file in the target's folder (created if missing), which is then
-    renamed over ``path``: a reader never sees a half-written report, and a failure leaves any
-    previous report untouched.
+    The XML goes to a temporary file of an unpredictable name created exclusively in the
+    target's folder (created if missing), which is then renamed over ``path``: a reader never
+    sees a half-written report, a failure leaves any previous report untouched, and a link
+    planted in the folder is never followed. With ``transaction``, the rename waits for it to
+    commit.
 
     Raises
     ------
-    OSError
-        When the folder cannot be created or the file cannot be written.
+    InputError
+        When the folder cannot be created or the file cannot be written (a full disk included).
     """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as handle:  # permissions from the umask, as any new file
+    with contextlib.ExitStack() as stack:
+        tx = transaction if transaction is not None else stack.enter_context(Transaction())
+        with tx.file(path, "wb", "--junit") as handle:
             junit_tree(report).write(handle, encoding="utf-8", xml_declaration=True)
-        os.replace(tmp, target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
