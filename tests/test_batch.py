@@ -388,9 +388,10 @@ def test_bad_command_lines(tmp_path: Path, template: Path, rng: np.random.Genera
     result = run("batch", path, "--out", out)
     assert result.exit_code == 2 and "missing --case" in result.output
     result = run("batch", path, "--case", str(template), "--out", path)
-    assert result.exit_code == 2 and "would overwrite the state file" in result.stderr
+    assert result.exit_code == 2 and "is the same file as the input" in result.stderr
+    # A missing directory of --out is created, as for every output (docs/outputs.md).
     result = run("batch", path, "--case", str(template), "--out", str(tmp_path / "no" / "r.h5"))
-    assert result.exit_code == 2 and "does not exist" in result.stderr
+    assert result.exit_code == 0 and (tmp_path / "no" / "r.h5").is_file()
     bad_template = tmp_path / "bad.toml"
     bad_template.write_text(TEMPLATE.replace("cd = 1.1", "cd = -1.0"))
     result = run("batch", path, "--case", str(bad_template), "--out", out)

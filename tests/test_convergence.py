@@ -421,9 +421,10 @@ BAD_OPTIONS = {
     "plot suffix": (["--plot", "conv.gif"], "unknown plot format '.gif'"),
     "plot no suffix": (["--plot", "conv"], "unknown plot format '(no suffix)'"),
     "plot format": (["--plot-dir", "figs", "--plot-format", "bmp"], "--plot-format: unknown format 'bmp'"),
+    # A missing directory is created (docs/outputs.md); a file where a directory should be is not.
     "csv directory": (
-        ["--csv", "no/such/dir/c.csv"],
-        "--csv: no/such/dir/c.csv: the directory does not exist",
+        ["--csv", f"{WORKED}/c.csv"],
+        f"--csv: cannot write {WORKED}/c.csv: {WORKED} is not a directory",
     ),
 }
 

@@ -155,9 +155,11 @@ def test_folder_with_failing_passing_and_bad_case(mixed: Path, tmp_path: Path) -
     # passing: 5 checks; failing: 5 checks, 1 failed (tolerance[multi]); bad: 1 errored 'load'.
     assert data["tests"] == {"total": 11, "passed": 9, "failed": 1, "errored": 1}
     assert data["cases"] == {"total": 3, "passed": 1, "failed": 1, "errored": 1}
-    # stderr: one line for the bad case, naming the file and the key; no traceback.
+    # stderr: one line for the bad case, naming the file and the key; no traceback; then the
+    # line saying the report was written.
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "c-bad.toml" in lines[0] and "[validate] spilt: unknown key" in lines[0]
+    assert len(lines) == 2 and "c-bad.toml" in lines[0] and "[validate] spilt: unknown key" in lines[0]
+    assert lines[1] == f"wrote {tmp_path / 'out' / 'report.xml'}"
     assert "Traceback" not in result.stderr
 
     root = ET.parse(junit).getroot()

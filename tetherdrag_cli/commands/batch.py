@@ -7,6 +7,7 @@ import signal
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
 import click
@@ -58,6 +59,19 @@ def _signals_as_exit() -> Iterator[None]:
     finally:
         for number, old in previous.items():
             signal.signal(number, old)
+
+
+def _prepare_output(target: Path) -> None:
+    """Create the missing parent directories of an output, as every command does
+    (docs/outputs.md); the HDF5 writer itself requires the directory to exist."""
+    from ..io.outputs import OutputError
+
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            str(target), "", f"cannot create the directory of {target} ({exc.strerror})"
+        ) from None
 
 
 def _progress_bar(console: Any) -> Any:
@@ -201,8 +215,10 @@ def batch(
     if example is not None:
         if states is not None or template is not None or out is not None:
             raise click.UsageError("--example writes a state file; give it without STATES, --case or --out")
+        from ..io.outputs import check_output
         from ..studies.batch import write_example
 
+        _prepare_output(check_output(example, "--example"))
         with _signals_as_exit():
             write_example(example, n_states, compression=compression, command_line=command_line)
         if not quiet:
@@ -218,8 +234,11 @@ def batch(
     assert states is not None and template is not None and out is not None
 
     from ..io.case import load_case
+    from ..io.outputs import check_output, refuse_aliases
     from ..studies.batch import options_for, run_batch
 
+    refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
+    target = check_output(out, "--out")
     case = load_case(template, require_segment=False)
     options = options_for(
         case,
@@ -233,6 +252,7 @@ def batch(
         compression=compression,
     )
     show = stderr_is_terminal() and not quiet
+    _prepare_output(target)
     with _signals_as_exit():
         if show:
             with _progress_bar(err) as bar:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
+from .interrupts import interruptible
 from .options import (
     emit_json,
     handle_input_errors,
@@ -54,6 +57,7 @@ PLOT_POINTS = 600
 )
 @plot_option("Write a log-log figure to FILE (.png, .svg, .pdf).")
 @json_option()
+@interruptible
 @handle_input_errors
 def cd(
     names: tuple[str, ...],
@@ -80,6 +84,7 @@ def cd(
     import numpy as np
 
     from ..io.case import load_cases
+    from ..io.outputs import atomic_file, check_output, refuse_aliases
     from ..physics.drag_coefficient import (
         EXPERIMENTAL_DATA,
         AweboxPiecewise,
@@ -93,6 +98,8 @@ def cd(
     low, high = re_range
     if not low < high:
         raise click.BadParameter(f"LOW must be below HIGH, got {low:g} {high:g}", param_hint="--range")
+    if plot_path is not None:  # checked before anything is read or computed
+        check_output(plot_path, "--plot", figure=True)
     if "table" in names:
         raise click.UsageError(
             "the 'table' correlation has no built-in points: give a case with "
@@ -106,7 +113,9 @@ def cd(
         (name if name != "awebox-piecewise" else f"awebox-piecewise (w = {smoothing:g})", built_in[name])
         for name in (names or (DEFAULT_CORRELATIONS if not cases else ()))
     ]
-    for case in load_cases(list(cases), require_segment=False):
+    loaded = load_cases(list(cases), require_segment=False)
+    refuse_aliases([("--plot", plot_path)], [("--case", c) for c in cases])
+    for case in loaded:
         model = case.environment.drag_coefficient
         models.append((f"{case.name}: {getattr(model, 'name', 'constant')}", model))
 
@@ -161,5 +170,10 @@ def cd(
         from ..figures.drag_coefficient import plot_correlations
 
         fine = np.logspace(np.log10(low), np.log10(high), PLOT_POINTS)
-        plot_correlations([correlation_curve(label, model, fine) for label, model in models], plot_path)
+        with atomic_file(plot_path, "wb", "--plot") as handle:
+            plot_correlations(
+                [correlation_curve(label, model, fine) for label, model in models],
+                handle,
+                fmt=Path(plot_path).suffix.lower().lstrip("."),
+            )
         make_console(stderr=True).print(f"wrote {plot_path}", markup=False, highlight=False)

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from .interrupts import interruptible
 from .options import (
     elements_option,
     emit_json,
@@ -145,6 +146,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 @_tolerance_option("axial", "Largest accepted axial-share residual.")
 @_tolerance_option("power", "Power residual below which a rule is said to match the power (not pass/fail).")
 @json_option()
+@interruptible
 @handle_input_errors
 def check(
     cases: tuple[str, ...],

@@ -8,10 +8,11 @@ import re
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import click
 
+from .interrupts import interruptible
 from .options import (
     InputFailure,
     emit_json,
@@ -181,29 +182,26 @@ def _csv_number(x: float) -> str:
     return repr(float(x)) if math.isfinite(x) else ""
 
 
-def write_csv(path: str, results: Sequence[tuple[Case, Convergence]]) -> None:
-    """One row per case and N_E; floats in full precision (``repr``), empty where undefined."""
+def write_csv(handle: IO[str], results: Sequence[tuple[Case, Convergence]]) -> None:
+    """One row per case and N_E into the text file ``handle``; floats in full precision
+    (``repr``), empty where undefined."""
     from ..physics.models import QUANTITIES
 
-    try:
-        with open(path, "w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_HEADER)
-            for case, c in results:
-                s = c.sweep
-                for i, n in enumerate(s.n_elements):
-                    w.writerow(
-                        [
-                            case.name,
-                            int(n),
-                            "split = single" if n == 1 else "multi",
-                            *(_csv_number(s.error[q][i]) for q in QUANTITIES),
-                            *(_csv_number(s.floor[q][i]) for q in QUANTITIES),
-                            str(s.status[i]),
-                        ]
-                    )
-    except OSError as exc:
-        raise InputFailure(f"{path}: cannot write the CSV file ({exc.strerror or exc})") from None
+    w = csv.writer(handle)
+    w.writerow(CSV_HEADER)
+    for case, c in results:
+        s = c.sweep
+        for i, n in enumerate(s.n_elements):
+            w.writerow(
+                [
+                    case.name,
+                    int(n),
+                    "split = single" if n == 1 else "multi",
+                    *(_csv_number(s.error[q][i]) for q in QUANTITIES),
+                    *(_csv_number(s.floor[q][i]) for q in QUANTITIES),
+                    str(s.status[i]),
+                ]
+            )
 
 
 def _e(x: float) -> str:
@@ -333,6 +331,19 @@ def _safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "case"
 
 
+def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]:
+    """The --plot-dir files, one per case, named after it (a repeated name gets its position)."""
+    used: set[str] = set()
+    files = []
+    for k, case in enumerate(cases):
+        stem = _safe_name(case.name)
+        if stem in used:
+            stem = f"{stem}-{k + 1}"
+        used.add(stem)
+        files.append(Path(directory) / f"{stem}.{fmt}")
+    return files
+
+
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option(
@@ -363,6 +374,7 @@ def _safe_name(name: str) -> str:
     show_default=True,
     help="Format of the --plot-dir figures: png, svg or pdf.",
 )
+@interruptible
 @handle_input_errors
 def convergence(
     cases: tuple[str, ...],
@@ -391,6 +403,7 @@ def convergence(
       tetherdrag convergence cases/*.toml --plot-dir figures --csv conv.csv
     """
     from ..io.case import load_cases
+    from ..io.outputs import Transaction, check_directory, check_output, refuse_aliases
     from ..studies.convergence import convergence_case
     from .console import make_console, stderr_is_terminal
 
@@ -398,17 +411,20 @@ def convergence(
     tols = parse_tolerances(tolerances)
     if plot_format not in PLOT_FORMATS:
         raise InputFailure(f"--plot-format: unknown format {plot_format!r}; expected png, svg or pdf")
+    # Outputs are checked before anything is read or computed.
+    if csv_path is not None:
+        check_output(csv_path, "--csv")
     if plot_path is not None:
-        from ..figures.convergence import plot_format as check_suffix
-
-        check_suffix(plot_path)
-    for path, what in ((csv_path, "--csv"), (plot_path, "--plot")):
-        if path is not None and not Path(path).resolve().parent.is_dir():
-            raise InputFailure(f"{what}: {path}: the directory does not exist")
-    if plot_dir is not None and Path(plot_dir).exists() and not Path(plot_dir).is_dir():
-        raise InputFailure(f"--plot-dir: {plot_dir}: exists and is not a directory")
+        check_output(plot_path, "--plot", figure=True)
+    if plot_dir is not None:
+        check_directory(plot_dir, "--plot-dir")
 
     loaded = load_cases(list(cases))
+    figure_files = _figure_files(loaded, plot_dir, plot_format) if plot_dir is not None else []
+    refuse_aliases(
+        [("--csv", csv_path), ("--plot", plot_path), *(("--plot-dir", f) for f in figure_files)],
+        [("CASE", c) for c in cases],
+    )
     progress = _LazyProgress(len(ns) * len(loaded)) if (stderr_is_terminal() and not as_json) else None
     results: list[tuple[Case, Convergence]] = []
     try:
@@ -426,33 +442,33 @@ def convergence(
                 f"warning: {case.path}: the reference did not reach its tolerance "
                 f"{c.reference.tolerance:g} (estimate {c.reference.error_estimate:.2e})"
             )
-    if csv_path is not None:
-        write_csv(csv_path, results)
-    if plot_path is not None or plot_dir is not None:
-        from ..figures.convergence import convergence_figure, save_figure
+    # Every file goes to a temporary file first; all are renamed into place after the output
+    # is printed, so an interrupt or a failure leaves none of them.
+    with Transaction() as tx:
+        if csv_path is not None:
+            with tx.file(csv_path, "w", "--csv", encoding="utf-8", newline="") as handle:
+                write_csv(handle, results)
+        if plot_path is not None or plot_dir is not None:
+            from ..figures.convergence import convergence_figure, save_figure
 
-        if plot_path is not None:
-            save_figure(convergence_figure([(case.name, c) for case, c in results]), plot_path)
-        if plot_dir is not None:
-            directory = Path(plot_dir)
-            try:
-                directory.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise InputFailure(f"--plot-dir: {plot_dir}: cannot create ({exc.strerror or exc})") from None
-            used: set[str] = set()
-            for k, (case, c) in enumerate(results):
-                stem = _safe_name(case.name)
-                if stem in used:
-                    stem = f"{stem}-{k + 1}"
-                used.add(stem)
-                save_figure(convergence_figure([(case.name, c)]), directory / f"{stem}.{plot_format}")
-    if as_json:
-        payload = [convergence_json(case, c) for case, c in results]
-        emit_json(payload[0] if len(payload) == 1 else payload)
-        return
-    out = make_console()
-    for case, c in results:
-        for k, part in enumerate(convergence_tables(case, c)):
-            out.print(part)
-            if k % 2:
-                out.print()
+            if plot_path is not None:
+                save_figure(convergence_figure([(case.name, c) for case, c in results]), plot_path, tx)
+            for path, (case, c) in zip(figure_files, results, strict=False):
+                save_figure(convergence_figure([(case.name, c)]), path, tx, "--plot-dir")
+        if as_json:
+            payload = [convergence_json(case, c) for case, c in results]
+            emit_json(payload[0] if len(payload) == 1 else payload)
+        else:
+            out = make_console()
+            for case, c in results:
+                for k, part in enumerate(convergence_tables(case, c)):
+                    out.print(part)
+                    if k % 2:
+                        out.print()
+    plain: dict[str, Any] = {"markup": False, "highlight": False}
+    for written in (csv_path, plot_path):
+        if written is not None:
+            err.print(f"wrote {written}", **plain)
+    if plot_dir is not None:
+        n = len(figure_files)
+        err.print(f"wrote {n} figure{'' if n == 1 else 's'} to {plot_dir}", **plain)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from .interrupts import interruptible
 from .options import (
     elements_option,
     emit_json,
@@ -20,6 +21,7 @@ from .options import (
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
 @reference_tolerance_option()
 @json_option()
+@interruptible
 @handle_input_errors
 def evaluate(
     cases: tuple[str, ...], elements: int | None, rule: str | None, reference_tolerance: float, as_json: bool

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import click
 
+from .interrupts import interruptible
 from .options import (
+    MAX_ELEMENTS_OPTION,
     InputFailure,
     elements_option,
     emit_json,
@@ -30,6 +30,11 @@ def _int_list(text: str | None) -> list[int]:
         raise InputFailure(f"--sweep: expected integers separated by commas, got {text!r}") from None
     if not values or min(values) < 1:
         raise InputFailure(f"--sweep: element counts must be >= 1, got {text!r}")
+    if max(values) > MAX_ELEMENTS_OPTION:
+        raise InputFailure(
+            f"--sweep: N_E = {max(values)} is above the limit of {MAX_ELEMENTS_OPTION} (memory and time grow "
+            "with N_E); sweep fewer elements"
+        )
     return values
 
 
@@ -214,51 +219,43 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
         console.print()
 
 
-def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None:
-    """Per-instant results in the batch layout, grouped by segment; written atomically."""
+def _write_results(path: str | Path, traj: Any, case: Any, analyses: list[Any]) -> None:
+    """Per-instant results in the batch layout, grouped by segment, into ``path`` (a temporary
+    file of :mod:`tetherdrag_cli.io.outputs`, renamed into place by the caller)."""
     import h5py
     import numpy as np
 
     from .. import __version__
     from ..physics.models import QUANTITIES
 
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["tetherdrag_version"] = __version__
-            f.attrs["export"] = traj.path
-            f.attrs["template"] = case.path
-            f.attrs["command_line"] = " ".join(sys.argv)
-            f.create_dataset("time", data=traj.time)
-            for a in analyses:
-                g = f.create_group(f"segments/{a.segment.name}")
-                g.attrs.update({"node": a.segment.node, "parent": a.segment.parent, "kind": a.segment.kind})
-                g.attrs["diameter"] = a.segment.diameter
-                results = g.create_group("results")
-                ev = a.evaluation
-                groups = {
-                    name: (res.forces, res.error, res.n_elements, res.rule) for name, res in ev.models.items()
-                }
-                groups["reference"] = (ev.reference_forces, None, 0, ev.rule)
-                for name, (forces, error, n, rule) in groups.items():
-                    m = results.create_group(name)
-                    m.attrs["rule"] = rule
-                    if name != "reference":
-                        m.attrs["n_elements"] = n
-                    for q in ("total", "moment", "upper", "lower"):
-                        m.create_dataset(q, data=forces.get(q), compression="gzip")
-                    if error is not None:
-                        for q in QUANTITIES:
-                            m.create_dataset(f"error/{q}", data=error[q], compression="gzip")
-                results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
-                results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with h5py.File(path, "w") as f:
+        f.attrs["tetherdrag_version"] = __version__
+        f.attrs["export"] = traj.path
+        f.attrs["template"] = case.path
+        f.attrs["command_line"] = " ".join(sys.argv)
+        f.create_dataset("time", data=traj.time)
+        for a in analyses:
+            g = f.create_group(f"segments/{a.segment.name}")
+            g.attrs.update({"node": a.segment.node, "parent": a.segment.parent, "kind": a.segment.kind})
+            g.attrs["diameter"] = a.segment.diameter
+            results = g.create_group("results")
+            ev = a.evaluation
+            groups = {
+                name: (res.forces, res.error, res.n_elements, res.rule) for name, res in ev.models.items()
+            }
+            groups["reference"] = (ev.reference_forces, None, 0, ev.rule)
+            for name, (forces, error, n, rule) in groups.items():
+                m = results.create_group(name)
+                m.attrs["rule"] = rule
+                if name != "reference":
+                    m.attrs["n_elements"] = n
+                for q in ("total", "moment", "upper", "lower"):
+                    m.create_dataset(q, data=forces.get(q), compression="gzip")
+                if error is not None:
+                    for q in QUANTITIES:
+                        m.create_dataset(f"error/{q}", data=error[q], compression="gzip")
+            results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
+            results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
 
 
 @click.command()
@@ -291,6 +288,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 )
 @plot_dir_option("Write figures (PNG) into this folder.")
 @json_option()
+@interruptible
 @handle_input_errors
 def trajectory(
     export: str,
@@ -321,14 +319,29 @@ def trajectory(
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
+    from ..io.outputs import Transaction, check_directory, check_output, refuse_aliases
     from ..studies.trajectory import analyse_trajectory
     from .console import make_console
 
     ns = _int_list(sweep)
     tols = _float_list(tolerance)
+    # Outputs are checked before anything is read or computed.
+    if out:
+        check_output(out, "--out")
+    if plot_dir:
+        check_directory(plot_dir, "--plot-dir")
     case = load_case(template, require_segment=False)
     companion = _companion(export, awebox_outputs)
     traj = read_awebox_csv(export, companion)
+    figures: list[tuple[str, Path]] = []
+    if plot_dir:
+        from ..figures.trajectory import figure_paths
+
+        figures = [("--plot-dir", p) for p in figure_paths([s.name for s in traj.segments], plot_dir)]
+    refuse_aliases(
+        [("--out", out), *figures],
+        [("EXPORT", export), ("--case", template), ("--awebox-outputs", companion)],
+    )
     analyses = analyse_trajectory(traj, case, elements, rule, ns, tols)
     err = make_console(stderr=True)
     for a in analyses:
@@ -339,17 +352,22 @@ def trajectory(
                 f"warning: segment {a.segment.name}: the reference missed its tolerance at "
                 f"{int((~ref.converged).sum())} instants (largest estimate {float(ref.error_estimate.max()):.2e})"
             )
-    if out:
-        _write_results(out, traj, case, analyses)
-    if plot_dir:
-        from ..figures.trajectory import write_figures
+    # Every file goes to a temporary file first; all are renamed into place after the output
+    # is printed, so an interrupt or a failure leaves none of them.
+    with Transaction() as tx:
+        if out:
+            with tx.path(out, "--out") as tmp:
+                _write_results(tmp, traj, case, analyses)
+        if plot_dir:
+            from ..figures.trajectory import write_figures
 
-        written = write_figures(traj, analyses, plot_dir)
-        if not as_json:
-            err.print(f"wrote {len(written)} figures to {plot_dir}")
-    if as_json:
-        emit_json(trajectory_json(traj, case, analyses, companion))
-        return
-    _tables(traj, analyses, make_console())
+            write_figures(traj, analyses, plot_dir, transaction=tx)
+        if as_json:
+            emit_json(trajectory_json(traj, case, analyses, companion))
+        else:
+            _tables(traj, analyses, make_console())
     if out:
-        err.print(f"wrote {out}")
+        err.print(f"wrote {out}", markup=False, highlight=False)
+    if plot_dir:
+        n = len(figures)
+        err.print(f"wrote {n} figure{'' if n == 1 else 's'} to {plot_dir}", markup=False, highlight=False)

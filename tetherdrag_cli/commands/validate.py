@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from .interrupts import interruptible
 from .options import (
     InputFailure,
     emit_json,
@@ -76,12 +77,13 @@ def _print_summary(report: ValidationReport) -> None:
 @click.option(
     "--junit",
     "junit",
-    type=click.Path(dir_okay=False, writable=True),
+    type=click.Path(dir_okay=False),
     default=None,
     help="Write a JUnit XML report to FILE (one testsuite per case file, one testcase per check).",
 )
 @json_option("Print a JSON summary on stdout and nothing else.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first check that fails or errors.")
+@interruptible
 def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool) -> None:
     """Run the checks and the [validate] tolerances of case files.
 
@@ -98,10 +100,18 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
       tetherdrag validate cases/ --junit report.xml
       tetherdrag validate cases/crosswind-main-tether.toml --json
     """
-    from ..studies.validation import report_json, run_validation, write_junit
+    from ..errors import InputError
+    from ..io.outputs import Transaction, check_output, refuse_aliases
+    from ..studies.validation import collect_paths, report_json, run_validation, write_junit
     from .console import make_console
 
     err = make_console(stderr=True)
+    if junit is not None:  # checked before any case runs
+        try:
+            check_output(junit, "--junit")
+            refuse_aliases([("--junit", junit)], [("PATH", p) for p in (*paths, *collect_paths(paths))])
+        except InputError as exc:
+            raise InputFailure(str(exc)) from None
 
     def progress(case: Any) -> None:
         # One line per bad case file, naming the file and the key (the first error says it all).
@@ -110,13 +120,18 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
             err.print(f"Error: {errors[0].message}", soft_wrap=True, markup=False, highlight=False)
 
     report = run_validation(paths, fail_fast=fail_fast, progress=progress)
+    # The report goes to a temporary file first, renamed into place after the summary is
+    # printed, so an interrupt or a failure leaves no report.
+    try:
+        with Transaction() as tx:
+            if junit is not None:
+                write_junit(report, junit, tx)
+            if as_json:
+                emit_json(report_json(report))
+            else:
+                _print_summary(report)
+    except InputError as exc:
+        raise InputFailure(str(exc)) from None
     if junit is not None:
-        try:
-            write_junit(report, junit)
-        except OSError as exc:
-            raise InputFailure(f"{junit}: --junit: cannot write the report ({exc.strerror})") from None
-    if as_json:
-        emit_json(report_json(report))
-    else:
-        _print_summary(report)
+        err.print(f"wrote {junit}", markup=False, highlight=False)
     click.get_current_context().exit(report.exit_code)

@@ -32,7 +32,7 @@ import errno
 import os
 import signal
 import tempfile
-from collections.abc import Collection, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, TypeAlias
 
@@ -161,7 +161,7 @@ def _check_writable_parent(path: Path, option: str) -> None:
         raise OutputError(str(path), option, f"cannot write {path}: directory {ancestor} is not writable")
 
 
-def check_output(path: PathLike, option: str = "", suffixes: Collection[str] | None = None) -> Path:
+def check_output(path: PathLike, option: str = "", figure: bool = False) -> Path:
     """Check, before any work, that ``path`` can be written as a file.
 
     Parameters
@@ -170,8 +170,8 @@ def check_output(path: PathLike, option: str = "", suffixes: Collection[str] | N
         The output file.
     option : str
         The option that named it, for the message.
-    suffixes : collection of str, optional
-        Accepted suffixes (lower case, with the dot), when the format comes from the suffix.
+    figure : bool
+        Whether ``path`` is a figure, whose format comes from its suffix (:data:`FIGURE_SUFFIXES`).
 
     Returns
     -------
@@ -184,11 +184,9 @@ def check_output(path: PathLike, option: str = "", suffixes: Collection[str] | N
         parent that is not a writable directory.
     """
     p = Path(path)
-    if suffixes is not None and p.suffix.lower() not in suffixes:
+    if figure and p.suffix.lower() not in FIGURE_SUFFIXES:
         raise OutputError(
-            str(p),
-            option,
-            f"{p}: unknown format {p.suffix or '(no suffix)'!r}; use {', '.join(sorted(suffixes))}",
+            str(p), option, f"{p}: unknown plot format {p.suffix or '(no suffix)'!r}; use .png, .svg or .pdf"
         )
     if p.is_dir():
         raise OutputError(str(p), option, f"cannot write {p}: is a directory")
@@ -400,7 +398,11 @@ class Transaction:
 
 @contextlib.contextmanager
 def atomic_file(
-    path: PathLike, mode: str = "wb", option: str = "", encoding: str | None = None, newline: str | None = None
+    path: PathLike,
+    mode: str = "wb",
+    option: str = "",
+    encoding: str | None = None,
+    newline: str | None = None,
 ) -> Iterator[IO[Any]]:
     """Write one file atomically: a :class:`Transaction` of one :meth:`Transaction.file`.
 
