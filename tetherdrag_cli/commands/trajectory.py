@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import click
 
@@ -219,16 +219,24 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
         console.print()
 
 
-def _write_results(path: str | Path, traj: Any, case: Any, analyses: list[Any]) -> None:
-    """Per-instant results in the batch layout, grouped by segment, into ``path`` (a temporary
-    file of :mod:`tetherdrag_cli.io.outputs`, renamed into place by the caller)."""
+def _write_results(handle: IO[bytes], traj: Any, case: Any, analyses: list[Any]) -> None:
+    """Per-instant results in the batch layout, grouped by segment, into the binary file ``handle``
+    (a temporary file of :mod:`tetherdrag_cli.io.outputs`, renamed into place by the caller).
+
+    The HDF5 file is built in memory (its size grows with the instants, not with N_E) and then
+    written in one piece: HDF5 writing to a full disk itself crashes the process (SIGSEGV in
+    h5py's clean-up), a plain write fails with ENOSPC, one line.
+    """
+    import io
+
     import h5py
     import numpy as np
 
     from .. import __version__
     from ..physics.models import QUANTITIES
 
-    with h5py.File(path, "w") as f:
+    image = io.BytesIO()
+    with h5py.File(image, "w") as f:
         f.attrs["tetherdrag_version"] = __version__
         f.attrs["export"] = traj.path
         f.attrs["template"] = case.path
@@ -256,6 +264,7 @@ def _write_results(path: str | Path, traj: Any, case: Any, analyses: list[Any]) 
                         m.create_dataset(f"error/{q}", data=error[q], compression="gzip")
             results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
             results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
+    handle.write(image.getbuffer())
 
 
 @click.command()
@@ -284,7 +293,7 @@ def _write_results(path: str | Path, traj: Any, case: Any, analyses: list[Any]) 
     help="CSV with awebox's tether-drag outputs (default: EXPORT's stem + '-tether-drag.csv' if it exists).",
 )
 @click.option(
-    "--out", default=None, type=click.Path(dir_okay=False), help="Write per-instant results (HDF5)."
+    "--out", metavar="FILE", default=None, type=click.Path(), help="Write per-instant results (HDF5)."
 )
 @plot_dir_option("Write figures (PNG) into this folder.")
 @json_option()
@@ -356,8 +365,8 @@ def trajectory(
     # is printed, so an interrupt or a failure leaves none of them.
     with Transaction() as tx:
         if out:
-            with tx.path(out, "--out") as tmp:
-                _write_results(tmp, traj, case, analyses)
+            with tx.file(out, "wb", "--out") as handle:
+                _write_results(handle, traj, case, analyses)
         if plot_dir:
             from ..figures.trajectory import write_figures
 

@@ -354,8 +354,11 @@ class Transaction:
     @contextlib.contextmanager
     def path(self, path: PathLike, option: str = "") -> Iterator[Path]:
         """The path of a new, empty temporary file beside ``path``, for libraries that open files
-        by name (h5py: open it with mode ``"w"``); fsynced after the block and renamed to
-        ``path`` when the transaction commits."""
+        by name; fsynced after the block and renamed to ``path`` when the transaction commits.
+
+        HDF5 writing by name onto a full disk crashes the process (SIGSEGV in h5py's clean-up):
+        an HDF5 file small enough is better built in memory and written with :meth:`file`.
+        """
         target = Path(path)
         fd, tmp = self._temporary(target, option)
         os.close(fd)
