@@ -411,7 +411,15 @@ def _handles_sigterm(pid: int) -> bool:
     return False
 
 
-def _interrupt(args: list[str | Path], cwd: Path, signum: int) -> tuple[int, str, float]:
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def _interrupt(args: list[str | Path], cwd: Path, signum: int, cpu: float = 4.0) -> tuple[int, str, float]:
+    """Run a command, signal it once it has its handlers and ``cpu`` seconds of CPU time (well
+    past the imports, inside the computation), and return its exit code, stderr and the time
+    from the signal to its exit."""
     env = {**os.environ, "TETHERDRAG_PLAIN": "1"}
     process = subprocess.Popen(
         [*EXE, *map(str, args)],
@@ -422,11 +430,10 @@ def _interrupt(args: list[str | Path], cwd: Path, signum: int) -> tuple[int, str
         text=True,
     )
     try:
-        deadline = time.monotonic() + 120
-        while not _handles_sigterm(process.pid):  # the command runs (its handlers are installed)
+        deadline = time.monotonic() + 300
+        while not (_handles_sigterm(process.pid) and _cpu_seconds(process.pid) > cpu):
             assert process.poll() is None and time.monotonic() < deadline, "the command did not start"
             time.sleep(0.05)
-        time.sleep(1.0)  # well inside the computation
         sent = time.monotonic()
         process.send_signal(signum)
         _, stderr = process.communicate(timeout=60)
@@ -445,6 +452,7 @@ def test_an_interrupted_trajectory_writes_nothing(tmp_path: Path, name: str, cod
     returncode, stderr, waited = _interrupt(
         [*args, "--out", "o.h5", "--plot-dir", "figs"], tmp_path, getattr(signal, name)
     )
+    print(f"{name}: stopped {waited:.2f} s after the signal")
     assert returncode == code, stderr
     assert stderr.strip().splitlines()[-1] == "interrupted: nothing written to o.h5, figs"
     assert "Traceback" not in stderr

@@ -113,15 +113,11 @@ def plot_option(text: str = "Write the figure (.png, .svg, .pdf).") -> Decorator
     """``--plot FILE``: a figure file, its format from the suffix, passed as ``plot_path``.
 
     Checked by the command (:func:`tetherdrag_cli.io.outputs.check_output`), in one line."""
-    return click.option(
-        "--plot", "plot_path", metavar="FILE", type=click.Path(), default=None, help=text
-    )
+    return click.option("--plot", "plot_path", metavar="FILE", type=click.Path(), default=None, help=text)
 
 
 def plot_dir_option(text: str) -> Decorator:
     """``--plot-dir DIR``: a folder for one figure per case or segment, passed as ``plot_dir``.
 
     Checked by the command (:func:`tetherdrag_cli.io.outputs.check_directory`), in one line."""
-    return click.option(
-        "--plot-dir", "plot_dir", metavar="DIR", type=click.Path(), default=None, help=text
-    )
+    return click.option("--plot-dir", "plot_dir", metavar="DIR", type=click.Path(), default=None, help=text)
