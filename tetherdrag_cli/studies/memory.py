@@ -51,7 +51,7 @@ def chunk_states(n_elements: int, budget: int = CHUNK_BYTES) -> int:
     Examples
     --------
     >>> chunk_states(1_000_000), chunk_states(10)
-    (1, 65536)
+    (1, 14169)
     """
     return int(min(65_536, max(1, budget // evaluation_bytes(1, n_elements))))
 
