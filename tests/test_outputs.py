@@ -583,3 +583,20 @@ def test_chunked_evaluation_is_the_same_as_one_call(case_name: str) -> None:
     if case_name.startswith("cd-table"):
         assert whole.reynolds  # the Reynolds checks are joined too
     _same(whole, chunked)
+
+
+@pytest.mark.parametrize("case_name", ["awebox-single-kite.toml", "crosswind-main-tether.toml"])
+def test_chunked_model_forces_are_the_same_as_one_call(case_name: str) -> None:
+    # The oracle: model_forces on all states at once (the compiled kernel for the crosswind
+    # case, numpy for the other); runs of 7 states must give the same bits.
+    from tetherdrag_cli.io.awebox_csv import read_awebox_csv
+    from tetherdrag_cli.io.case import load_case
+    from tetherdrag_cli.physics.fast import model_forces
+    from tetherdrag_cli.studies.memory import model_forces_in_chunks
+
+    case = load_case(CASES / case_name, require_segment=False)
+    traj = read_awebox_csv(str(EXPORT))
+    states = traj.states(traj.segments[0])
+    whole = model_forces(states, case.environment, 40, case.epsilon, case.rule)
+    chunked = model_forces_in_chunks(states, case.environment, 40, case.epsilon, case.rule, per_call=7 * 40)
+    _same(whole, chunked)

@@ -11,14 +11,15 @@ line, a request whose single state does not fit :data:`MEMORY_LIMIT`.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from ..errors import InputError
 from ..physics.environment import Environment
-from ..physics.fast import state_rows
-from ..physics.models import Evaluation, evaluate_states
+from ..physics.fast import model_forces, state_rows
+from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE
@@ -32,6 +33,9 @@ BYTES_PER_STATE = 16_384
 CHUNK_BYTES = 256 * 2**20
 #: Largest memory a single state's evaluation may take before it is refused [B].
 MEMORY_LIMIT = 4 * 2**30
+#: Element evaluations per call of the compiled kernel, which cannot be interrupted while it
+#: runs: about 0.2 s of work, so that Ctrl-C stops a long sweep within a second.
+ELEMENTS_PER_CALL = 10_000_000
 
 
 def evaluation_bytes(n_states: int, n_elements: int) -> int:
@@ -92,6 +96,28 @@ def _join(parts: list[Any]) -> Any:
     return first
 
 
+def model_forces_in_chunks(
+    states: SegmentStates,
+    environment: Environment,
+    n_elements: int,
+    epsilon: float = 1e-6,
+    rule: str = DEFAULT_RULE,
+    models: Sequence[str] = MODEL_NAMES,
+    per_call: int = ELEMENTS_PER_CALL,
+) -> dict[str, NodeForces]:
+    """:func:`~tetherdrag_cli.physics.fast.model_forces` in runs of states of about ``per_call``
+    element evaluations each, so that a signal is handled between runs (the same numbers)."""
+    m = len(states)
+    step = max(1, per_call // max(n_elements, 1))
+    if step >= m:
+        return model_forces(states, environment, n_elements, epsilon, rule, models)
+    parts = [
+        model_forces(state_rows(states, start, start + step), environment, n_elements, epsilon, rule, models)
+        for start in range(0, m, step)
+    ]
+    return {name: _join([p[name] for p in parts]) for name in models}
+
+
 def evaluate_in_chunks(
     states: SegmentStates,
     environment: Environment,
@@ -129,4 +155,5 @@ __all__ = [
     "chunk_states",
     "evaluate_in_chunks",
     "evaluation_bytes",
+    "model_forces_in_chunks",
 ]

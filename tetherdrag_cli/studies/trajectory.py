@@ -15,11 +15,10 @@ from numpy.typing import NDArray
 
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
-from ..physics.fast import model_forces
 from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, normalised_errors
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
-from .memory import evaluate_in_chunks
+from .memory import evaluate_in_chunks, model_forces_in_chunks
 
 #: Quantities whose error along the orbit is reported.
 ORBIT_QUANTITIES = ("upper", "lower", "total")
@@ -205,7 +204,9 @@ def analyse_segment(
         if awebox_rule == "half" or (model == "multi" and used_rule == awebox_rule):
             forces = ev.models[model].forces
         else:
-            forces = model_forces(states, case.environment, n, case.epsilon, awebox_rule, [model])[model]
+            forces = model_forces_in_chunks(states, case.environment, n, case.epsilon, awebox_rule, [model])[
+                model
+            ]
         deviation[awebox_model] = {
             side: float(np.max(np.linalg.norm(forces.get(side) - exported[side], axis=-1) / scale))
             for side in ("upper", "lower")
@@ -219,9 +220,9 @@ def analyse_segment(
 
         def worst(k: int) -> dict[str, float]:
             if k not in cache:
-                forces = model_forces(states, case.environment, k, case.epsilon, used_rule, ["multi"])[
-                    "multi"
-                ]
+                forces = model_forces_in_chunks(
+                    states, case.environment, k, case.epsilon, used_rule, ["multi"]
+                )["multi"]
                 err = normalised_errors(forces, reference_forces, states.length)
                 cache[k] = {q: float(np.nanmax(err[q])) for q in ORBIT_QUANTITIES}
             return cache[k]
