@@ -34,8 +34,9 @@ CHUNK_BYTES = 256 * 2**20
 #: Largest memory a single state's evaluation may take before it is refused [B].
 MEMORY_LIMIT = 4 * 2**30
 #: Element evaluations per call of the compiled kernel, which cannot be interrupted while it
-#: runs: about 0.2 s of work, so that Ctrl-C stops a long sweep within a second.
-ELEMENTS_PER_CALL = 10_000_000
+#: runs: a few tenths of a second at most on a loaded machine, so that Ctrl-C stops a long
+#: sweep within a second.
+ELEMENTS_PER_CALL = 2_000_000
 
 
 def evaluation_bytes(n_states: int, n_elements: int) -> int:
