@@ -600,3 +600,23 @@ def test_chunked_model_forces_are_the_same_as_one_call(case_name: str) -> None:
     whole = model_forces(states, case.environment, 40, case.epsilon, case.rule)
     chunked = model_forces_in_chunks(states, case.environment, 40, case.epsilon, case.rule, per_call=7 * 40)
     _same(whole, chunked)
+
+
+def test_interruptible_names_the_planned_outputs_and_exits_128_plus_the_signal(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from tetherdrag_cli.commands.interrupts import Interrupted, interruptible
+
+    @interruptible
+    def command(out: str | None = None, plot_dir: str | None = None, as_json: bool = False) -> None:
+        signal.raise_signal(signal.SIGTERM)  # through the handler the wrapper installed
+        raise AssertionError("not reached")
+
+    with pytest.raises(SystemExit) as stop:
+        command(out="r.h5", plot_dir="figs")
+    assert stop.value.code == 143
+    assert capsys.readouterr().err == "interrupted: nothing written to r.h5, figs\n"
+    with pytest.raises(SystemExit) as stop:
+        interruptible(lambda: (_ for _ in ()).throw(Interrupted(signal.SIGHUP)))()
+    assert stop.value.code == 129 and capsys.readouterr().err == "interrupted\n"
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are restored

@@ -4,7 +4,8 @@
 :class:`Interrupted` (a ``KeyboardInterrupt``, so every ``finally`` and every atomic writer of
 :mod:`tetherdrag_cli.io.outputs` cleans up on the way out); the wrapper then prints
 "interrupted: nothing written to FILE" (or "interrupted" when the command was to write
-nothing) on stderr and exits ``128 + signal``: 130 for SIGINT, 143 for SIGTERM.
+nothing) on stderr and exits ``128 + signal``: 130 for SIGINT, 143 for SIGTERM (129 for SIGHUP,
+a closed terminal).
 
 The files a command was to write are read from its parameters by name
 (:data:`OUTPUT_PARAMETERS`); a command with other names can list them with ``outputs=``.
@@ -21,12 +22,12 @@ from typing import Any
 
 #: Parameters of the commands that name files or folders they write.
 OUTPUT_PARAMETERS = ("out", "junit", "csv_path", "plot_path", "plot_dir", "example")
-#: The signals that stop a command.
-STOP_SIGNALS = ("SIGINT", "SIGTERM")
+#: The signals that stop a command (SIGHUP: the terminal was closed; exit code 129).
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
 
 class Interrupted(KeyboardInterrupt):
-    """A stop signal arrived (SIGINT or SIGTERM); ``signum`` says which."""
+    """A stop signal arrived (SIGINT, SIGTERM or SIGHUP); ``signum`` says which."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
@@ -39,7 +40,7 @@ def _raise(signum: int, frame: Any) -> None:
 
 @contextlib.contextmanager
 def signals_raise() -> Iterator[None]:
-    """While the block runs, SIGINT and SIGTERM raise :class:`Interrupted` in the main thread.
+    """While the block runs, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the main thread.
 
     Outside the main thread (where Python cannot set handlers) the handlers are left alone.
     The previous handlers are restored at the end.
@@ -47,8 +48,9 @@ def signals_raise() -> Iterator[None]:
     previous: dict[int, Any] = {}
     try:
         for name in STOP_SIGNALS:
-            number = getattr(signal, name)
-            previous[number] = signal.signal(number, _raise)
+            number = getattr(signal, name, None)
+            if number is not None:
+                previous[number] = signal.signal(number, _raise)
     except ValueError:  # not the main thread
         pass
     try:

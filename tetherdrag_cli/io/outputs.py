@@ -245,7 +245,7 @@ def _write_error(exc: BaseException, path: Path, option: str) -> OutputError:
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM back while renames or cleanup run, then deliver them.
+    """Hold SIGINT, SIGTERM and SIGHUP back while renames or cleanup run, then deliver them.
 
     The handlers are swapped (not the signal mask: another thread, numpy's, would still take
     the signal and Python would run the handler here), so this works in the main thread only;
@@ -258,7 +258,7 @@ def _signals_held() -> Iterator[None]:
 
     previous: dict[int, Any] = {}
     try:
-        for number in (signal.SIGINT, signal.SIGTERM):
+        for number in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", signal.SIGTERM)):
             previous[number] = signal.signal(number, defer)
     except ValueError:  # not the main thread
         pass
