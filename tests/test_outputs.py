@@ -620,3 +620,9 @@ def test_interruptible_names_the_planned_outputs_and_exits_128_plus_the_signal(
         interruptible(lambda: (_ for _ in ()).throw(Interrupted(signal.SIGHUP)))()
     assert stop.value.code == 129 and capsys.readouterr().err == "interrupted\n"
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are restored
+
+
+def test_a_directory_as_junit_output_is_one_line(tmp_path: Path) -> None:
+    result = CliRunner().invoke(cli, ["validate", str(CASE), "--junit", str(tmp_path)])
+    assert result.exit_code == 2 and result.stdout == ""
+    assert result.stderr.strip().splitlines() == [f"Error: --junit: cannot write {tmp_path}: is a directory"]

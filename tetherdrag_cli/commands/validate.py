@@ -77,7 +77,8 @@ def _print_summary(report: ValidationReport) -> None:
 @click.option(
     "--junit",
     "junit",
-    type=click.Path(dir_okay=False),
+    metavar="FILE",
+    type=click.Path(),
     default=None,
     help="Write a JUnit XML report to FILE (one testsuite per case file, one testcase per check).",
 )
