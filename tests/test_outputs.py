@@ -530,6 +530,19 @@ def test_check_memory_names_the_limit() -> None:
     assert evaluation_bytes(400, 1_000_000) > 90 * 2**30  # why trajectory -n 1000000 died
 
 
+def test_the_library_refuses_before_allocating() -> None:
+    # Through the API, beyond the command line's range: refused before any array exists.
+    from tetherdrag_cli.errors import InputError
+    from tetherdrag_cli.io.awebox_csv import read_awebox_csv
+    from tetherdrag_cli.io.case import load_case
+    from tetherdrag_cli.studies.trajectory import analyse_trajectory
+
+    traj = read_awebox_csv(str(EXPORT))
+    case = load_case(TEMPLATE, require_segment=False)
+    with pytest.raises(InputError, match=r"^elements: N_E = 1000000000 needs about 238 GiB per state"):
+        analyse_trajectory(traj, case, elements=10**9)
+
+
 def test_the_estimate_bounds_the_measured_peak() -> None:
     from tetherdrag_cli.io.awebox_csv import read_awebox_csv
     from tetherdrag_cli.io.case import load_case

@@ -107,7 +107,14 @@ def model_forces_in_chunks(
     per_call: int = ELEMENTS_PER_CALL,
 ) -> dict[str, NodeForces]:
     """:func:`~tetherdrag_cli.physics.fast.model_forces` in runs of states of about ``per_call``
-    element evaluations each, so that a signal is handled between runs (the same numbers)."""
+    element evaluations each, so that a signal is handled between runs (the same numbers).
+
+    Raises
+    ------
+    InputError
+        When one state alone would exceed :data:`MEMORY_LIMIT` (:func:`check_memory`).
+    """
+    check_memory(n_elements, "elements")
     m = len(states)
     step = max(1, per_call // max(n_elements, 1))
     if step >= m:
@@ -134,7 +141,13 @@ def evaluate_in_chunks(
     -------
     Evaluation
         The same numbers as one call on all states; its ``states`` are ``states``.
+
+    Raises
+    ------
+    InputError
+        When one state alone would exceed :data:`MEMORY_LIMIT` (:func:`check_memory`).
     """
+    check_memory(n_elements, "elements")
     m = len(states)
     step = chunk_states(n_elements, budget)
     if step >= m:
