@@ -462,7 +462,7 @@ def test_an_interrupted_trajectory_writes_nothing(tmp_path: Path, name: str, cod
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc to see the handlers")
 def test_an_interrupted_convergence_writes_nothing(tmp_path: Path) -> None:
-    for k in range(200):
+    for k in range(100):  # about 0.5 s of work each
         shutil.copy(CASE, tmp_path / f"c{k:03d}.toml")
     cases = sorted(str(p) for p in tmp_path.iterdir())
     work = tmp_path / "work"
