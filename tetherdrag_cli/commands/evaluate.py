@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from .interrupts import interruptible
 from .options import (
     elements_option,
     emit_json,
@@ -24,6 +25,7 @@ from .options import (
 @reference_tolerance_option()
 @json_option()
 @strict_option()
+@interruptible
 @handle_input_errors
 def evaluate(
     cases: tuple[str, ...],

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import os
 import sys
-import tempfile
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import click
 
+from .interrupts import interruptible
 from .options import (
+    MAX_ELEMENTS_OPTION,
     InputFailure,
     elements_option,
     emit_json,
@@ -33,6 +33,11 @@ def _int_list(text: str | None) -> list[int]:
         raise InputFailure(f"--sweep: expected integers separated by commas, got {text!r}") from None
     if not values or min(values) < 1:
         raise InputFailure(f"--sweep: element counts must be >= 1, got {text!r}")
+    if max(values) > MAX_ELEMENTS_OPTION:
+        raise InputFailure(
+            f"--sweep: N_E = {max(values)} is above the limit of {MAX_ELEMENTS_OPTION} (memory and time grow "
+            "with N_E); sweep fewer elements"
+        )
     return values
 
 
@@ -306,51 +311,52 @@ def awebox_audit_tables(audit: Any, console: Any) -> None:
         console.print()
 
 
-def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None:
-    """Per-instant results in the batch layout, grouped by segment; written atomically."""
+def _write_results(handle: IO[bytes], traj: Any, case: Any, analyses: list[Any]) -> None:
+    """Per-instant results in the batch layout, grouped by segment, into the binary file ``handle``
+    (a temporary file of :mod:`tetherdrag_cli.io.outputs`, renamed into place by the caller).
+
+    The HDF5 file is built in memory (its size grows with the instants, not with N_E) and then
+    written in one piece: HDF5 writing to a full disk itself crashes the process (SIGSEGV in
+    h5py's clean-up), a plain write fails with ENOSPC, one line.
+    """
+    import io
+
     import h5py
     import numpy as np
 
     from .. import __version__
     from ..physics.models import QUANTITIES
 
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["tetherdrag_version"] = __version__
-            f.attrs["export"] = traj.path
-            f.attrs["template"] = case.path
-            f.attrs["command_line"] = " ".join(sys.argv)
-            f.create_dataset("time", data=traj.time)
-            for a in analyses:
-                g = f.create_group(f"segments/{a.segment.name}")
-                g.attrs.update({"node": a.segment.node, "parent": a.segment.parent, "kind": a.segment.kind})
-                g.attrs["diameter"] = a.segment.diameter
-                results = g.create_group("results")
-                ev = a.evaluation
-                groups = {
-                    name: (res.forces, res.error, res.n_elements, res.rule) for name, res in ev.models.items()
-                }
-                groups["reference"] = (ev.reference_forces, None, 0, ev.rule)
-                for name, (forces, error, n, rule) in groups.items():
-                    m = results.create_group(name)
-                    m.attrs["rule"] = rule
-                    if name != "reference":
-                        m.attrs["n_elements"] = n
-                    for q in ("total", "moment", "upper", "lower"):
-                        m.create_dataset(q, data=forces.get(q), compression="gzip")
-                    if error is not None:
-                        for q in QUANTITIES:
-                            m.create_dataset(f"error/{q}", data=error[q], compression="gzip")
-                results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
-                results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    image = io.BytesIO()
+    with h5py.File(image, "w") as f:
+        f.attrs["tetherdrag_version"] = __version__
+        f.attrs["export"] = traj.path
+        f.attrs["template"] = case.path
+        f.attrs["command_line"] = " ".join(sys.argv)
+        f.create_dataset("time", data=traj.time)
+        for a in analyses:
+            g = f.create_group(f"segments/{a.segment.name}")
+            g.attrs.update({"node": a.segment.node, "parent": a.segment.parent, "kind": a.segment.kind})
+            g.attrs["diameter"] = a.segment.diameter
+            results = g.create_group("results")
+            ev = a.evaluation
+            groups = {
+                name: (res.forces, res.error, res.n_elements, res.rule) for name, res in ev.models.items()
+            }
+            groups["reference"] = (ev.reference_forces, None, 0, ev.rule)
+            for name, (forces, error, n, rule) in groups.items():
+                m = results.create_group(name)
+                m.attrs["rule"] = rule
+                if name != "reference":
+                    m.attrs["n_elements"] = n
+                for q in ("total", "moment", "upper", "lower"):
+                    m.create_dataset(q, data=forces.get(q), compression="gzip")
+                if error is not None:
+                    for q in QUANTITIES:
+                        m.create_dataset(f"error/{q}", data=error[q], compression="gzip")
+            results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
+            results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
+    handle.write(image.getbuffer())
 
 
 @click.command()
@@ -379,11 +385,12 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
     help="CSV with awebox's tether-drag outputs (default: EXPORT's stem + '-tether-drag.csv' if it exists).",
 )
 @click.option(
-    "--out", default=None, type=click.Path(dir_okay=False), help="Write per-instant results (HDF5)."
+    "--out", metavar="FILE", default=None, type=click.Path(), help="Write per-instant results (HDF5)."
 )
 @plot_dir_option("Write figures (PNG) into this folder.")
 @json_option()
 @strict_option()
+@interruptible
 @handle_input_errors
 def trajectory(
     export: str,
@@ -415,6 +422,7 @@ def trajectory(
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
+    from ..io.outputs import Transaction, check_directory, check_output, refuse_aliases
     from ..physics.plausibility import input_warnings
     from ..studies.audit import audit_trajectory
     from ..studies.trajectory import analyse_trajectory
@@ -422,9 +430,23 @@ def trajectory(
 
     ns = _int_list(sweep)
     tols = _float_list(tolerance)
+    # Outputs are checked before anything is read or computed.
+    if out:
+        check_output(out, "--out")
+    if plot_dir:
+        check_directory(plot_dir, "--plot-dir")
     case = load_case(template, require_segment=False)
     companion = _companion(export, awebox_outputs)
     traj = read_awebox_csv(export, companion)
+    figures: list[tuple[str, Path]] = []
+    if plot_dir:
+        from ..figures.trajectory import figure_paths
+
+        figures = [("--plot-dir", p) for p in figure_paths([s.name for s in traj.segments], plot_dir)]
+    refuse_aliases(
+        [("--out", out), *figures],
+        [("EXPORT", export), ("--case", template), ("--awebox-outputs", companion)],
+    )
     analyses = analyse_trajectory(traj, case, elements, rule, ns, tols)
     err = make_console(stderr=True)
     for a in analyses:
@@ -442,26 +464,30 @@ def trajectory(
         for m in input_warnings(a.evaluation.states, case.environment, a.evaluation)
     ]
     print_warnings(export, warnings)
-    if out:
-        _write_results(out, traj, case, analyses)
-    if plot_dir:
-        from ..figures.trajectory import write_figures
-
-        written = write_figures(traj, analyses, plot_dir)
-        if not as_json:
-            err.print(f"wrote {len(written)} figures to {plot_dir}")
     refs = [a.evaluation.reference.load for a in analyses if a.evaluation.reference is not None]
     audit = audit_trajectory(traj, case, refs if len(refs) == len(analyses) else None)
-    if as_json:
-        payload = trajectory_json(traj, case, analyses, companion)
-        for entry, models in zip(payload["segments"], awebox_audit_json(audit), strict=True):
-            entry["awebox"] = models
-        payload["awebox_in_use"], payload["awebox_absent"] = audit.in_use, list(audit.absent)
-        emit_json({**payload, "warnings": warnings})
-        exit_if_strict(strict, len(warnings))
-        return
-    _tables(traj, analyses, make_console())
-    awebox_audit_tables(audit, make_console())
+    # Every file goes to a temporary file first; all are renamed into place after the output
+    # is printed, so an interrupt or a failure leaves none of them.
+    with Transaction() as tx:
+        if out:
+            with tx.file(out, "wb", "--out") as handle:
+                _write_results(handle, traj, case, analyses)
+        if plot_dir:
+            from ..figures.trajectory import write_figures
+
+            write_figures(traj, analyses, plot_dir, transaction=tx)
+        if as_json:
+            payload = trajectory_json(traj, case, analyses, companion)
+            for entry, models in zip(payload["segments"], awebox_audit_json(audit), strict=True):
+                entry["awebox"] = models
+            payload["awebox_in_use"], payload["awebox_absent"] = audit.in_use, list(audit.absent)
+            emit_json({**payload, "warnings": warnings})
+        else:
+            _tables(traj, analyses, make_console())
+            awebox_audit_tables(audit, make_console())
     if out:
-        err.print(f"wrote {out}")
+        err.print(f"wrote {out}", markup=False, highlight=False)
+    if plot_dir:
+        n = len(figures)
+        err.print(f"wrote {n} figure{'' if n == 1 else 's'} to {plot_dir}", markup=False, highlight=False)
     exit_if_strict(strict, len(warnings))

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from .interrupts import interruptible
 from .options import (
     InputFailure,
     emit_json,
@@ -83,13 +84,15 @@ def _print_summary(report: ValidationReport) -> None:
 @click.option(
     "--junit",
     "junit",
-    type=click.Path(dir_okay=False, writable=True),
+    metavar="FILE",
+    type=click.Path(),
     default=None,
     help="Write a JUnit XML report to FILE (one testsuite per case file, one testcase per check).",
 )
 @json_option("Print a JSON summary on stdout and nothing else.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first check that fails or errors.")
 @strict_option()
+@interruptible
 def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool, strict: bool) -> None:
     """Run the checks and the [validate] tolerances of case files.
 
@@ -107,10 +110,18 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
       tetherdrag validate cases/ --junit report.xml
       tetherdrag validate cases/crosswind-main-tether.toml --json
     """
-    from ..studies.validation import report_json, run_validation, write_junit
+    from ..errors import InputError
+    from ..io.outputs import Transaction, check_output, refuse_aliases
+    from ..studies.validation import collect_paths, report_json, run_validation, write_junit
     from .console import make_console
 
     err = make_console(stderr=True)
+    if junit is not None:  # checked before any case runs
+        try:
+            check_output(junit, "--junit")
+            refuse_aliases([("--junit", junit)], [("PATH", p) for p in (*paths, *collect_paths(paths))])
+        except InputError as exc:
+            raise InputFailure(str(exc)) from None
 
     def progress(case: Any) -> None:
         # One line per bad case file, naming the file and the key (the first error says it all).
@@ -120,15 +131,20 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
         print_warnings(case.path, case.warnings)
 
     report = run_validation(paths, fail_fast=fail_fast, progress=progress)
+    # The report goes to a temporary file first, renamed into place after the summary is
+    # printed, so an interrupt or a failure leaves no report.
+    try:
+        with Transaction() as tx:
+            if junit is not None:
+                write_junit(report, junit, tx)
+            if as_json:
+                emit_json(report_json(report))
+            else:
+                _print_summary(report)
+    except InputError as exc:
+        raise InputFailure(str(exc)) from None
     if junit is not None:
-        try:
-            write_junit(report, junit)
-        except OSError as exc:
-            raise InputFailure(f"{junit}: --junit: cannot write the report ({exc.strerror})") from None
-    if as_json:
-        emit_json(report_json(report))
-    else:
-        _print_summary(report)
+        err.print(f"wrote {junit}", markup=False, highlight=False)
     n_warnings = sum(len(c.warnings) for c in report.cases)
     if strict and n_warnings and report.exit_code != 2:
         err.print(f"Error: --strict: {n_warnings} warning(s), exit code 2", markup=False, highlight=False)
