@@ -23,7 +23,7 @@ from tetherdrag_cli.physics.environment import (
     UniformAir,
     environment_warnings,
 )
-from tetherdrag_cli.physics.reference import reference_load
+from tetherdrag_cli.physics.reference import INITIAL_INTERVALS, reference_load
 from tetherdrag_cli.physics.segment import SegmentStates
 
 # U.S. Standard Atmosphere, 1976 (NOAA-S/T 76-1562, Washington, 1976), Table I (geometric
@@ -149,7 +149,9 @@ def test_table_wind_closed_form_and_kinks() -> None:
     scale = 0.5 * 2.0 * 0.01  # C_D rho/2 d, per metre of height (phi = z / 30, dz = 30 dphi)
     assert_allclose(ref.load.total[0], [scale * (1000 / 3 + 2000), 0, 0], rtol=1e-14, atol=1e-14)
     assert_allclose(ref.load.first_moment[0, 0], scale * (2500 + 40000) / 30, rtol=1e-14)
-    assert ref.n_intervals[0] <= 3  # exact on each linear piece: no bisection needed
+    # exact on each linear piece: no bisection needed beyond the INITIAL_INTERVALS equal intervals
+    # split at the two table heights inside the segment (10 m = phi 1/3 falls between them)
+    assert ref.n_intervals[0] <= INITIAL_INTERVALS + 2
 
 
 def test_table_wind_holds_the_ends() -> None:

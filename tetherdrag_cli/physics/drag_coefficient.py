@@ -56,6 +56,12 @@ class Correlation(DragCoefficientModel, Protocol):
         """``(Re_min, Re_max)`` [-]: the range the correlation is meant for."""
         ...
 
+    @property
+    def feature_reynolds(self) -> tuple[float, ...]:
+        """Reynolds numbers [-] where ``C_D(Re)`` is not smooth or changes over a narrow range
+        (a table's points, a blend's step centres); the reference splits its integral there."""
+        ...
+
 
 @dataclass(frozen=True)
 class ConstantDragCoefficient:
@@ -74,6 +80,7 @@ class ConstantDragCoefficient:
 
     cd: float = 1.0
     needs_reynolds: bool = False
+    feature_reynolds: tuple[float, ...] = field(default=(), init=False, repr=False)
 
     def __call__(self, reynolds: ArrayLike) -> NDArray[np.float64]:
         return np.full(np.shape(reynolds), float(self.cd))
@@ -159,6 +166,12 @@ class AweboxPiecewise:
         if not (math.isfinite(self.smoothing) and self.smoothing > 0.0):
             raise ValueError(f"smoothing must be a finite number > 0, got {self.smoothing}")
 
+    @property
+    def feature_reynolds(self) -> tuple[float, ...]:
+        """The centres ``10^a_k``, ``10^b_k`` of the blend's steps [-] (1, 100, 1e4, ..., 1e10)."""
+        ends = sorted({p[0] for p in AWEBOX_PIECES} | {p[1] for p in AWEBOX_PIECES})
+        return tuple(10.0**x for x in ends)
+
     def __call__(self, reynolds: ArrayLike) -> NDArray[np.float64]:
         """``C_D`` [-] at Reynolds numbers ``reynolds`` [-] > 0."""
         re = np.asarray(reynolds, dtype=float)
@@ -203,6 +216,7 @@ class White:
         repr=False,
     )
     valid_reynolds: tuple[float, float] = field(default=(1.0, 2e5), init=False, repr=False)
+    feature_reynolds: tuple[float, ...] = field(default=(), init=False, repr=False)  # smooth
 
     def __call__(self, reynolds: ArrayLike) -> NDArray[np.float64]:
         """``C_D`` [-] at Reynolds numbers ``reynolds`` [-] > 0."""
@@ -256,6 +270,11 @@ class TableCorrelation:
     def valid_reynolds(self) -> tuple[float, float]:
         """The table's range ``(Re_min, Re_max)`` [-]."""
         return (float(self.reynolds[0]), float(self.reynolds[-1]))
+
+    @property
+    def feature_reynolds(self) -> tuple[float, ...]:
+        """The table's points [-]: ``C_D`` has a kink at each."""
+        return tuple(float(r) for r in self.reynolds)
 
     def __call__(self, reynolds: ArrayLike) -> NDArray[np.float64]:
         """``C_D`` [-] at Reynolds numbers ``reynolds`` [-] > 0."""

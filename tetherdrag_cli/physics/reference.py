@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .elements import SegmentLoad, drag_density
+from .elements import SegmentLoad, drag_density, reynolds_numbers
 from .environment import Environment
 from .segment import SegmentStates
 
@@ -88,6 +88,13 @@ GAUSS_WEIGHTS = np.concatenate([_g[:-1], _g[::-1]])
 
 #: Default relative tolerance of the reference on ``|D*|``.
 DEFAULT_RTOL = 1e-13
+#: Equal intervals the quadrature starts from, before the features are added (docs/convergence.md,
+#: "Features the reference splits at", says how this was measured).
+INITIAL_INTERVALS = 4
+#: Equal intervals on which the Reynolds number is sampled to find its extrema along a segment.
+REYNOLDS_SAMPLES = 128
+#: Bisection (and golden-section) steps: enough to bring a bracket of width 1 below 1e-16.
+_ROOT_STEPS = 56
 
 
 @dataclass(frozen=True)
@@ -127,6 +134,129 @@ def kink_positions(states: SegmentStates, environment: Environment) -> NDArray[n
     with np.errstate(divide="ignore", invalid="ignore"):
         p = (heights[None, :] - zl[:, None]) / dz[:, None]
     return np.where((p > 0.0) & (p < 1.0), p, np.nan)
+
+
+def _flat_reynolds(
+    states: SegmentStates, environment: Environment, sid: NDArray[np.int64], phi: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Exact-norm Reynolds numbers [-] of states ``sid`` at positions ``phi`` (both shape (K,))."""
+    return reynolds_numbers(states.take(sid), phi[:, None], environment, 0.0)[:, 0]
+
+
+def _golden_extrema(
+    states: SegmentStates,
+    environment: Environment,
+    sid: NDArray[np.int64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    sign: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Positions of the extremum of ``Re`` in each bracket ``[lo, hi]`` by golden section [-].
+
+    ``sign`` is +1 for a maximum, -1 for a minimum; vectorised over the brackets.
+    """
+    ratio = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo.copy(), hi.copy()
+    for _ in range(80):
+        c = b - ratio * (b - a)
+        d = a + ratio * (b - a)
+        fc = sign * _flat_reynolds(states, environment, sid, c)
+        fd = sign * _flat_reynolds(states, environment, sid, d)
+        left = fc > fd  # the extremum lies in [a, d]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        if np.all(b - a < 1e-15):
+            break
+    return 0.5 * (a + b)
+
+
+def reynolds_feature_positions(
+    states: SegmentStates, environment: Environment, breakpoints: NDArray[np.float64] | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Positions ``phi`` where the Reynolds number of each segment meets a feature of ``C_D(Re)``.
+
+    Parameters
+    ----------
+    states : SegmentStates
+        ``M`` segment states.
+    environment : Environment
+        Its drag coefficient's ``feature_reynolds`` [-] (a table's points, a blend's step
+        centres) are the features; a model without them (or that needs no ``Re``) has none.
+    breakpoints : ndarray, shape (M, H), optional
+        Positions already known to be kinks of the wind (NaN where absent) [-].
+
+    Returns
+    -------
+    sid : ndarray of int, shape (K,)
+        The state of each position.
+    phi : ndarray, shape (K,)
+        Positions in (0, 1) [-]: every crossing of a feature Reynolds number, and every interior
+        extremum of ``Re(phi)`` (where ``|u_a|`` has a minimum, a kink where ``u_a = 0``).
+
+    Notes
+    -----
+    ``Re = rho |u_a| d / mu`` is monotone between its extrema. They are found per state from
+    ``REYNOLDS_SAMPLES`` equal intervals plus the wind's kinks (a sign change of the sampled
+    differences) and refined by golden section; each crossing of a feature ``Re_k`` is then
+    bracketed between consecutive points of that grid (with the extrema added) and found by
+    bisection to round-off, all states and crossings at once. An extremum is missed only when
+    two lie within two sample intervals of each other.
+    """
+    model = environment.drag_coefficient
+    features = np.unique(np.asarray(getattr(model, "feature_reynolds", ()), dtype=float))
+    features = features[np.isfinite(features) & (features > 0.0)]
+    m = len(states)
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0))
+    if m == 0 or len(features) == 0 or not model.needs_reynolds:
+        return empty
+    grid = np.broadcast_to(np.linspace(0.0, 1.0, REYNOLDS_SAMPLES + 1), (m, REYNOLDS_SAMPLES + 1))
+    if breakpoints is not None and breakpoints.size:
+        grid = np.concatenate([grid, np.where(np.isnan(breakpoints), 1.0, breakpoints)], axis=1)
+    grid = np.sort(grid, axis=1)
+    rows = np.broadcast_to(np.arange(m)[:, None], grid.shape)
+    re = _flat_reynolds(states, environment, rows.ravel().astype(np.int64), grid.ravel()).reshape(grid.shape)
+    # extrema of the samples: the sampled differences change sign at point i
+    diff = np.diff(re, axis=1)
+    turn = diff[:, :-1] * diff[:, 1:] < 0.0
+    ti, tj = np.nonzero(turn)
+    esid = ti.astype(np.int64)
+    extrema = _golden_extrema(
+        states, environment, esid, grid[ti, tj], grid[ti, tj + 2], np.sign(diff[ti, tj])
+    )
+    # the grid with the extrema added, sorted per state
+    sid_all = np.concatenate([rows.ravel().astype(np.int64), esid])
+    phi_all = np.concatenate([grid.ravel(), extrema])
+    re_all = np.concatenate([re.ravel(), _flat_reynolds(states, environment, esid, extrema)])
+    order = np.lexsort((phi_all, sid_all))
+    sid_all, phi_all, re_all = sid_all[order], phi_all[order], re_all[order]
+    same = sid_all[1:] == sid_all[:-1]
+    lo_phi, hi_phi = phi_all[:-1][same], phi_all[1:][same]
+    lo_re, hi_re = re_all[:-1][same], re_all[1:][same]
+    psid = sid_all[:-1][same]
+    # features strictly between the end values of each monotone piece
+    small, large = np.minimum(lo_re, hi_re), np.maximum(lo_re, hi_re)
+    first = np.searchsorted(features, small, side="right")
+    stop = np.searchsorted(features, large, side="left")
+    count = np.maximum(stop - first, 0)
+    piece = np.repeat(np.arange(len(psid)), count)
+    offset = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    target = features[first[piece] + offset]
+    a, b = lo_phi[piece], hi_phi[piece]
+    rising = hi_re[piece] > lo_re[piece]
+    csid = psid[piece]
+    for _ in range(_ROOT_STEPS):
+        mid = 0.5 * (a + b)
+        below = _flat_reynolds(states, environment, csid, mid) < target
+        left = below != rising  # the crossing lies in [a, mid]
+        b = np.where(left, mid, b)
+        a = np.where(left, a, mid)
+    crossings = 0.5 * (a + b)
+    # features met exactly at a sample point
+    hit = np.isin(re_all, features) & (phi_all > 0.0) & (phi_all < 1.0)
+    sid_out = np.concatenate([esid, csid, sid_all[hit]])
+    phi_out = np.concatenate([extrema, crossings, phi_all[hit]])
+    inside = (phi_out > 0.0) & (phi_out < 1.0)
+    return sid_out[inside], phi_out[inside]
 
 
 def _gauss_kronrod(
@@ -197,15 +327,22 @@ def reference_load(
     (64.0, True)
     """
     m = len(states)
-    # Initial intervals: [0, 1] split at the kinks, built without a loop over states.
-    kinks = np.sort(kink_positions(states, environment), axis=1)  # NaN sort last
-    edges = np.concatenate([np.zeros((m, 1)), kinks, np.ones((m, 1))], axis=1)
-    edges = np.where(np.isnan(edges), 1.0, edges)
-    lower, upper = edges[:, :-1], edges[:, 1:]
-    nonempty = upper > lower
-    sid = np.broadcast_to(np.arange(m)[:, None], lower.shape)[nonempty].astype(np.int64)
-    a = lower[nonempty]
-    b = upper[nonempty]
+    # Initial intervals: INITIAL_INTERVALS equal ones, split at every feature the case defines
+    # (the wind's kinks, and where Re meets a feature of C_D), built without a loop over states.
+    kinks = kink_positions(states, environment)
+    fsid, fphi = reynolds_feature_positions(states, environment, kinks)
+    ksid, kphi = np.nonzero(~np.isnan(kinks))
+    equal = np.linspace(0.0, 1.0, INITIAL_INTERVALS + 1)
+    points_sid = np.concatenate([np.repeat(np.arange(m), len(equal)), ksid.astype(np.int64), fsid]).astype(
+        np.int64
+    )
+    points = np.concatenate([np.tile(equal, m), kinks[ksid, kphi], fphi])
+    order = np.lexsort((points, points_sid))
+    points_sid, points = points_sid[order], points[order]
+    pair = (points_sid[1:] == points_sid[:-1]) & (points[1:] > points[:-1])
+    sid = points_sid[:-1][pair]
+    a = points[:-1][pair]
+    b = points[1:][pair]
     value, err, absolute = _gauss_kronrod(states, environment, sid, a, b)
 
     done_value = np.zeros((m, 6))
