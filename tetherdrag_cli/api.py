@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from .io.case import Case
 from .physics.environment import environment_warnings
+from .physics.finite import require_finite_evaluation
 from .physics.models import Evaluation, evaluate_states, reynolds_warnings
 from .physics.reference import DEFAULT_RTOL
 
@@ -39,10 +40,15 @@ def evaluate_case(
     >>> ev = evaluate_case(load_case("cases/note-worked-example.toml"), elements=2)
     >>> float(ev.models["multi"].forces.total[0, 0])  # the note's N_E = 2 value
     20.0
+
+    Raises
+    ------
+    InputError
+        When a force or moment comes out NaN or infinite (the case names the file).
     """
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment] to evaluate")
-    return evaluate_states(
+    ev = evaluate_states(
         case.states,
         case.environment,
         n_elements=elements if elements is not None else case.n_elements,
@@ -50,6 +56,8 @@ def evaluate_case(
         rule=rule if rule is not None else case.rule,
         rtol=rtol,
     )
+    require_finite_evaluation(ev, case.path)
+    return ev
 
 
 def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) -> list[str]:

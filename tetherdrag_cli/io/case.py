@@ -11,7 +11,7 @@ from __future__ import annotations
 import csv
 import math
 import tomllib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,6 +51,69 @@ MAX_ELEMENTS = 1_000_000
 DEFAULT_EPSILON = 1e-6
 #: Most points accepted in a wind table or a C_D table (inline or in a file).
 MAX_TABLE_POINTS = 100_000
+
+
+@dataclass(frozen=True)
+class Range:
+    """The physical range of a case-file number: ``low <= x <= high`` [unit].
+
+    The ranges keep every formula finite (no overflow of ``|u_a|^2``, no ISA temperature at or
+    below zero) and every input physical; ``docs/case-format.md`` lists them.
+    """
+
+    low: float
+    high: float
+    unit: str = ""
+
+    def __contains__(self, x: float) -> bool:
+        return self.low <= x <= self.high
+
+    def text(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"between {self.low:g} and {self.high:g}{unit}"
+
+
+#: Largest absolute coordinate of a node [m]: 100 km.
+MAX_COORDINATE = 1e5
+#: Largest absolute velocity component (nodes, wind) [m/s].
+MAX_SPEED = 1e3
+#: Shortest segment accepted [m].
+MIN_SEGMENT_LENGTH = 1e-3
+#: Highest node with ``[air] model = "isa"`` [m]: the troposphere's temperature falls to 28 K at
+#: 40 km and to zero at 44.3 km, where its density and viscosity stop being numbers.
+MAX_ISA_HEIGHT = 4e4
+
+#: The hard range of every number of a case file, by its key as error messages name it (a value
+#: outside is an error). Vectors: each component; ``[drag] points``: (Re, C_D) by column.
+RANGES: dict[str, Range | tuple[Range, ...]] = {
+    "[segment] diameter": Range(1e-5, 1.0, "m"),
+    "[segment.upper] position": Range(-MAX_COORDINATE, MAX_COORDINATE, "m"),
+    "[segment.lower] position": Range(-MAX_COORDINATE, MAX_COORDINATE, "m"),
+    "[segment.upper] velocity": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
+    "[segment.lower] velocity": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
+    "[wind] speed": Range(0.0, MAX_SPEED, "m/s"),
+    "[wind] reference_height": Range(1e-3, MAX_COORDINATE, "m"),
+    "[wind] roughness": Range(1e-6, 100.0, "m"),
+    "[wind] direction": Range(-1e6, 1e6),
+    "[wind] heights": Range(-MAX_COORDINATE, MAX_COORDINATE, "m"),
+    "[wind] speeds": Range(0.0, MAX_SPEED, "m/s"),
+    "[wind] velocities": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
+    "[air] density": Range(1e-6, 1e4, "kg/m^3"),
+    "[air] viscosity": Range(1e-7, 1.0, "Pa s"),
+    "[drag] cd": Range(1e-3, 1e3),
+    "[drag] smoothing": Range(1e-6, 10.0, "(log10 Re)"),
+    "[drag] points": (Range(1e-6, 1e12, "(Re)"), Range(1e-3, 1e3, "(C_D)")),
+    "[drag] epsilon": Range(0.0, 1.0, "m/s"),
+    "[drag] ct": Range(0.0, 10.0),
+}
+#: The columns of a wind CSV file, by header name.
+CSV_RANGES: dict[str, Range] = {
+    "height": Range(-MAX_COORDINATE, MAX_COORDINATE, "m"),
+    "speed": Range(0.0, MAX_SPEED, "m/s"),
+    "wind_x": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
+    "wind_y": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
+    "wind_z": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
+}
 
 
 @dataclass(frozen=True)
@@ -115,6 +178,18 @@ class _Table:
     def error(self, key: str, message: str) -> InputError:
         return InputError(self.source, self._key(key), message)
 
+    def check_range(self, key: str, values: list[float], entry: int | None = None) -> None:
+        """Raise if a value lies outside ``RANGES`` of ``key`` (per column for a tuple)."""
+        ranges = RANGES.get(self._key(key))
+        if ranges is None:
+            return
+        for k, v in enumerate(values):
+            r = ranges[k % len(ranges)] if isinstance(ranges, tuple) else ranges
+            if v not in r:
+                where = f"entry {entry}: " if entry is not None else ""
+                part = f"component {k + 1} " if len(values) > 1 and not isinstance(ranges, tuple) else ""
+                raise self.error(key, f"{where}{part}must be {r.text()}, got {v:g}")
+
     def has(self, key: str) -> bool:
         return key in self.data
 
@@ -151,6 +226,7 @@ class _Table:
             raise self.error(key, f"must be finite, got {value}")
         if check is not None and not check(value):
             raise self.error(key, f"must be {expect}, got {value:g}")
+        self.check_range(key, [value])
         return value
 
     def integer(self, key: str, default: int, low: int, high: int) -> int:
@@ -192,6 +268,7 @@ class _Table:
             raise self.error(key, f"must be a vector of 3 numbers, got {_describe(value)}")
         if not all(math.isfinite(v) for v in value):
             raise self.error(key, f"must be 3 finite numbers, got {value}")
+        self.check_range(key, [float(v) for v in value])
         return tuple(float(v) for v in value)
 
     def numbers(self, key: str, min_length: int = 2) -> list[float]:
@@ -226,6 +303,12 @@ class _Table:
                 raise self.error(key, f"entry {k + 1}: must be finite numbers, got {row}")
         _check_list(self, key, value, min_length)
         return [tuple(float(v) for v in row) for row in value]
+
+    def check_entries(self, key: str, rows: Sequence[float | tuple[float, ...]]) -> None:
+        """:meth:`check_range` on every entry of a list read by :meth:`numbers` or :meth:`rows`."""
+        for k, row in enumerate(rows):
+            values = [float(v) for v in row] if isinstance(row, tuple) else [float(row)]
+            self.check_range(key, values, k + 1)
 
     def reject(self, key: str, why: str) -> None:
         """Raise if ``key`` is present: it is not used in this configuration."""
@@ -313,8 +396,13 @@ def _segment(top: _Table) -> SegmentStates | None:
     qu, vu = _node(seg, "upper")
     ql, vl = _node(seg, "lower")
     seg.finish()
-    if math.dist(qu, ql) == 0.0:
+    length = math.dist(qu, ql)
+    if length == 0.0:
         raise seg.error("upper", "zero-length segment: upper and lower positions coincide")
+    if length < MIN_SEGMENT_LENGTH:
+        raise seg.error(
+            "upper", f"segment of length {length:g} m: must be at least {MIN_SEGMENT_LENGTH:g} m long"
+        )
     return SegmentStates.from_arrays(qu, ql, vu, vl, diameter)
 
 
@@ -413,6 +501,9 @@ def read_wind_csv(path: Path, wind: _Table) -> tuple[list[float], list[tuple[flo
             )
         if header == CSV_SPEED_HEADER and values[1] < 0.0:
             raise fail(f"row {number}: speed: must be >= 0 (m/s), got {values[1]:g}")
+        for name, value in zip(header, values, strict=True):
+            if value not in CSV_RANGES[name]:
+                raise fail(f"row {number}: {name}: must be {CSV_RANGES[name].text()}, got {value:g}")
         heights.append(values[0])
         rows.append(tuple(values[1:]))
         if len(heights) > MAX_TABLE_POINTS:
@@ -457,6 +548,8 @@ def _table_wind(wind: _Table) -> WindProfile:
             raise wind.error(
                 "speeds", f"must have one entry per height: {len(heights)} heights, {len(speeds)} speeds"
             )
+        wind.check_entries("heights", heights)
+        wind.check_entries("speeds", speeds)
         return TableWind.from_speeds(heights, speeds, unit)
     wind.reject("direction", "not used with velocities (each is a full wind vector)")
     velocities = wind.rows("velocities", 3, "a vector of 3 numbers")
@@ -465,6 +558,8 @@ def _table_wind(wind: _Table) -> WindProfile:
             "velocities",
             f"must have one vector per height: {len(heights)} heights, {len(velocities)} vectors",
         )
+    wind.check_entries("heights", heights)
+    wind.check_entries("velocities", velocities)
     return TableWind(tuple(heights), tuple(velocities))
 
 
@@ -526,6 +621,7 @@ def _table_correlation(drag: _Table) -> DragCoefficientModel:
         if re <= 0.0 or c <= 0.0:
             raise drag.error("points", f"entry {k + 1}: Re and C_D must be > 0, got [{re:g}, {c:g}]")
     _increasing(drag, "points", reynolds, "(Re)")
+    drag.check_entries("points", points)
     return TableCorrelation(tuple(reynolds), tuple(cd))
 
 
@@ -609,6 +705,15 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     if top.has("validate"):
         extra["validate"] = top.raw("validate")
     top.finish()
+    if isinstance(air, IsaAir) and states is not None:
+        for node, z in (("upper", states.upper_position[0, 2]), ("lower", states.lower_position[0, 2])):
+            if z > MAX_ISA_HEIGHT:
+                raise InputError(
+                    source,
+                    f"[segment.{node}] position",
+                    f"height {z:g} m is above {MAX_ISA_HEIGHT:g} m, the highest the ISA troposphere "
+                    "model ([air] model = 'isa') represents (its temperature reaches zero at 44.3 km)",
+                )
     environment = Environment(wind=wind, air=air, drag_coefficient=drag_coefficient, law=law)
     return Case(name, description, source, states, environment, n_elements, epsilon, rule, extra)
 

@@ -67,6 +67,7 @@ from ..errors import FrameUndefinedError
 from ..io.case import Case
 from ..physics.elements import SegmentLoad, element_drag, element_midpoints
 from ..physics.environment import Environment
+from ..physics.finite import require_finite
 from ..physics.segment import SegmentStates
 from ..physics.split import RULE_PROMISES, SPLIT_RULES
 
@@ -440,4 +441,7 @@ def check_case(case: Case, elements: int | None = None, tolerances: Tolerances |
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment] to check")
     n = elements if elements is not None else case.n_elements
-    return check_states(case.states, case.environment, n, case.epsilon, tolerances)
+    result = check_states(case.states, case.environment, n, case.epsilon, tolerances)
+    d = result.distributed
+    require_finite(case.path, {"drag total": d.total, "drag moment": d.moment, "drag power": d.power})
+    return result

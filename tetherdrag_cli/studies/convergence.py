@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from ..io.case import MAX_ELEMENTS, Case
 from ..physics.elements import element_load
 from ..physics.environment import Environment
+from ..physics.finite import require_finite
 from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
 from ..physics.reference import DEFAULT_RTOL, ReferenceResult, reference_load
 from ..physics.segment import SegmentStates
@@ -678,7 +679,7 @@ def convergence_case(
     """
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment]")
-    return convergence_study(
+    result = convergence_study(
         case.states,
         case.environment,
         elements,
@@ -687,6 +688,10 @@ def convergence_case(
         tolerances=tolerances,
         progress=progress,
     )
+    arrays = {f"reference {q}": v[None] for q, v in result.reference.values.items()}
+    arrays.update({f"{q} of the N_E sweep": v for q, v in result.sweep.values.items()})
+    require_finite(case.path, arrays, unit="sweep entry")
+    return result
 
 
 __all__ = [

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
 from ..physics.fast import model_forces
+from ..physics.finite import require_finite_evaluation
 from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states, normalised_errors
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
@@ -186,6 +187,9 @@ def analyse_segment(
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
     ev = evaluate_states(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+    require_finite_evaluation(
+        ev, f"{trajectory.path} (segment {segment.parent}-{segment.node})", unit="instant"
+    )
     assert ev.reference_forces is not None
     time = trajectory.time
     errors = {name: _orbit_errors(res.error or {}, time) for name, res in ev.models.items()}

@@ -46,6 +46,7 @@ from ..errors import InputError, TetherDragError
 
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
 from ..io.case import Case, _Table, load_case
+from ..physics.finite import require_finite_evaluation
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.split import DEFAULT_RULE
@@ -356,7 +357,11 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
         return done(Path(path).stem)
 
     t0 = time.perf_counter()
-    checked = check_case(case, tolerances=Tolerances())
+    try:
+        checked = check_case(case, tolerances=Tolerances())
+    except InputError as exc:  # a non-finite drag: nothing can be checked
+        tests.append(TestResult("load", ERROR, str(exc), seconds=time.perf_counter() - t0, kind="InputError"))
+        return done(case.name)
     seconds = time.perf_counter() - t0
     for rule in [DEFAULT_RULE] + ([case.rule] if case.rule != DEFAULT_RULE else []):
         if add(_rule_test(checked.rules[rule], checked.n_elements, seconds)):
@@ -370,6 +375,7 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
         ev = evaluate_states(
             case.states, case.environment, case.n_elements, case.epsilon, case.rule, rtol=rtol
         )
+        require_finite_evaluation(ev, path)
     except TetherDragError as exc:
         # e.g. [models] rule = "document" on a tether parallel to y: the models cannot be run.
         names = ["split-equals-single", "reference"]
