@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import (
+    FiniteFloatRange,
     emit_json,
     handle_input_errors,
     json_option,
@@ -38,7 +39,7 @@ PLOT_POINTS = 600
 )
 @click.option(
     "--smoothing",
-    type=click.FloatRange(min=0.0, min_open=True),
+    type=FiniteFloatRange(min=0.0, min_open=True),
     default=0.1,
     show_default=True,
     help="Step width in log10(Re) of awebox-piecewise (awebox's reynolds_smoothing).",
@@ -46,7 +47,7 @@ PLOT_POINTS = 600
 @click.option(
     "--range",
     "re_range",
-    type=(click.FloatRange(min=0.0, min_open=True), click.FloatRange(min=0.0, min_open=True)),
+    type=(FiniteFloatRange(min=0.0, min_open=True), FiniteFloatRange(min=0.0, min_open=True)),
     default=(1.0, 1e7),
     show_default=True,
     metavar="LOW HIGH",

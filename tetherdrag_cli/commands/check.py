@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from .options import (
+    FiniteFloatRange,
     elements_option,
     emit_json,
     handle_input_errors,
@@ -21,7 +22,7 @@ if TYPE_CHECKING:
 def _tolerance_option(name: str, text: str) -> Any:
     return click.option(
         f"--{name}-tolerance",
-        type=click.FloatRange(min=0.0, min_open=True),
+        type=FiniteFloatRange(min=0.0, min_open=True),
         default=1e-9,
         show_default=True,
         help=text,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -27,6 +28,28 @@ class InputFailure(click.ClickException):
     """Bad input: one line on stderr, exit code 2."""
 
     exit_code = 2
+
+
+class FiniteFloatRange(click.FloatRange):
+    """A float option that must be finite (``nan``, ``inf`` refused) and in a range.
+
+    Every refusal is an :class:`InputFailure`: one line naming the option, exit code 2 (click's
+    own range errors print the usage text around them). The help shows the range as
+    ``click.FloatRange`` does.
+    """
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        name = param.opts[0] if param is not None and param.opts else "value"
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise InputFailure(f"{name}: {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise InputFailure(f"{name}: must be a finite number, got {value!r}")
+        try:
+            return super().convert(number, param, ctx)
+        except click.BadParameter as exc:
+            raise InputFailure(f"{name}: {exc.message}") from None
 
 
 def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -88,7 +111,7 @@ def reference_tolerance_option() -> Decorator:
     """``--reference-tolerance X``: the relative tolerance of the reference quadrature."""
     return click.option(
         "--reference-tolerance",
-        type=click.FloatRange(1e-15, 1e-2),
+        type=FiniteFloatRange(1e-15, 1e-2),
         default=1e-13,
         show_default=True,
         help="Relative tolerance of the reference quadrature.",
