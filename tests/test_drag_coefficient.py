@@ -383,7 +383,7 @@ def test_cd_plot_and_case(tmp_path: Path) -> None:
         (["-c", "table"], "has no built-in points"),
         (["--range", "100", "10"], "LOW must be below HIGH"),
         (["-c", "nope"], "Invalid value"),
-        (["--smoothing", "0"], "Invalid value"),
+        (["--smoothing", "0"], "--smoothing: 0.0 is not in the range"),  # one line (issue 12)
     ],
 )
 def test_cd_bad_usage(args: list[str], message: str) -> None:

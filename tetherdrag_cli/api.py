@@ -11,6 +11,7 @@ Examples
 
 from __future__ import annotations
 
+from .errors import FrameUndefinedError
 from .io.case import Case
 from .physics.environment import environment_warnings
 from .physics.finite import require_finite_evaluation
@@ -48,14 +49,17 @@ def evaluate_case(
     """
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment] to evaluate")
-    ev = evaluate_states(
-        case.states,
-        case.environment,
-        n_elements=elements if elements is not None else case.n_elements,
-        epsilon=case.epsilon,
-        rule=rule if rule is not None else case.rule,
-        rtol=rtol,
-    )
+    try:
+        ev = evaluate_states(
+            case.states,
+            case.environment,
+            n_elements=elements if elements is not None else case.n_elements,
+            epsilon=case.epsilon,
+            rule=rule if rule is not None else case.rule,
+            rtol=rtol,
+        )
+    except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
+        raise FrameUndefinedError(f"{case.path}: {exc}") from None
     require_finite_evaluation(ev, case.path)
     return ev
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import (
+    INPUT_FILE,
     FiniteFloatRange,
     emit_json,
     handle_input_errors,
@@ -34,7 +35,7 @@ PLOT_POINTS = 600
     "--case",
     "cases",
     multiple=True,
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="Also show the drag coefficient of this case file's [drag] (repeatable), e.g. its table.",
 )
 @click.option(

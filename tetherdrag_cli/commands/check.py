@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from .options import (
+    INPUT_FILE,
     FiniteFloatRange,
     elements_option,
     emit_json,
@@ -139,7 +140,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 
 
 @click.command()
-@click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @elements_option("N_E of the drag the rules are applied to, overriding [models] elements.")
 @_tolerance_option("force", "Largest accepted force residual.")
 @_tolerance_option("moment", "Largest accepted moment residual.")

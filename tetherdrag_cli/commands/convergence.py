@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from .options import (
+    INPUT_FILE,
     InputFailure,
     emit_json,
     handle_input_errors,
@@ -334,7 +335,7 @@ def _safe_name(name: str) -> str:
 
 
 @click.command()
-@click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @click.option(
     "--elements",
     "-n",

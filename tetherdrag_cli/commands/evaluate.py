@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from .options import (
+    INPUT_FILE,
     elements_option,
     emit_json,
     handle_input_errors,
@@ -15,7 +16,7 @@ from .options import (
 
 
 @click.command()
-@click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @elements_option("N_E of 'multi', overriding [models] elements of every case.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
 @reference_tolerance_option()

@@ -52,6 +52,12 @@ class FiniteFloatRange(click.FloatRange):
             raise InputFailure(f"{name}: {exc.message}") from None
 
 
+#: The type of every input file argument: no check by click (whose "is a directory" is a usage
+#: error of several lines); the readers refuse what is not a regular file, in one line.
+INPUT_FILE = click.Path(dir_okay=True, file_okay=True)
+INPUT_FILE.name = "file"  # shown as FILE in --help, as before
+
+
 def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
     """Turn library input errors into :class:`InputFailure`."""
 

@@ -11,6 +11,7 @@ from typing import Any
 import click
 
 from .options import (
+    INPUT_FILE,
     InputFailure,
     elements_option,
     emit_json,
@@ -153,7 +154,7 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
         e_ref = a.drag_energy["reference"]
         for name in ("reference", *models):
             e = a.drag_energy[name]
-            rel = "" if name == "reference" else f"{(e - e_ref) / e_ref:+.2%}"
+            rel = "" if name == "reference" or e_ref == 0.0 else f"{(e - e_ref) / e_ref:+.2%}"
             p.add_row(name, f"{e / 1e3:.4f}", f"{e / period / 1e3:.4f}", rel)
         console.print(p)
 
@@ -262,12 +263,12 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 
 
 @click.command()
-@click.argument("export", type=click.Path(dir_okay=False))
+@click.argument("export", type=INPUT_FILE)
 @click.option(
     "--case",
     "template",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="Template case: wind, air, drag, models ([segment] not needed).",
 )
 @elements_option("N_E of 'multi' (default: the template's).")
@@ -283,7 +284,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
 @click.option(
     "--awebox-outputs",
     default=None,
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="CSV with awebox's tether-drag outputs (default: EXPORT's stem + '-tether-drag.csv' if it exists).",
 )
 @click.option(

@@ -23,6 +23,7 @@ tethers). Columns it does not know are ignored; missing or malformed ones raise
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..physics.segment import SegmentStates
+from .inputs import MAX_EXPORT_BYTES, read_input_text
 
 _POSITION = re.compile(r"^x_q(\d+)_([012])$")
 _OUTPUT = re.compile(r"^outputs_tether_aero_([a-z_]+?)_(upper|lower)(\d+)_([012])$")
@@ -101,15 +103,10 @@ class Trajectory:
 
 
 def _read_table(path: str) -> tuple[list[str], list[list[str]]]:
-    p = Path(path)
-    if not p.exists():
-        raise InputError(path, "", "file not found")
-    if p.is_dir():
-        raise InputError(path, "", "is a directory, not an awebox CSV export")
+    text = read_input_text(path, "an awebox CSV export", MAX_EXPORT_BYTES)
     try:
-        with p.open(newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
-    except (UnicodeDecodeError, csv.Error) as exc:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
         raise InputError(path, "", f"not a readable CSV file ({exc})") from None
     if not rows or not any(cell.strip() for cell in rows[0]):
         raise InputError(path, "", "file is empty")

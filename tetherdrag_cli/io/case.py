@@ -42,6 +42,7 @@ from ..physics.environment import (
 from ..physics.laws import DRAG_LAWS, CrossflowLaw, NoteLaw
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
+from .inputs import MAX_CASE_BYTES, read_input_text
 
 #: Default number of elements of 'multi' when ``[models] elements`` is absent.
 DEFAULT_ELEMENTS = 10
@@ -51,6 +52,8 @@ MAX_ELEMENTS = 1_000_000
 DEFAULT_EPSILON = 1e-6
 #: Most points accepted in a wind table or a C_D table (inline or in a file).
 MAX_TABLE_POINTS = 100_000
+#: Deepest nesting of tables and arrays accepted in a case file (a case needs 3).
+MAX_TOML_DEPTH = 32
 
 
 @dataclass(frozen=True)
@@ -360,23 +363,32 @@ def _non_negative(x: float) -> bool:
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file, turning every failure into an :class:`InputError`."""
     source = str(path)
-    p = Path(path)
-    if not p.exists():
-        raise InputError(source, "", "file not found")
-    if p.is_dir():
-        raise InputError(source, "", "is a directory, not a case file")
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(source, "", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise InputError(source, "", f"cannot read ({exc.strerror})") from None
+    text = read_input_text(path, "a case file", MAX_CASE_BYTES)
     if not text.strip():
         raise InputError(source, "", "file is empty")
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(source, "", f"invalid TOML: {exc}") from None
+    except RecursionError:
+        raise InputError(source, "", f"nested too deeply (at most {MAX_TOML_DEPTH} levels)") from None
+    if _depth(data) > MAX_TOML_DEPTH:
+        raise InputError(source, "", f"nested too deeply (at most {MAX_TOML_DEPTH} levels)")
+    return data
+
+
+def _depth(data: Any) -> int:
+    """Nesting depth of parsed TOML (tables and arrays), without recursion."""
+    deepest = 0
+    stack = [(data, 1)]
+    while stack:
+        value, level = stack.pop()
+        deepest = max(deepest, level)
+        if isinstance(value, dict):
+            stack.extend((v, level + 1) for v in value.values())
+        elif isinstance(value, list):
+            stack.extend((v, level + 1) for v in value)
+    return deepest - 1
 
 
 def _node(table: _Table, key: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -459,16 +471,10 @@ def read_wind_csv(path: Path, wind: _Table) -> tuple[list[float], list[tuple[flo
     def fail(message: str) -> InputError:
         return wind.error("file", f"{path}: {message}")
 
-    if not path.exists():
-        raise fail("file not found")
-    if path.is_dir():
-        raise fail("is a directory, not a CSV file")
     try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise fail(f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise fail(f"cannot read ({exc.strerror})") from None
+        text = read_input_text(path, "a CSV file", MAX_CASE_BYTES)
+    except InputError as exc:
+        raise fail(exc.message) from None
     header: tuple[str, ...] | None = None
     heights: list[float] = []
     rows: list[tuple[float, ...]] = []

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import FrameUndefinedError
 from ..io.case import MAX_ELEMENTS, Case
 from ..physics.elements import element_load
 from ..physics.environment import Environment
@@ -679,15 +680,18 @@ def convergence_case(
     """
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment]")
-    result = convergence_study(
-        case.states,
-        case.environment,
-        elements,
-        epsilon=case.epsilon,
-        rule=rule if rule is not None else case.rule,
-        tolerances=tolerances,
-        progress=progress,
-    )
+    try:
+        result = convergence_study(
+            case.states,
+            case.environment,
+            elements,
+            epsilon=case.epsilon,
+            rule=rule if rule is not None else case.rule,
+            tolerances=tolerances,
+            progress=progress,
+        )
+    except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
+        raise FrameUndefinedError(f"{case.path}: {exc}") from None
     arrays = {f"reference {q}": v[None] for q, v in result.reference.values.items()}
     arrays.update({f"{q} of the N_E sweep": v for q, v in result.sweep.values.items()})
     require_finite(case.path, arrays, unit="sweep entry")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import FrameUndefinedError, InputError
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
 from ..physics.fast import model_forces
@@ -186,10 +187,12 @@ def analyse_segment(
     states = trajectory.states(segment)
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
-    ev = evaluate_states(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
-    require_finite_evaluation(
-        ev, f"{trajectory.path} (segment {segment.parent}-{segment.node})", unit="instant"
-    )
+    where = f"{trajectory.path} (segment {segment.name})"
+    try:
+        ev = evaluate_states(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+    except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
+        raise FrameUndefinedError(f"{where}: {exc}") from None
+    require_finite_evaluation(ev, where, unit="instant")
     assert ev.reference_forces is not None
     time = trajectory.time
     errors = {name: _orbit_errors(res.error or {}, time) for name, res in ev.models.items()}
@@ -259,7 +262,20 @@ def analyse_trajectory(
     >>> (a,) = analyse_trajectory(traj, load_case("cases/awebox-single-kite.toml"))
     >>> a.segment.name, bool(max(a.awebox_deviation["multi"].values()) < 1e-9)
     ('10', True)
+
+    Raises
+    ------
+    InputError
+        When the export holds a single instant: the cycle's energies and mean powers integrate
+        over time.
     """
+    if len(trajectory.time) < 2:
+        raise InputError(
+            trajectory.path,
+            "column time",
+            f"a single instant: a trajectory needs at least 2 (got {len(trajectory.time)}), since the "
+            "energies and mean powers integrate over time; evaluate one state with 'tetherdrag evaluate'",
+        )
     return [
         analyse_segment(trajectory, seg, case, elements, rule, sweep, tolerances, rtol)
         for seg in trajectory.segments

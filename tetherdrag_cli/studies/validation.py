@@ -214,7 +214,9 @@ def collect_paths(paths: Iterable[str]) -> list[str]:
             found = sorted(
                 f
                 for f in p.rglob("*.toml")
-                if f.is_file() and not any(part.startswith(".") for part in f.relative_to(p).parts)
+                # a dangling link is kept (and reported when read), not skipped
+                if (f.is_file() or f.is_symlink())
+                and not any(part.startswith(".") for part in f.relative_to(p).parts)
             )
             if not found:
                 add(p, text)

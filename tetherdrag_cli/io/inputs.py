@@ -1,0 +1,112 @@
+"""Reading a text input file safely: regular files only, bounded in size, decoded with a BOM.
+
+Every text input (case files, wind CSV files, awebox exports) is read through
+:func:`read_input_text`, so that a FIFO, a device (``/dev/zero``), a directory, a dangling link,
+an unreadable or an oversized file are all one :class:`~tetherdrag_cli.errors.InputError` of the
+same form, and nothing blocks: the file is opened with ``O_NONBLOCK`` and checked with
+``fstat`` on the open descriptor (no window between the check and the read).
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+
+from ..errors import InputError
+
+#: Largest case file (TOML) and wind CSV file accepted [bytes]: 10 MiB, far above any real case
+#: (the largest table, 100 000 points, takes about 4 MB).
+MAX_CASE_BYTES = 10 * 1024 * 1024
+#: Largest awebox CSV export accepted [bytes]: 2 GiB (it is read into memory whole).
+MAX_EXPORT_BYTES = 2 * 1024 * 1024 * 1024
+
+
+def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    what : str
+        What it should be, for messages (``"a case file"``).
+    max_bytes : int
+        The size limit [bytes].
+
+    Raises
+    ------
+    InputError
+        ``file not found``, ``dangling link``, ``is a directory``, ``not a regular file``,
+        ``too large``, or ``cannot read (reason)``, naming the file.
+
+    Examples
+    --------
+    >>> try:
+    ...     read_input_bytes("/dev/zero", "a case file", MAX_CASE_BYTES)
+    ... except InputError as exc:
+    ...     print(exc)
+    /dev/zero: not a regular file (a character device), not a case file
+    """
+    source = str(path)
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        if p.is_symlink():
+            raise InputError(source, "", f"dangling link (to {os.readlink(p)})") from None
+        raise InputError(source, "", "file not found") from None
+    except IsADirectoryError:
+        raise InputError(source, "", f"is a directory, not {what}") from None
+    except OSError as exc:
+        raise InputError(source, "", f"cannot read ({exc.strerror})") from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise InputError(source, "", f"is a directory, not {what}")
+        if not stat.S_ISREG(info.st_mode):
+            raise InputError(source, "", f"not a regular file ({_kind(info.st_mode)}), not {what}")
+        if info.st_size > max_bytes:
+            raise InputError(source, "", f"too large ({info.st_size} bytes; at most {max_bytes} for {what})")
+        chunks = []
+        size = 0
+        while size <= max_bytes:
+            chunk = os.read(fd, min(1 << 20, max_bytes + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        if size > max_bytes:  # grew while being read
+            raise InputError(source, "", f"too large (more than {max_bytes} bytes for {what})")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise InputError(source, "", f"cannot read ({exc.strerror})") from None
+    finally:
+        os.close(fd)
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode):
+        return "a character device"
+    if stat.S_ISBLK(mode):
+        return "a block device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "not a file"
+
+
+def read_input_text(path: str | Path, what: str, max_bytes: int = MAX_CASE_BYTES) -> str:
+    """:func:`read_input_bytes` decoded as UTF-8, a leading byte-order mark (BOM) dropped.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_input_bytes`, or ``not UTF-8 text (reason at byte N)``.
+    """
+    data = read_input_bytes(path, what, max_bytes)
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(str(path), "", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
