@@ -10,10 +10,14 @@ as for the element models.
 
 Method: globally adaptive 21-point Gauss-Kronrod quadrature (the rule pair of QUADPACK's
 ``dqk21``), vectorised across states: every state keeps its own list of intervals, and all
-intervals of all states are evaluated together in one call of the integrand. The integral is
-first split at the heights where the wind profile has a kink (power law at the ground, log law
-at the roughness length); kinks the geometry causes (the apparent velocity through zero, the
-tether parallel to it) are found by the adaptive bisection.
+intervals of all states are evaluated together in one call of the integrand. The integral
+starts from ``INITIAL_INTERVALS`` equal intervals, split at every feature the case defines: the
+heights where the wind profile has a kink (power law at the ground, log law at the roughness
+length, the heights of a table), and the positions where the Reynolds number meets a feature of
+the drag coefficient (its ``feature_reynolds``: a table's points, a blend's step centres), found
+per state by :func:`reynolds_feature_positions`. Kinks the geometry causes (the tether parallel
+to the apparent velocity; its passing through zero unless C_D depends on Re) are found by the
+adaptive bisection.
 
 Error estimate: per interval ``|K21 - G10|`` for ``D`` plus the same for ``M1`` (Euclidean
 norms), summed over the intervals of a state, divided by ``|D*|``. It estimates the error of
@@ -21,7 +25,10 @@ the 10-point Gauss rule, so it is pessimistic for the 21-point result that is re
 bounds the normalised errors the tool reports for the total, the node forces (every split rule
 is a combination of ``D`` and ``M1`` with coefficients at most 1) and the moment. A state
 whose estimate exceeds the tolerance when the limits are reached is returned with
-``converged = False``; the commands say so.
+``converged = False``; the commands say so. The estimate is honest only where no feature lies
+inside an interval: a Gauss-Kronrod pair does not see a feature between its nodes (both rules
+miss it and ``|K21 - G10|`` stays at round-off), which is why the case's features are split at
+first (``docs/convergence.md``, "Features the reference splits at").
 """
 
 from __future__ import annotations
