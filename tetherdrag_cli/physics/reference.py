@@ -164,11 +164,14 @@ def _golden_extrema(
     """
     ratio = (np.sqrt(5.0) - 1.0) / 2.0
     a, b = lo.copy(), hi.copy()
+    sub = states.take(sid)  # once: the loop evaluates row k of sub at its bracket k
+    both = np.empty((len(sid), 2))
     for _ in range(80):
         c = b - ratio * (b - a)
         d = a + ratio * (b - a)
-        fc = sign * _flat_reynolds(states, environment, sid, c)
-        fd = sign * _flat_reynolds(states, environment, sid, d)
+        both[:, 0], both[:, 1] = c, d
+        values = sign[:, None] * reynolds_numbers(sub, both, environment, 0.0)
+        fc, fd = values[:, 0], values[:, 1]
         left = fc > fd  # the extremum lies in [a, d]
         b = np.where(left, d, b)
         a = np.where(left, a, c)
@@ -251,9 +254,10 @@ def reynolds_feature_positions(
     a, b = lo_phi[piece], hi_phi[piece]
     rising = hi_re[piece] > lo_re[piece]
     csid = psid[piece]
+    sub = states.take(csid)  # once: the loop evaluates row k of sub at its bracket k
     for _ in range(_ROOT_STEPS):
         mid = 0.5 * (a + b)
-        below = _flat_reynolds(states, environment, csid, mid) < target
+        below = reynolds_numbers(sub, mid[:, None], environment, 0.0)[:, 0] < target
         left = below != rising  # the crossing lies in [a, mid]
         b = np.where(left, mid, b)
         a = np.where(left, a, mid)
