@@ -219,24 +219,27 @@ def reynolds_feature_positions(
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0))
     if m == 0 or len(features) == 0 or not model.needs_reynolds:
         return empty
-    grid = np.broadcast_to(np.linspace(0.0, 1.0, REYNOLDS_SAMPLES + 1), (m, REYNOLDS_SAMPLES + 1))
+    # the samples, flat (state, phi), sorted per state: equal intervals plus the wind's kinks
+    base = np.linspace(0.0, 1.0, REYNOLDS_SAMPLES + 1)
+    gsid = np.repeat(np.arange(m, dtype=np.int64), len(base))
+    gphi = np.tile(base, m)
     if breakpoints is not None and breakpoints.size:
-        grid = np.concatenate([grid, np.where(np.isnan(breakpoints), 1.0, breakpoints)], axis=1)
-    grid = np.sort(grid, axis=1)
-    rows = np.broadcast_to(np.arange(m)[:, None], grid.shape)
-    re = _flat_reynolds(states, environment, rows.ravel().astype(np.int64), grid.ravel()).reshape(grid.shape)
-    # extrema of the samples: the sampled differences change sign at point i
-    diff = np.diff(re, axis=1)
-    turn = diff[:, :-1] * diff[:, 1:] < 0.0
-    ti, tj = np.nonzero(turn)
-    esid = ti.astype(np.int64)
-    extrema = _golden_extrema(
-        states, environment, esid, grid[ti, tj], grid[ti, tj + 2], np.sign(diff[ti, tj])
-    )
-    # the grid with the extrema added, sorted per state
-    sid_all = np.concatenate([rows.ravel().astype(np.int64), esid])
-    phi_all = np.concatenate([grid.ravel(), extrema])
-    re_all = np.concatenate([re.ravel(), _flat_reynolds(states, environment, esid, extrema)])
+        ki, kj = np.nonzero(~np.isnan(breakpoints))
+        gsid = np.concatenate([gsid, ki.astype(np.int64)])
+        gphi = np.concatenate([gphi, breakpoints[ki, kj]])
+        order = np.lexsort((gphi, gsid))
+        gsid, gphi = gsid[order], gphi[order]
+    re = _flat_reynolds(states, environment, gsid, gphi)
+    # extrema of the samples: the sampled differences change sign at a point (within a state)
+    same = gsid[1:] == gsid[:-1]
+    diff = np.where(same, np.diff(re), 0.0)
+    turn = np.flatnonzero((diff[:-1] * diff[1:] < 0.0) & same[:-1] & same[1:])
+    esid = gsid[turn + 1]
+    extrema = _golden_extrema(states, environment, esid, gphi[turn], gphi[turn + 2], np.sign(diff[turn]))
+    # the samples with the extrema added
+    sid_all = np.concatenate([gsid, esid])
+    phi_all = np.concatenate([gphi, extrema])
+    re_all = np.concatenate([re, _flat_reynolds(states, environment, esid, extrema)])
     order = np.lexsort((phi_all, sid_all))
     sid_all, phi_all, re_all = sid_all[order], phi_all[order], re_all[order]
     same = sid_all[1:] == sid_all[:-1]
