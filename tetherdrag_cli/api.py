@@ -11,7 +11,9 @@ Examples
 
 from __future__ import annotations
 
+from .errors import FrameUndefinedError
 from .io.case import Case
+from .physics.finite import require_finite_evaluation
 from .physics.models import Evaluation, evaluate_states
 from .physics.plausibility import input_warnings
 from .physics.reference import DEFAULT_RTOL
@@ -40,17 +42,27 @@ def evaluate_case(
     >>> ev = evaluate_case(load_case("cases/note-worked-example.toml"), elements=2)
     >>> float(ev.models["multi"].forces.total[0, 0])  # the note's N_E = 2 value
     20.0
+
+    Raises
+    ------
+    InputError
+        When a force or moment comes out NaN or infinite (the case names the file).
     """
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment] to evaluate")
-    return evaluate_states(
-        case.states,
-        case.environment,
-        n_elements=elements if elements is not None else case.n_elements,
-        epsilon=case.epsilon,
-        rule=rule if rule is not None else case.rule,
-        rtol=rtol,
-    )
+    try:
+        ev = evaluate_states(
+            case.states,
+            case.environment,
+            n_elements=elements if elements is not None else case.n_elements,
+            epsilon=case.epsilon,
+            rule=rule if rule is not None else case.rule,
+            rtol=rtol,
+        )
+    except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
+        raise FrameUndefinedError(f"{case.path}: {exc}") from None
+    require_finite_evaluation(ev, case.path)
+    return ev
 
 
 def evaluation_warnings(case: Case, ev: Evaluation, state: int | None = None) -> list[str]:

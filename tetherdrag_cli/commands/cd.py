@@ -8,6 +8,8 @@ import click
 
 from .interrupts import interruptible
 from .options import (
+    INPUT_FILE,
+    FiniteFloatRange,
     SuggestingChoice,
     emit_json,
     handle_input_errors,
@@ -37,12 +39,12 @@ PLOT_POINTS = 600
     "--case",
     "cases",
     multiple=True,
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="Also show the drag coefficient of this case file's [drag] (repeatable), e.g. its table.",
 )
 @click.option(
     "--smoothing",
-    type=click.FloatRange(min=0.0, min_open=True),
+    type=FiniteFloatRange(min=0.0, min_open=True),
     default=0.1,
     show_default=True,
     help="Step width in log10(Re) of awebox-piecewise (awebox's reynolds_smoothing).",
@@ -50,7 +52,7 @@ PLOT_POINTS = 600
 @click.option(
     "--range",
     "re_range",
-    type=(click.FloatRange(min=0.0, min_open=True), click.FloatRange(min=0.0, min_open=True)),
+    type=(FiniteFloatRange(min=0.0, min_open=True), FiniteFloatRange(min=0.0, min_open=True)),
     default=(1.0, 1e7),
     show_default=True,
     metavar="LOW HIGH",

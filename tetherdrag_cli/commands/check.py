@@ -8,6 +8,8 @@ import click
 
 from .interrupts import interruptible
 from .options import (
+    INPUT_FILE,
+    FiniteFloatRange,
     elements_option,
     emit_json,
     exit_if_strict,
@@ -25,7 +27,7 @@ if TYPE_CHECKING:
 def _tolerance_option(name: str, text: str) -> Any:
     return click.option(
         f"--{name}-tolerance",
-        type=click.FloatRange(min=0.0, min_open=True),
+        type=FiniteFloatRange(min=0.0, min_open=True),
         default=1e-9,
         show_default=True,
         help=text,
@@ -145,7 +147,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 
 
 @click.command()
-@click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @elements_option("N_E of the drag the rules are applied to, overriding [models] elements.")
 @_tolerance_option("force", "Largest accepted force residual.")
 @_tolerance_option("moment", "Largest accepted moment residual.")

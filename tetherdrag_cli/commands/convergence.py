@@ -14,6 +14,7 @@ import click
 
 from .interrupts import interruptible
 from .options import (
+    INPUT_FILE,
     InputFailure,
     emit_json,
     exit_if_strict,
@@ -349,7 +350,7 @@ def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]
 
 
 @click.command()
-@click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @click.option(
     "--elements",
     "-n",

@@ -6,6 +6,7 @@ import click
 
 from .interrupts import interruptible
 from .options import (
+    INPUT_FILE,
     elements_option,
     emit_json,
     exit_if_strict,
@@ -19,7 +20,7 @@ from .options import (
 
 
 @click.command()
-@click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @elements_option("N_E of 'multi', overriding [models] elements of every case.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
 @reference_tolerance_option()

@@ -10,6 +10,7 @@ import click
 
 from .interrupts import interruptible
 from .options import (
+    INPUT_FILE,
     MAX_ELEMENTS_OPTION,
     InputFailure,
     elements_option,
@@ -161,7 +162,7 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
         e_ref = a.drag_energy["reference"]
         for name in ("reference", *models):
             e = a.drag_energy[name]
-            rel = "" if name == "reference" else f"{(e - e_ref) / e_ref:+.2%}"
+            rel = "" if name == "reference" or e_ref == 0.0 else f"{(e - e_ref) / e_ref:+.2%}"
             p.add_row(name, f"{e / 1e3:.4f}", f"{e / period / 1e3:.4f}", rel)
         console.print(p)
 
@@ -360,12 +361,12 @@ def _write_results(handle: IO[bytes], traj: Any, case: Any, analyses: list[Any])
 
 
 @click.command()
-@click.argument("export", type=click.Path(dir_okay=False))
+@click.argument("export", type=INPUT_FILE)
 @click.option(
     "--case",
     "template",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="Template case: wind, air, drag, models ([segment] not needed).",
 )
 @elements_option("N_E of 'multi' (default: the template's).")
@@ -381,7 +382,7 @@ def _write_results(handle: IO[bytes], traj: Any, case: Any, analyses: list[Any])
 @click.option(
     "--awebox-outputs",
     default=None,
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="CSV with awebox's tether-drag outputs (default: EXPORT's stem + '-tether-drag.csv' if it exists).",
 )
 @click.option(

@@ -10,10 +10,14 @@ as for the element models.
 
 Method: globally adaptive 21-point Gauss-Kronrod quadrature (the rule pair of QUADPACK's
 ``dqk21``), vectorised across states: every state keeps its own list of intervals, and all
-intervals of all states are evaluated together in one call of the integrand. The integral is
-first split at the heights where the wind profile has a kink (power law at the ground, log law
-at the roughness length); kinks the geometry causes (the apparent velocity through zero, the
-tether parallel to it) are found by the adaptive bisection.
+intervals of all states are evaluated together in one call of the integrand. The integral
+starts from ``INITIAL_INTERVALS`` equal intervals, split at every feature the case defines: the
+heights where the wind profile has a kink (power law at the ground, log law at the roughness
+length, the heights of a table), and the positions where the Reynolds number meets a feature of
+the drag coefficient (its ``feature_reynolds``: a table's points, a blend's step centres), found
+per state by :func:`reynolds_feature_positions`. Kinks the geometry causes (the tether parallel
+to the apparent velocity; its passing through zero unless C_D depends on Re) are found by the
+adaptive bisection.
 
 Error estimate: per interval ``|K21 - G10|`` for ``D`` plus the same for ``M1`` (Euclidean
 norms), summed over the intervals of a state, divided by ``|D*|``. It estimates the error of
@@ -21,7 +25,10 @@ the 10-point Gauss rule, so it is pessimistic for the 21-point result that is re
 bounds the normalised errors the tool reports for the total, the node forces (every split rule
 is a combination of ``D`` and ``M1`` with coefficients at most 1) and the moment. A state
 whose estimate exceeds the tolerance when the limits are reached is returned with
-``converged = False``; the commands say so.
+``converged = False``; the commands say so. The estimate is honest only where no feature lies
+inside an interval: a Gauss-Kronrod pair does not see a feature between its nodes (both rules
+miss it and ``|K21 - G10|`` stays at round-off), which is why the case's features are split at
+first (``docs/convergence.md``, "Features the reference splits at").
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .elements import SegmentLoad, drag_density
+from .elements import SegmentLoad, drag_density, reynolds_numbers
 from .environment import Environment
 from .segment import SegmentStates
 
@@ -88,6 +95,13 @@ GAUSS_WEIGHTS = np.concatenate([_g[:-1], _g[::-1]])
 
 #: Default relative tolerance of the reference on ``|D*|``.
 DEFAULT_RTOL = 1e-13
+#: Equal intervals the quadrature starts from, before the features are added (docs/convergence.md,
+#: "Features the reference splits at", says how this was measured).
+INITIAL_INTERVALS = 4
+#: Equal intervals on which the Reynolds number is sampled to find its extrema along a segment.
+REYNOLDS_SAMPLES = 128
+#: Bisection (and golden-section) steps: enough to bring a bracket of width 1 below 1e-16.
+_ROOT_STEPS = 56
 
 
 @dataclass(frozen=True)
@@ -127,6 +141,136 @@ def kink_positions(states: SegmentStates, environment: Environment) -> NDArray[n
     with np.errstate(divide="ignore", invalid="ignore"):
         p = (heights[None, :] - zl[:, None]) / dz[:, None]
     return np.where((p > 0.0) & (p < 1.0), p, np.nan)
+
+
+def _flat_reynolds(
+    states: SegmentStates, environment: Environment, sid: NDArray[np.int64], phi: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Exact-norm Reynolds numbers [-] of states ``sid`` at positions ``phi`` (both shape (K,))."""
+    return reynolds_numbers(states.take(sid), phi[:, None], environment, 0.0)[:, 0]
+
+
+def _golden_extrema(
+    states: SegmentStates,
+    environment: Environment,
+    sid: NDArray[np.int64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    sign: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Positions of the extremum of ``Re`` in each bracket ``[lo, hi]`` by golden section [-].
+
+    ``sign`` is +1 for a maximum, -1 for a minimum; vectorised over the brackets.
+    """
+    ratio = (np.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo.copy(), hi.copy()
+    sub = states.take(sid)  # once: the loop evaluates row k of sub at its bracket k
+    both = np.empty((len(sid), 2))
+    for _ in range(80):
+        c = b - ratio * (b - a)
+        d = a + ratio * (b - a)
+        both[:, 0], both[:, 1] = c, d
+        values = sign[:, None] * reynolds_numbers(sub, both, environment, 0.0)
+        fc, fd = values[:, 0], values[:, 1]
+        left = fc > fd  # the extremum lies in [a, d]
+        b = np.where(left, d, b)
+        a = np.where(left, a, c)
+        if np.all(b - a < 1e-15):
+            break
+    return 0.5 * (a + b)
+
+
+def reynolds_feature_positions(
+    states: SegmentStates, environment: Environment, breakpoints: NDArray[np.float64] | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """Positions ``phi`` where the Reynolds number of each segment meets a feature of ``C_D(Re)``.
+
+    Parameters
+    ----------
+    states : SegmentStates
+        ``M`` segment states.
+    environment : Environment
+        Its drag coefficient's ``feature_reynolds`` [-] (a table's points, a blend's step
+        centres) are the features; a model without them (or that needs no ``Re``) has none.
+    breakpoints : ndarray, shape (M, H), optional
+        Positions already known to be kinks of the wind (NaN where absent) [-].
+
+    Returns
+    -------
+    sid : ndarray of int, shape (K,)
+        The state of each position.
+    phi : ndarray, shape (K,)
+        Positions in (0, 1) [-]: every crossing of a feature Reynolds number, and every interior
+        extremum of ``Re(phi)`` (where ``|u_a|`` has a minimum, a kink where ``u_a = 0``).
+
+    Notes
+    -----
+    ``Re = rho |u_a| d / mu`` is monotone between its extrema. They are found per state from
+    ``REYNOLDS_SAMPLES`` equal intervals plus the wind's kinks (a sign change of the sampled
+    differences) and refined by golden section; each crossing of a feature ``Re_k`` is then
+    bracketed between consecutive points of that grid (with the extrema added) and found by
+    bisection to round-off, all states and crossings at once. An extremum is missed only when
+    two lie within two sample intervals of each other.
+    """
+    model = environment.drag_coefficient
+    features = np.unique(np.asarray(getattr(model, "feature_reynolds", ()), dtype=float))
+    features = features[np.isfinite(features) & (features > 0.0)]
+    m = len(states)
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0))
+    if m == 0 or len(features) == 0 or not model.needs_reynolds:
+        return empty
+    # the samples, flat (state, phi), sorted per state: equal intervals plus the wind's kinks
+    base = np.linspace(0.0, 1.0, REYNOLDS_SAMPLES + 1)
+    gsid = np.repeat(np.arange(m, dtype=np.int64), len(base))
+    gphi = np.tile(base, m)
+    if breakpoints is not None and breakpoints.size:
+        ki, kj = np.nonzero(~np.isnan(breakpoints))
+        gsid = np.concatenate([gsid, ki.astype(np.int64)])
+        gphi = np.concatenate([gphi, breakpoints[ki, kj]])
+        order = np.lexsort((gphi, gsid))
+        gsid, gphi = gsid[order], gphi[order]
+    re = _flat_reynolds(states, environment, gsid, gphi)
+    # extrema of the samples: the sampled differences change sign at a point (within a state)
+    same = gsid[1:] == gsid[:-1]
+    diff = np.where(same, np.diff(re), 0.0)
+    turn = np.flatnonzero((diff[:-1] * diff[1:] < 0.0) & same[:-1] & same[1:])
+    esid = gsid[turn + 1]
+    extrema = _golden_extrema(states, environment, esid, gphi[turn], gphi[turn + 2], np.sign(diff[turn]))
+    # the samples with the extrema added
+    sid_all = np.concatenate([gsid, esid])
+    phi_all = np.concatenate([gphi, extrema])
+    re_all = np.concatenate([re, _flat_reynolds(states, environment, esid, extrema)])
+    order = np.lexsort((phi_all, sid_all))
+    sid_all, phi_all, re_all = sid_all[order], phi_all[order], re_all[order]
+    same = sid_all[1:] == sid_all[:-1]
+    lo_phi, hi_phi = phi_all[:-1][same], phi_all[1:][same]
+    lo_re, hi_re = re_all[:-1][same], re_all[1:][same]
+    psid = sid_all[:-1][same]
+    # features strictly between the end values of each monotone piece
+    small, large = np.minimum(lo_re, hi_re), np.maximum(lo_re, hi_re)
+    first = np.searchsorted(features, small, side="right")
+    stop = np.searchsorted(features, large, side="left")
+    count = np.maximum(stop - first, 0)
+    piece = np.repeat(np.arange(len(psid)), count)
+    offset = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    target = features[first[piece] + offset]
+    a, b = lo_phi[piece], hi_phi[piece]
+    rising = hi_re[piece] > lo_re[piece]
+    csid = psid[piece]
+    sub = states.take(csid)  # once: the loop evaluates row k of sub at its bracket k
+    for _ in range(_ROOT_STEPS):
+        mid = 0.5 * (a + b)
+        below = reynolds_numbers(sub, mid[:, None], environment, 0.0)[:, 0] < target
+        left = below != rising  # the crossing lies in [a, mid]
+        b = np.where(left, mid, b)
+        a = np.where(left, a, mid)
+    crossings = 0.5 * (a + b)
+    # features met exactly at a sample point
+    hit = np.isin(re_all, features) & (phi_all > 0.0) & (phi_all < 1.0)
+    sid_out = np.concatenate([esid, csid, sid_all[hit]])
+    phi_out = np.concatenate([extrema, crossings, phi_all[hit]])
+    inside = (phi_out > 0.0) & (phi_out < 1.0)
+    return sid_out[inside], phi_out[inside]
 
 
 def _gauss_kronrod(
@@ -197,15 +341,22 @@ def reference_load(
     (64.0, True)
     """
     m = len(states)
-    # Initial intervals: [0, 1] split at the kinks, built without a loop over states.
-    kinks = np.sort(kink_positions(states, environment), axis=1)  # NaN sort last
-    edges = np.concatenate([np.zeros((m, 1)), kinks, np.ones((m, 1))], axis=1)
-    edges = np.where(np.isnan(edges), 1.0, edges)
-    lower, upper = edges[:, :-1], edges[:, 1:]
-    nonempty = upper > lower
-    sid = np.broadcast_to(np.arange(m)[:, None], lower.shape)[nonempty].astype(np.int64)
-    a = lower[nonempty]
-    b = upper[nonempty]
+    # Initial intervals: INITIAL_INTERVALS equal ones, split at every feature the case defines
+    # (the wind's kinks, and where Re meets a feature of C_D), built without a loop over states.
+    kinks = kink_positions(states, environment)
+    fsid, fphi = reynolds_feature_positions(states, environment, kinks)
+    ksid, kphi = np.nonzero(~np.isnan(kinks))
+    equal = np.linspace(0.0, 1.0, INITIAL_INTERVALS + 1)
+    points_sid = np.concatenate([np.repeat(np.arange(m), len(equal)), ksid.astype(np.int64), fsid]).astype(
+        np.int64
+    )
+    points = np.concatenate([np.tile(equal, m), kinks[ksid, kphi], fphi])
+    order = np.lexsort((points, points_sid))
+    points_sid, points = points_sid[order], points[order]
+    pair = (points_sid[1:] == points_sid[:-1]) & (points[1:] > points[:-1])
+    sid = points_sid[:-1][pair]
+    a = points[:-1][pair]
+    b = points[1:][pair]
     value, err, absolute = _gauss_kronrod(states, environment, sid, a, b)
 
     done_value = np.zeros((m, 6))

@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import FrameUndefinedError, InputError
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
+from ..physics.finite import require_finite_evaluation
 from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, normalised_errors
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
@@ -185,9 +187,14 @@ def analyse_segment(
     states = trajectory.states(segment)
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
-    # In chunks of instants that fit the memory budget: N_E = 10^6 over 400 instants in one
-    # call would need about 95 GiB of temporaries.
-    ev = evaluate_in_chunks(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+    where = f"{trajectory.path} (segment {segment.name})"
+    try:
+        # In chunks of instants that fit the memory budget: N_E = 10^6 over 400 instants in one
+        # call would need about 95 GiB of temporaries.
+        ev = evaluate_in_chunks(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+    except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
+        raise FrameUndefinedError(f"{where}: {exc}") from None
+    require_finite_evaluation(ev, where, unit="instant")
     assert ev.reference_forces is not None
     time = trajectory.time
     errors = {name: _orbit_errors(res.error or {}, time) for name, res in ev.models.items()}
@@ -259,7 +266,20 @@ def analyse_trajectory(
     >>> (a,) = analyse_trajectory(traj, load_case("cases/awebox-single-kite.toml"))
     >>> a.segment.name, bool(max(a.awebox_deviation["multi"].values()) < 1e-9)
     ('10', True)
+
+    Raises
+    ------
+    InputError
+        When the export holds a single instant: the cycle's energies and mean powers integrate
+        over time.
     """
+    if len(trajectory.time) < 2:
+        raise InputError(
+            trajectory.path,
+            "column time",
+            f"a single instant: a trajectory needs at least 2 (got {len(trajectory.time)}), since the "
+            "energies and mean powers integrate over time; evaluate one state with 'tetherdrag evaluate'",
+        )
     return [
         analyse_segment(trajectory, seg, case, elements, rule, sweep, tolerances, rtol)
         for seg in trajectory.segments

@@ -47,6 +47,7 @@ from ..errors import InputError, TetherDragError
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
 from ..io.case import Case, _Table, load_case
 from ..io.outputs import Transaction
+from ..physics.finite import require_finite_evaluation
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
 from ..physics.plausibility import input_warnings
 from ..physics.reference import DEFAULT_RTOL
@@ -230,7 +231,9 @@ def collect_paths(paths: Iterable[str]) -> list[str]:
             found = sorted(
                 f
                 for f in p.rglob("*.toml")
-                if f.is_file() and not any(part.startswith(".") for part in f.relative_to(p).parts)
+                # a dangling link is kept (and reported when read), not skipped
+                if (f.is_file() or f.is_symlink())
+                and not any(part.startswith(".") for part in f.relative_to(p).parts)
             )
             if not found:
                 add(p, text)
@@ -377,7 +380,11 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     has_table = "validate" in case.extra
 
     t0 = time.perf_counter()
-    checked = check_case(case, tolerances=Tolerances())
+    try:
+        checked = check_case(case, tolerances=Tolerances())
+    except InputError as exc:  # a non-finite drag: nothing can be checked
+        tests.append(TestResult("load", ERROR, str(exc), seconds=time.perf_counter() - t0, kind="InputError"))
+        return done(case.name)
     seconds = time.perf_counter() - t0
     for rule in [DEFAULT_RULE] + ([case.rule] if case.rule != DEFAULT_RULE else []):
         if add(_rule_test(checked.rules[rule], checked.n_elements, seconds)):
@@ -391,6 +398,7 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
         ev = evaluate_states(
             case.states, case.environment, case.n_elements, case.epsilon, case.rule, rtol=rtol
         )
+        require_finite_evaluation(ev, path)
     except TetherDragError as exc:
         # e.g. [models] rule = "document" on a tether parallel to y: the models cannot be run.
         names = ["split-equals-single", "reference"]
