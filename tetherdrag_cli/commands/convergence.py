@@ -17,17 +17,20 @@ from .options import (
     emit_json,
     handle_input_errors,
     json_option,
+    parse_sweep,
+    parse_tolerances,
     plot_dir_option,
     plot_option,
+    quantity_option,
     rule_option,
+    sweep_option,
+    tolerances_option,
 )
 
 if TYPE_CHECKING:
     from ..io.case import Case
     from ..studies.convergence import Convergence
 
-#: Largest N_E accepted on the command line (as ``[models] elements``).
-MAX_ELEMENTS = 1_000_000
 #: The sweep must take longer than this before a progress bar appears [s].
 PROGRESS_DELAY = 0.5
 PLOT_FORMATS = ("png", "svg", "pdf")
@@ -47,52 +50,13 @@ STATUS_TEXT = {
 }
 
 
-def parse_elements(text: str | None) -> list[int]:
-    """``1,2,4,...`` or ``A..B`` (A, 2A, 4A, ... up to B); raise :class:`InputFailure` on bad input."""
+def parse_elements(text: str | None, option: str = "--sweep") -> list[int]:
+    """The sweep of ``--sweep`` (default ``1..1024``); see :func:`options.parse_sweep`."""
     from ..studies.convergence import DEFAULT_ELEMENTS
 
     if text is None:
         return list(DEFAULT_ELEMENTS)
-    out: list[int] = []
-    for part in (p.strip() for p in text.split(",")):
-        m = re.fullmatch(r"(\d+)\s*\.\.\s*(\d+)", part)
-        try:
-            if m:
-                first, last = int(m.group(1)), int(m.group(2))
-                if first < 1 or last < first:
-                    raise ValueError
-                values = [first * 2**k for k in range(64) if first * 2**k <= last]
-            else:
-                values = [int(part)]
-        except ValueError:
-            raise InputFailure(
-                f"--elements: {part!r} is not a positive integer or a range A..B (A <= B)"
-            ) from None
-        for v in values:
-            if not 1 <= v <= MAX_ELEMENTS:
-                raise InputFailure(f"--elements: {v} is out of range 1..{MAX_ELEMENTS}")
-        out.extend(values)
-    return sorted(set(out))
-
-
-def parse_tolerances(texts: Sequence[str]) -> list[float]:
-    """Repeated and/or comma-separated tolerances, each finite and > 0; default 1e-2,1e-3,1e-4."""
-    from ..studies.convergence import DEFAULT_TOLERANCES
-
-    if not texts:
-        return list(DEFAULT_TOLERANCES)
-    out: list[float] = []
-    for text in texts:
-        for part in (p.strip() for p in text.split(",")):
-            try:
-                value = float(part)
-            except ValueError:
-                raise InputFailure(f"--tolerance: {part!r} is not a number") from None
-            if not (math.isfinite(value) and value > 0.0):
-                raise InputFailure(f"--tolerance: must be a finite number > 0, got {part!r}")
-            if value not in out:
-                out.append(value)
-    return out
+    return parse_sweep(text, option)
 
 
 def _num(x: float) -> float | None:
@@ -125,11 +89,37 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
     needed = {
         tolerance_key(e.tolerance): {
             "n_elements": e.n_elements,
+            "exact": e.exact,
             "extrapolated": e.extrapolated,
+            "quantity": e.quantity,
+            "predicted": e.predicted,
+            "predicted_range": list(e.predicted_range) if e.predicted_range is not None else None,
+            "error": _num(e.error) if e.error is not None else None,
             "exceeded_again_at": e.exceeded_again_at,
+            "stays_below_from": e.stays_below_from,
+            "checked": e.checked,
             "note": e.note,
         }
         for e in c.needed
+    }
+    p = c.predicted
+    predicted = {
+        "value": {q: p.value[q] for q in QUANTITIES},
+        "cause": p.cause,
+        "singular_exponent": p.singular,
+        "oscillating": p.oscillating,
+        "logarithmic": p.logarithmic,
+        "asymptotic_from": p.asymptotic_from,
+        "features": list(p.features),
+    }
+    models = {
+        q: {
+            "kind": m.kind,
+            "exponents": list(m.exponents),
+            "fit_range": list(m.fit_range) if m.fit_range is not None else None,
+            "note": m.note,
+        }
+        for q, m in c.models.items()
     }
     richardson = None
     if c.richardson is not None:
@@ -146,7 +136,13 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
         "epsilon": c.epsilon,
         "length": c.length,
         "rows": rows,
+        "description": case.description,
         "observed_order": {q: _num(c.fit.order[q]) for q in QUANTITIES},
+        "predicted_order": predicted,
+        "oscillating": c.is_oscillating,
+        "oscillation_count": dict(c.oscillating),
+        "error_model": models,
+        "quantity": c.quantity,
         "fit_range": list(c.fit.fit_range) if c.fit.fit_range is not None else None,
         "fit": {
             "stable": c.fit.stable,
@@ -248,9 +244,9 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         ]
     )
 
-    title = f"{case.name}: observed order p (error ~ C N_E^-p)"
+    title = f"{case.name}: order of convergence, observed (error ~ C N_E^-p) and predicted"
     orders = Table(title=title, title_justify="left", min_width=len(title))
-    for col in ("quantity", "order p", "spread of local slopes", "Richardson - reference"):
+    for col in ("quantity", "observed p", "predicted", "spread of local slopes", "Richardson - reference"):
         orders.add_column(col, justify="left" if col == "quantity" else "right")
     for q in QUANTITIES:
         p = fit.order[q]
@@ -258,12 +254,19 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         orders.add_row(
             QUANTITY_LABELS[q],
             f"{p:.3f}" if math.isfinite(p) else "-",
+            f"{c.predicted.value[q]:.3g}",
             f"{fit.slope_spread[q]:.3f}" if math.isfinite(fit.slope_spread[q]) else "-",
             _e(rich_diff) if c.richardson is not None else "-",
         )
-    notes = [f"fit range: {fit.reason}"]
+    notes = [f"predicted: {c.predicted.cause}", f"fit range: {fit.reason}"]
     if not fit.stable and fit.fit_range is not None:
-        notes.append(f"UNCERTAIN: the local slopes vary by more than {SLOPE_SPREAD:g} in every range")
+        if c.is_oscillating:
+            notes.append("OSCILLATING: the local slopes go up and down; the order is uncertain")
+        else:
+            notes.append(
+                f"the local slopes vary by more than {SLOPE_SPREAD:g}: one power law does not fit the "
+                "whole range; compare the predicted order"
+            )
     if c.richardson is not None:
         a, b = c.richardson.n_elements
         finest = max(float(s.error[q][int(list(s.n_elements).index(b))]) for q in QUANTITIES)
@@ -277,23 +280,31 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         notes.append("Richardson: not computed (no stable fit range)")
     order_notes = "\n".join(notes)
 
-    title = f"{case.name}: smallest N_E with every error below the tolerance"
+    which = "every error" if c.quantity == "all" else f"the error of {QUANTITY_LABELS[c.quantity]}"
+    title = f"{case.name}: smallest N_E with {which} below the tolerance"
     needed = Table(title=title, title_justify="left", min_width=len(title))
-    for col in ("tolerance", "N_E", "how"):
+    for col in ("tolerance", "N_E", "predicted (range)", "how"):
         needed.add_column(col, justify="left" if col == "how" else "right")
     for e in c.needed:
-        answer = (
-            "-" if e.n_elements is None else (f"~{e.n_elements}" if e.extrapolated else str(e.n_elements))
-        )
-        needed.add_row(f"{e.tolerance:g}", answer, e.note)
+        answer = "-" if e.n_elements is None else (str(e.n_elements) if e.exact else f"~{e.n_elements}")
+        pred = "-"
+        if e.predicted is not None:
+            pred = f"{e.predicted}"
+            if e.predicted_range is not None:
+                pred += f" ({e.predicted_range[0]}..{e.predicted_range[1]})"
+        needed.add_row(f"{e.tolerance:g}", answer, pred, e.note)
     state = "converged" if ref.converged else "NOT CONVERGED"
     needed_notes = (
         f"reference: adaptive Gauss-Kronrod, error estimate {_e(ref.error_estimate)} (tolerance "
         f"{ref.tolerance:g}{', tightened for this sweep' if ref.tightened else ''}, {state}, "
         f"{ref.n_intervals} interval(s))"
     )
-    if any(e.extrapolated and e.n_elements is not None for e in c.needed):
-        needed_notes += "\n'~': extrapolated by the fitted power law, not evaluated"
+    needed_notes += (
+        "\nN_E: evaluated, the smallest of its bracket; 'predicted': the error model's answer where the "
+        "sweep does not reach the tolerance (then evaluated up to N_E = 262144)"
+    )
+    if any(not e.exact and e.n_elements is not None for e in c.needed):
+        needed_notes += "\n'~': from the error model only, not evaluated"
     return [sweep, Text(sweep_notes), orders, Text(order_notes), needed, Text(needed_notes)]
 
 
@@ -335,22 +346,15 @@ def _safe_name(name: str) -> str:
 
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option(
-    "--elements",
-    "-n",
-    metavar="LIST",
-    default=None,
-    help="N_E values to sweep: 1,2,4,... or A..B for A, 2A, 4A, ... up to B (default 1..1024). "
-    "N_E = 1, the row of 'split' and 'single', is always included.",
+@sweep_option(
+    "N_E values to sweep: 1,2,4,... or A..B for A, 2A, 4A, ... up to B (default 1..1024). "
+    "N_E = 1, the row of 'split' and 'single', is always included."
 )
-@click.option(
-    "--tolerance",
-    "-t",
-    "tolerances",
-    metavar="TOL",
-    multiple=True,
-    help="Tolerance(s) for 'elements needed', repeatable or comma-separated (default 1e-2,1e-3,1e-4).",
+@click.option("--elements", "-n", "elements", metavar="LIST", default=None, hidden=True)
+@tolerances_option(
+    "Tolerance(s) for 'elements needed', repeatable or comma-separated (default 1e-2,1e-3,1e-4)."
 )
+@quantity_option("The error the tolerances apply to; 'all' is the largest of the four.")
 @rule_option("Split rule of 'multi' and the reference (default: the case's).")
 @json_option()
 @click.option("--csv", "csv_path", metavar="FILE", default=None, help="Write the sweep as CSV to FILE.")
@@ -366,8 +370,10 @@ def _safe_name(name: str) -> str:
 @handle_input_errors
 def convergence(
     cases: tuple[str, ...],
+    sweep: str | None,
     elements: str | None,
     tolerances: tuple[str, ...],
+    quantity: str,
     rule: str | None,
     as_json: bool,
     csv_path: str | None,
@@ -380,22 +386,31 @@ def convergence(
     For every case: the errors of the total drag, the node forces and the moment against the
     reference for each N_E (N_E = 1 is also 'split' and 'single'); the observed order of
     convergence, fitted over the asymptotic range read from the data; Richardson-extrapolated
-    values as a second opinion on the reference; the smallest N_E with every error below each
-    tolerance; and the floor (smoothing bias of epsilon, reference error) below which errors
-    stop measuring the discretisation. See docs/convergence.md.
+    values as a second opinion on the reference; the order predicted from the case; for each
+    tolerance the smallest N_E whose error (--quantity; default the largest of the four) is
+    below it, found by evaluating between the sweep points, or beyond the sweep from an error
+    model with the predicted terms; and the floor (smoothing bias of epsilon, reference error)
+    below which errors stop measuring the discretisation. See docs/convergence.md.
 
     \b
     Example:
       tetherdrag convergence cases/crosswind-main-tether.toml --plot conv.png
-      tetherdrag convergence cases/*.toml --elements 1..4096 -t 1e-5 --json > conv.json
+      tetherdrag convergence cases/ground-power-main-tether.toml -t 1e-2 -t 1e-7 --quantity upper
+      tetherdrag convergence cases/*.toml --sweep 1..4096 -t 1e-5 --json > conv.json
       tetherdrag convergence cases/*.toml --plot-dir figures --csv conv.csv
     """
     from ..io.case import load_cases
     from ..studies.convergence import convergence_case
     from .console import make_console, stderr_is_terminal
 
-    ns = parse_elements(elements)
-    tols = parse_tolerances(tolerances)
+    from ..studies.convergence import DEFAULT_TOLERANCES
+
+    if elements is not None:
+        click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)
+        if sweep is not None:
+            raise InputFailure("--elements: give the sweep once, with --sweep")
+    ns = parse_elements(sweep if sweep is not None else elements, "--sweep" if sweep is not None else "--elements")
+    tols = parse_tolerances(tolerances, DEFAULT_TOLERANCES)
     if plot_format not in PLOT_FORMATS:
         raise InputFailure(f"--plot-format: unknown format {plot_format!r}; expected png, svg or pdf")
     if plot_path is not None:
@@ -414,7 +429,7 @@ def convergence(
     try:
         for case in loaded:
             step = progress.callback(case.name) if progress is not None else None
-            results.append((case, convergence_case(case, ns, rule, tols, progress=step)))
+            results.append((case, convergence_case(case, ns, rule, tols, progress=step, quantity=quantity)))
     finally:
         if progress is not None:
             progress.close()

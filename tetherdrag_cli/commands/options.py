@@ -121,3 +121,95 @@ def plot_dir_option(text: str) -> Decorator:
     return click.option(
         "--plot-dir", "plot_dir", metavar="DIR", type=click.Path(file_okay=False), default=None, help=text
     )
+
+
+#: Quantities a tolerance can apply to (repeated from ``studies.convergence.NEEDED_QUANTITIES``
+#: so that ``--help`` needs no numpy; a test checks they agree).
+QUANTITY_NAMES = ("total", "upper", "lower", "moment", "all")
+
+
+def parse_sweep(text: str, option: str = "--sweep") -> list[int]:
+    """``1,2,4,...`` or ``A..B`` (A, 2A, 4A, ... up to B), sorted and deduplicated.
+
+    Raises :class:`InputFailure` naming ``option`` and quoting the value as typed.
+
+    Examples
+    --------
+    >>> parse_sweep("1..16,3")
+    [1, 2, 3, 4, 8, 16]
+    """
+    import re
+
+    out: list[int] = []
+    for raw in text.split(","):
+        part = raw.strip()
+        m = re.fullmatch(r"(\d+)\s*\.\.\s*(\d+)", part)
+        try:
+            if m:
+                first, last = int(m.group(1)), int(m.group(2))
+                if first < 1 or last < first:
+                    raise ValueError
+                values = [first * 2**k for k in range(64) if first * 2**k <= last]
+            else:
+                values = [int(part)]
+                if values[0] < 1:
+                    raise ValueError
+        except ValueError:
+            raise InputFailure(
+                f"{option}: {raw!r} is not a positive integer or a range A..B (A <= B)"
+            ) from None
+        for v in values:
+            if v > MAX_ELEMENTS_OPTION:
+                raise InputFailure(f"{option}: {raw!r} is out of range 1..{MAX_ELEMENTS_OPTION}")
+        out.extend(values)
+    return sorted(set(out))
+
+
+def parse_tolerances(texts: tuple[str, ...] | list[str], default: tuple[float, ...]) -> list[float]:
+    """Repeated and/or comma-separated tolerances, each finite and > 0 (``default`` if none).
+
+    Examples
+    --------
+    >>> parse_tolerances(("1e-2,1e-3", "1e-6"), (1e-2,))
+    [0.01, 0.001, 1e-06]
+    """
+    import math
+
+    if not texts:
+        return list(default)
+    out: list[float] = []
+    for text in texts:
+        for raw in text.split(","):
+            part = raw.strip()
+            try:
+                value = float(part)
+            except ValueError:
+                raise InputFailure(f"--tolerance: {raw!r} is not a number") from None
+            if not (math.isfinite(value) and value > 0.0):
+                raise InputFailure(f"--tolerance: {raw!r} must be a finite number > 0")
+            if value not in out:
+                out.append(value)
+    return out
+
+
+def sweep_option(text: str) -> Decorator:
+    """``--sweep/-s LIST``: an N_E sweep (``1,2,4`` or ``A..B``), passed as ``sweep`` (a string)."""
+    return click.option("--sweep", "-s", "sweep", metavar="LIST", default=None, help=text)
+
+
+def _check_quantity(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    if value not in QUANTITY_NAMES:
+        raise InputFailure(f"--quantity: {value!r} is not one of {', '.join(QUANTITY_NAMES)}")
+    return value
+
+
+def quantity_option(text: str) -> Decorator:
+    """``--quantity total|upper|lower|moment|all``: what a tolerance applies to, as ``quantity``."""
+    return click.option(
+        "--quantity",
+        metavar="|".join(QUANTITY_NAMES),
+        default="all",
+        show_default=True,
+        callback=_check_quantity,
+        help=text,
+    )

@@ -30,18 +30,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..io.case import MAX_ELEMENTS, Case
-from ..physics.elements import element_load
+from ..physics.elements import SegmentLoad, element_load
 from ..physics.environment import Environment
 from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
 from ..physics.reference import DEFAULT_RTOL, ReferenceResult, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
+from .asymptotics import PredictedOrder, predict_order
 
 #: Default sweep: powers of two from 1 to 1024.
 DEFAULT_ELEMENTS: tuple[int, ...] = tuple(2**k for k in range(11))
@@ -65,7 +66,22 @@ MIN_FIT_POINTS = 3
 #: Tightest tolerance the reference is asked for; below about 1e-14 round-off dominates.
 MIN_RTOL = 1e-15
 
+#: Quantities a tolerance can apply to: each of the four, or 'all' (the largest of them).
+NEEDED_QUANTITIES: tuple[str, ...] = (*QUANTITIES, "all")
+#: A change of the local slope between neighbours smaller than this is noise, not a trend [-].
+OSCILLATION = 0.05
+#: Bracket searches evaluate every N when (bracket width x its largest N) is at most this many
+#: element evaluations (about a second), else bisect / sample.
+BRUTE_FORCE_WORK = 3e7
+#: Points sampled when checking that an error stays below its tolerance over a wide interval.
+CHECK_POINTS = 64
+#: An extrapolated answer is evaluated (and searched exactly) up to this N_E.
+VERIFY_LIMIT = 2**18
+
 Progress = Callable[[int, int], None]
+#: An element model: ``(states, environment, N_E, epsilon) -> SegmentLoad``; 'multi' is
+#: :func:`tetherdrag_cli.physics.elements.element_load`, other quadrature rules plug in here.
+ElementModel = Callable[[SegmentStates, Environment, int, float], SegmentLoad]
 
 
 @dataclass(frozen=True)
@@ -91,6 +107,8 @@ class Sweep:
         'fit' (inside the fit range), 'outside fit', 'near floor' (some error below
         ``NEAR_FLOOR`` times its floor, excluded from the fit), 'at floor' (some error below
         ``AT_FLOOR`` times its floor) or 'undefined' (the errors are not defined).
+    deviation : dict of str to ndarray, shape (K, 3)
+        The signed errors ``x - x_ref``, normalised like ``error`` (whose rows are their norms).
     """
 
     n_elements: NDArray[np.int64]
@@ -99,6 +117,7 @@ class Sweep:
     smoothing_bias: dict[str, NDArray[np.float64]]
     floor: dict[str, NDArray[np.float64]]
     status: NDArray[np.str_]
+    deviation: dict[str, NDArray[np.float64]] = field(default_factory=dict)
 
     def local_slopes(self, quantity: str) -> NDArray[np.float64]:
         """Local orders ``-log(e_{i+1}/e_i) / log(N_{i+1}/N_i)`` between neighbours, shape (K-1,)."""
@@ -159,30 +178,82 @@ class Richardson:
 
 
 @dataclass(frozen=True)
+class ErrorModel:
+    """The model of one quantity's error behind an extrapolated ``N_E``.
+
+    Parameters
+    ----------
+    quantity : str
+        'total', 'upper', 'lower' or 'moment'.
+    kind : str
+        'two-term' (``|C1 N^-2 + C2 N^-p|``, vector coefficients, a singular term predicted),
+        'power' (``|C N^-p|`` with the predicted ``p``, a smooth density), 'envelope'
+        (``C N^-p`` through the largest ``e N^p`` of the fit points: an oscillating error),
+        'local-slope' (``e_K (N / N_K)^-s`` with the finest local slope ``s``: the predicted
+        order is not reached yet, or holds only up to logarithms) or 'none'.
+    exponents : tuple of float
+        The powers of ``N^-1`` in the model [-].
+    fit_range : tuple of int or None
+        First and last ``N_E`` of the points fitted.
+    note : str
+        What the fit did, in words.
+    """
+
+    quantity: str
+    kind: str
+    exponents: tuple[float, ...]
+    fit_range: tuple[int, int] | None
+    note: str
+
+
+@dataclass(frozen=True)
 class ElementsNeeded:
-    """The smallest ``N_E`` with every error below a tolerance.
+    """The smallest ``N_E`` whose error (of ``quantity``) is below a tolerance.
 
     Parameters
     ----------
     tolerance : float
-        The tolerance on every normalised error [-].
+        The tolerance on the normalised error [-].
+    quantity : str
+        'total', 'upper', 'lower', 'moment', or 'all' (the largest of the four).
     n_elements : int or None
         The answer; ``None`` when it cannot be given (see ``note``).
+    exact : bool
+        Whether the model was evaluated at ``n_elements`` and its neighbour below, so that it is
+        the smallest ``N_E`` of its bracket (every ``N`` of the bracket, or bisection in it).
     extrapolated : bool
-        ``False``: reached in the sweep. ``True``: from the fitted power laws,
-        ``max_q ceil((C_q / tol)^(1 / p_q))``.
+        Whether the answer lies beyond the sweep (found from the error model, then evaluated
+        there when ``exact``).
+    predicted : int or None
+        The error model's ``N_E`` for the tolerance, when the sweep does not reach it.
+    predicted_range : tuple of int or None
+        Its uncertainty: the answers of the same model fitted over different windows of the sweep.
+    error : float or None
+        The error at ``n_elements`` where evaluated [-].
     exceeded_again_at : int or None
-        A larger ``N_E`` of the sweep, above the floor, where some error exceeds the tolerance
-        again (an oscillating error); ``None`` when none does.
+        The first larger ``N_E`` checked (up to the next sweep point, and the sweep points above
+        the floor beyond) whose error is above the tolerance again; ``None`` when none is.
+    stays_below_from : int or None
+        When it comes back above: the smallest checked ``N_E`` from which the error stays below
+        the tolerance through every checked ``N_E``.
+    checked : str
+        How the answer was checked (every N of the bracket, bisection, sampled points).
     note : str
         How the answer was obtained, or why there is none.
     """
 
     tolerance: float
+    quantity: str
     n_elements: int | None
+    exact: bool
     extrapolated: bool
-    exceeded_again_at: int | None
-    note: str
+    predicted: int | None = None
+    predicted_range: tuple[int, int] | None = None
+    error: float | None = None
+    exceeded_again_at: int | None = None
+    stays_below_from: int | None = None
+    checked: str = ""
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -227,7 +298,7 @@ class Convergence:
     richardson : Richardson or None
         Extrapolated values; ``None`` without a stable fit.
     needed : tuple of ElementsNeeded
-        One per tolerance, in the order given.
+        One per tolerance, in the order given, for ``quantity``.
     reference : ReferenceSummary
         The reference used.
     rule : str
@@ -236,6 +307,15 @@ class Convergence:
         Smooth-norm parameter of the element models [m/s, m].
     length : float
         Segment length ``L`` [m].
+    predicted : PredictedOrder
+        The asymptotic order predicted from the case, with its cause.
+    models : dict of str to ErrorModel
+        The error model of each quantity behind extrapolated answers.
+    oscillating : dict of str to int
+        Sign changes of the trend of each quantity's local slopes (above the floor, changes
+        larger than ``OSCILLATION``): 2 or more is an oscillating error.
+    quantity : str
+        The quantity of ``needed``.
     """
 
     sweep: Sweep
@@ -246,6 +326,15 @@ class Convergence:
     rule: str
     epsilon: float
     length: float
+    predicted: PredictedOrder
+    models: dict[str, ErrorModel]
+    oscillating: dict[str, int]
+    quantity: str = "all"
+
+    @property
+    def is_oscillating(self) -> bool:
+        """Whether some quantity's error oscillates (its local slopes' trend changes sign twice)."""
+        return any(v >= 2 for v in self.oscillating.values())
 
 
 def tolerance_key(tolerance: float) -> str:
@@ -353,9 +442,8 @@ def choose_fit_range(
         False,
         quantities,
         f"N_E {n[a]}..{n[b]}: below the finest point above the floor the local slopes do not "
-        f"settle within {SLOPE_SPREAD:g} over {MIN_FIT_POINTS} points (the error oscillates, e.g. at "
-        "kinks of the integrand); least-squares slope over the longest run of points above the "
-        "floor, uncertain",
+        f"settle within {SLOPE_SPREAD:g} over {MIN_FIT_POINTS} points; least-squares slope over the "
+        "longest run of points above the floor, uncertain",
     )
 
 
@@ -408,6 +496,8 @@ def convergence_study(
     tolerances: Sequence[float] = DEFAULT_TOLERANCES,
     rtol: float = DEFAULT_RTOL,
     progress: Progress | None = None,
+    quantity: str = "all",
+    model: ElementModel = element_load,
 ) -> Convergence:
     """Sweep ``N_E`` for 'multi' on one segment state and analyse the convergence.
 
@@ -426,11 +516,17 @@ def convergence_study(
         Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``); the reference uses the
         same rule.
     tolerances : sequence of float
-        Tolerances on every normalised error for "elements needed" [-], each > 0.
+        Tolerances for "elements needed" [-], each > 0, on the error of ``quantity``.
     rtol : float
         Initial relative tolerance of the reference [-]; tightened as needed (module docstring).
     progress : callable, optional
         Called as ``progress(done, total)`` after each ``N_E`` of the sweep.
+    quantity : str
+        The quantity the tolerances apply to: 'total', 'upper', 'lower', 'moment' or 'all'
+        (the largest of the four errors).
+    model : callable
+        The element model, ``(states, environment, N_E, epsilon) -> SegmentLoad``
+        (:data:`ElementModel`); 'multi' by default.
 
     Returns
     -------
@@ -448,8 +544,8 @@ def convergence_study(
     [0.25, 0.0625, 0.015625, 0.00390625]
     >>> round(c.fit.order["total"], 9), c.fit.fit_range
     (2.0, (1, 8))
-    >>> [(n.tolerance, n.n_elements, n.extrapolated) for n in c.needed]
-    [(0.01, 8, False), (0.001, 20, True), (0.0001, 62, True)]
+    >>> [(n.tolerance, n.n_elements, n.exact, n.extrapolated) for n in c.needed]
+    [(0.01, 7, True, False), (0.001, 20, True, True), (0.0001, 62, True, True)]
     """
     if len(states) != 1:
         raise ValueError(f"convergence_study takes one segment state, got {len(states)}")
@@ -458,6 +554,8 @@ def convergence_study(
     ns = sorted({1, *(int(n) for n in n_elements)})
     if ns[0] < 1 or ns[-1] > MAX_ELEMENTS:
         raise ValueError(f"N_E must be between 1 and {MAX_ELEMENTS}, got {ns[0] if ns[0] < 1 else ns[-1]}")
+    if quantity not in NEEDED_QUANTITIES:
+        raise ValueError(f"unknown quantity {quantity!r}; known: {', '.join(NEEDED_QUANTITIES)}")
     tols = [float(t) for t in tolerances]
     if any(not (t > 0.0 and math.isfinite(t)) for t in tols):
         raise ValueError(f"tolerances must be finite and > 0, got {tols}")
@@ -468,10 +566,10 @@ def convergence_study(
     forces: list[NodeForces] = []
     exact: list[NodeForces] = []
     for k, ne in enumerate(ns):
-        load = element_load(states, environment, ne, epsilon)
+        load = model(states, environment, ne, epsilon)
         forces.append(node_forces(load, states, rule))
         if epsilon != 0.0:
-            exact.append(node_forces(element_load(states, environment, ne, 0.0), states, rule))
+            exact.append(node_forces(model(states, environment, ne, 0.0), states, rule))
         if progress is not None:
             progress(k + 1, len(ns))
     values = {q: np.array([f.get(q)[0] for f in forces]) for q in QUANTITIES}
@@ -518,7 +616,15 @@ def convergence_study(
         inside = np.zeros(len(n), dtype=bool)
         inside[a : b + 1] = True
         status = np.where(inside & (status == "outside fit"), "fit", status)
-    sweep = Sweep(n, values, error, bias, floor, status)
+    deviation = {
+        q: np.array([(values[q][i] - ref_forces.get(q)[0]) for i in range(len(ns))])
+        / (scale * (length if q == "moment" else 1.0) if scale > 0.0 else math.nan)
+        for q in QUANTITIES
+    }
+    sweep = Sweep(n, values, error, bias, floor, status, deviation)
+    predicted = predict_order(states, environment, rule)
+    oscillating = {q: oscillation_count(n, error[q], clean[q]) for q in QUANTITIES}
+    fit = _describe_drift(fit, n, error, clean, oscillating)
 
     reference = ReferenceSummary(
         values=_forces_dict(ref_forces),
@@ -529,10 +635,17 @@ def convergence_study(
         tightened=tightened,
     )
     richardson = _richardson(sweep, fit, ref_forces, length)
-    needed = tuple(
-        _elements_needed(t, sweep, fit, states, environment, epsilon, rule, ref, ref_forces) for t in tols
+    models = {
+        q: fit_error_model(n, deviation[q], clean[q], predicted, q, oscillating[q] >= 2, bias[q])
+        for q in QUANTITIES
+    }
+    evaluator = _Evaluator(states, environment, epsilon, rule, ref_forces, model, length, estimate)
+    for ne, f in zip(ns, forces, strict=True):
+        evaluator.seed(ne, f)
+    needed = tuple(_elements_needed(t, quantity, sweep, models, evaluator, estimate) for t in tols)
+    return Convergence(
+        sweep, fit, richardson, needed, reference, rule, epsilon, length, predicted, models, oscillating, quantity
     )
-    return Convergence(sweep, fit, richardson, needed, reference, rule, epsilon, length)
 
 
 def _smallest_resolvable(error: dict[str, NDArray[np.float64]]) -> float | None:
@@ -579,85 +692,508 @@ def _richardson(sweep: Sweep, fit: OrderFit, reference: NodeForces, length: floa
     return Richardson((int(n[a]), int(n[b])), values, _errors(values, reference, length))
 
 
+def oscillation_count(
+    n_elements: NDArray[np.int64], error: NDArray[np.float64], clean: NDArray[np.bool_]
+) -> int:
+    """Sign changes of the trend of the local slopes, over consecutive points above the floor.
+
+    The local slopes of a sum of power laws drift one way (e.g. from 2 towards ``1 + 2 alpha``);
+    an error that oscillates with ``N_E`` makes them go up and down. Changes of a slope smaller
+    than ``OSCILLATION`` are not counted. 2 or more sign changes: the error oscillates.
+
+    Examples
+    --------
+    >>> n = np.array([1, 2, 4, 8, 16, 32])
+    >>> oscillation_count(n, 1.0 / n**2.0, np.ones(6, bool))
+    0
+    >>> oscillation_count(n, np.array([1, 0.2, 0.1, 0.01, 0.008, 5e-4]), np.ones(6, bool))
+    3
+    """
+    idx = np.flatnonzero(clean & np.isfinite(error) & (error > 0.0))
+    if idx.size < 4:
+        return 0
+    # Only runs of consecutive clean points count.
+    slopes = []
+    for a, b in zip(idx[:-1], idx[1:], strict=True):
+        slopes.append(
+            -math.log(error[b] / error[a]) / math.log(n_elements[b] / n_elements[a]) if b == a + 1 else math.nan
+        )
+    trend = np.diff(np.array(slopes))
+    signs = [int(np.sign(d)) for d in trend if math.isfinite(d) and abs(d) > OSCILLATION]
+    return sum(1 for a, b in zip(signs[:-1], signs[1:], strict=True) if a != b)
+
+
+def _describe_drift(
+    fit: OrderFit,
+    n: NDArray[np.int64],
+    error: dict[str, NDArray[np.float64]],
+    clean: dict[str, NDArray[np.bool_]],
+    oscillating: dict[str, int],
+) -> OrderFit:
+    """Say in the fit's reason whether unstable local slopes oscillate or drift."""
+    if fit.stable or fit.fit_range is None:
+        return fit
+    moving = [q for q in fit.quantities if oscillating[q] >= 2]
+    if moving:
+        what = (
+            f"the local slopes of {', '.join(moving)} oscillate (their trend changes sign "
+            f"{max(oscillating[q] for q in moving)} times): the error oscillates with N_E, as at kinks "
+            "of the density; the extrapolation uses the envelope of N^p e"
+        )
+    else:
+        spans = []
+        for q in fit.quantities:
+            s = local_slopes(n, error[q])
+            ok = clean[q][:-1] & clean[q][1:] & np.isfinite(s)
+            if ok.any():
+                spans.append(f"{q} {s[ok][0]:.2f} -> {s[ok][-1]:.2f}")
+        what = (
+            "the local slopes drift one way ("
+            + ", ".join(spans)
+            + "), as a sum of power laws does: not an oscillation; the extrapolation uses the "
+            "predicted terms"
+        )
+    return OrderFit(
+        fit.order, fit.coefficient, fit.fit_range, fit.stable, fit.slope_spread, f"{fit.reason}; {what}", fit.quantities
+    )
+
+
+class _ModelSolver:
+    """An error model's coefficients, fitted over several windows; ``solve(tol)`` gives N_E."""
+
+    def __init__(
+        self,
+        model: ErrorModel,
+        candidates: list[Callable[[float], float]],
+        best: int,
+        bias: Callable[[float], float] | None = None,
+    ) -> None:
+        self.model = model
+        self.candidates = candidates
+        self.best = best
+        self.bias = bias
+
+    def solve(self, tol: float, start: int) -> tuple[int | None, tuple[int, int] | None]:
+        """The best window's N_E and the range over every window (None where it never gets there)."""
+        if not self.candidates:
+            return None, None
+        answers = [_smallest_n(e, tol, start) for e in self.candidates]
+        best = answers[self.best] if self.best < len(answers) else None
+        if self.bias is not None:
+            # The smoothing bias grows like N^2 and adds to (or takes from) the discretisation
+            # error: both ends of its effect on the best model widen the range.
+            e, b = self.candidates[self.best], self.bias
+            answers.append(_smallest_n(lambda x: e(x) + b(x), tol, start))
+            answers.append(_smallest_n(lambda x: max(e(x) - b(x), 0.0), tol, start))
+        found = [a for a in answers if a is not None]
+        if best is None and found:
+            best = max(found)
+        return best, ((min(found), max(found)) if found else None)
+
+
+def _smallest_n(err: Callable[[float], float], tol: float, start: int, limit: float = 1e12) -> int | None:
+    """Smallest integer N > start with ``err(N) <= tol``, assuming one crossing (geometric scan +
+    integer bisection)."""
+    lo = start
+    hi = max(start + 1, 1)
+    while err(hi) > tol:
+        lo = hi
+        hi *= 2
+        if hi > limit:
+            return None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if err(mid) <= tol:
+            hi = mid
+        else:
+            lo = mid
+    return int(hi)
+
+
+def fit_error_model(
+    n: NDArray[np.int64],
+    deviation: NDArray[np.float64],
+    clean: NDArray[np.bool_],
+    predicted: PredictedOrder,
+    quantity: str,
+    oscillating: bool,
+    bias: NDArray[np.float64] | None = None,
+) -> ErrorModel:
+    """The error model of one quantity, chosen from the predicted order and the data.
+
+    Parameters
+    ----------
+    n : ndarray of int, shape (K,)
+        ``N_E`` of the sweep.
+    deviation : ndarray, shape (K, 3)
+        Signed normalised errors (``Sweep.deviation[quantity]``).
+    clean : ndarray of bool, shape (K,)
+        Points above the floor.
+    predicted : PredictedOrder
+        The prediction from the case.
+    quantity : str
+        Which quantity.
+    oscillating : bool
+        Whether the observed error oscillates (:func:`oscillation_count` >= 2).
+    bias : ndarray, shape (K,), optional
+        The smoothing bias at the sweep points (``Sweep.smoothing_bias[quantity]``); its growth
+        ``~ N^2`` from the finest point widens the range of an answer beyond the sweep.
+
+    Returns
+    -------
+    ErrorModel
+        With ``_solver`` attached for :func:`_elements_needed` (not part of the public fields).
+    """
+    model, solver = _fit_model(n, deviation, clean, predicted, quantity, oscillating)
+    if bias is not None and len(bias) and bias[-1] > 0.0 and solver.candidates:
+        b_last, n_last = float(bias[-1]), float(n[-1])
+        solver.bias = lambda x: b_last * (x / n_last) ** 2
+    object.__setattr__(model, "_solver", solver)
+    return model
+
+
+def _fit_model(
+    n: NDArray[np.int64],
+    deviation: NDArray[np.float64],
+    clean: NDArray[np.bool_],
+    predicted: PredictedOrder,
+    quantity: str,
+    oscillating: bool,
+) -> tuple[ErrorModel, _ModelSolver]:
+    norm = np.linalg.norm(deviation, axis=-1) if deviation.size else np.zeros(len(n))
+    idx = np.flatnonzero(clean & np.isfinite(norm) & (norm > 0.0))
+    none = ErrorModel(quantity, "none", (), None, "fewer than 2 points above the floor: no error model")
+    if idx.size < 2:
+        return none, _ModelSolver(none, [], 0)
+    nf = n.astype(float)
+    p = float(predicted.value[quantity])
+    last = int(idx[-1])
+
+    if oscillating or (predicted.oscillating and _jumps(norm[idx])):
+        # Envelope of N^p e over the finer half of the clean points (at least 3).
+        part = idx[-max(3, idx.size // 2) :]
+        c = norm[part] * nf[part] ** p
+        hi, lo = float(c.max()), float(c.min())
+        rng = (int(n[part[0]]), int(n[part[-1]]))
+        m = ErrorModel(
+            quantity,
+            "envelope",
+            (p,),
+            rng,
+            f"the error oscillates: C N^-{p:g} with C the largest N^{p:g} e over N_E {rng[0]}..{rng[1]} "
+            f"(the smallest gives the other end of the range); C = {hi:.3g}..{lo:.3g}",
+        )
+        return m, _ModelSolver(m, [lambda x, c=hi: c * x**-p, lambda x, c=lo: c * x**-p], 0)
+
+    if predicted.logarithmic:
+        # The predicted order holds only up to logarithms or beyond the sweep: the finest local
+        # slope (conservative while the slope climbs) and the predicted order bound the answer.
+        pairs = [(a, b) for a, b in zip(idx[:-1], idx[1:], strict=True) if b == a + 1]
+        if pairs:
+            a, b = pairs[-1]
+            s = -math.log(norm[b] / norm[a]) / math.log(nf[b] / nf[a])
+        else:
+            s = p
+        e_last, n_last = float(norm[last]), float(nf[last])
+        slopes = sorted({s, max(p, s)}) if s > 0 else [p]
+        m = ErrorModel(
+            quantity,
+            "local-slope",
+            tuple(slopes),
+            (int(n[last]) if not pairs else int(n[pairs[-1][0]]), int(n[last])),
+            f"e_K (N / N_K)^-s from the finest point, s = the finest local slope {s:.3g}; the predicted "
+            f"order {p:g} gives the other end of the range",
+        )
+        cands = [lambda x, k=k: e_last * (x / n_last) ** -k for k in slopes if k > 0]
+        return m, _ModelSolver(m, cands, 0)
+
+    exps: tuple[float, ...] = (2.0, p) if p < 2.0 - 1e-9 else (p,)
+    kind = "two-term" if len(exps) == 2 else "power"
+    k_min = len(exps) + (1 if len(exps) == 2 else 0)
+    if idx.size < k_min:
+        exps, kind, k_min = (p,), "power", 1
+    # Windows: the finest k clean points, k = k_min .. k_min + 3; the best is k_min + 1 (or the
+    # largest available), the others give the range.
+    windows = [idx[-k:] for k in range(k_min, min(idx.size, k_min + 3) + 1)]
+
+    def fitted(w: NDArray[np.int64], powers: tuple[float, ...]) -> Callable[[float], float]:
+        basis = np.stack([nf[w] ** -x for x in powers], axis=1)  # (k, m)
+        weight = 1.0 / norm[w]
+        coef, *_ = np.linalg.lstsq(basis * weight[:, None], deviation[w] * weight[:, None], rcond=None)
+
+        def err(x: float) -> float:
+            return float(np.linalg.norm(sum(coef[j] * x ** -powers[j] for j in range(len(powers)))))
+
+        return err
+
+    cands = [fitted(w, exps) for w in windows]
+    # The range also holds the model with the next term of the expansion, N^-(p+1), where
+    # enough points allow it: how much the neglected terms could move the answer.
+    if kind == "two-term":
+        cands += [fitted(idx[-k:], (*exps, p + 1.0)) for k in (5, 6) if idx.size >= k]
+    best = min(1, len(windows) - 1)
+    w = windows[best]
+    terms = " + ".join(f"C{j + 1} N^-{x:.3g}" for j, x in enumerate(exps))
+    m = ErrorModel(
+        quantity,
+        kind,
+        exps,
+        (int(n[w[0]]), int(n[w[-1]])),
+        f"|{terms}| (vector coefficients, weighted least squares) over the finest {len(w)} points above "
+        f"the floor, N_E {int(n[w[0]])}..{int(n[w[-1]])}; range: the same model over the finest "
+        f"{len(windows[0])} to {len(windows[-1])} points"
+        + (", and with a third term N^-(p+1)" if len(cands) > len(windows) else ""),
+    )
+    return m, _ModelSolver(m, cands, best)
+
+
+def _jumps(e: NDArray[np.float64]) -> bool:
+    """Whether consecutive errors of an expected-oscillating case do not fall monotonically."""
+    return bool(np.any(np.diff(e) >= 0.0))
+
+
+class _Evaluator:
+    """The errors of the element model at any ``N_E`` against the reference, cached."""
+
+    def __init__(
+        self,
+        states: SegmentStates,
+        environment: Environment,
+        epsilon: float,
+        rule: str,
+        reference: NodeForces,
+        model: ElementModel,
+        length: float,
+        estimate: float,
+    ) -> None:
+        self.states, self.environment, self.epsilon, self.rule = states, environment, epsilon, rule
+        self.reference, self.model, self.length, self.estimate = reference, model, length, estimate
+        self.scale = float(np.linalg.norm(reference.total[0]))
+        self.cache: dict[int, dict[str, float]] = {}
+        self.forces: dict[int, NodeForces] = {}
+
+    def seed(self, n: int, forces: NodeForces) -> None:
+        self.forces[n] = forces
+
+    def errors(self, n: int) -> dict[str, float]:
+        if n not in self.cache:
+            f = self.forces.get(n)
+            if f is None:
+                f = node_forces(self.model(self.states, self.environment, n, self.epsilon), self.states, self.rule)
+            e = normalised_errors(f, self.reference, self.states.length)
+            out = {q: float(e[q][0]) for q in QUANTITIES}
+            out["all"] = max(out.values())
+            self.cache[n] = out
+        return self.cache[n]
+
+    def floor(self, n: int) -> float:
+        """Smoothing bias (largest of the quantities) + reference estimate + round-off at ``n``."""
+        if self.epsilon == 0.0:
+            return self.estimate + ROUNDOFF
+        a = node_forces(self.model(self.states, self.environment, n, self.epsilon), self.states, self.rule)
+        b = node_forces(self.model(self.states, self.environment, n, 0.0), self.states, self.rule)
+        return max(_normalised_difference(a, b, self.scale, self.length).values()) + self.estimate + ROUNDOFF
+
+
+def first_below(error_at: Callable[[int], float], low: int, high: int, tol: float) -> tuple[int, str]:
+    """Smallest N in ``(low, high]`` with ``error_at(N) <= tol``, given ``error_at(high) <= tol``.
+
+    Every N of the bracket is evaluated when that costs at most ``BRUTE_FORCE_WORK`` element
+    evaluations (then the answer is exact whatever the error does in between); otherwise
+    bisection, which assumes the error falls monotonically in the bracket.
+
+    Returns
+    -------
+    n : int
+        The answer.
+    how : str
+        'every N of the bracket' or 'bisection'.
+
+    Examples
+    --------
+    >>> first_below(lambda n: 1.0 / n**2, 4, 16, 0.01)
+    (10, 'every N of the bracket')
+    """
+    if (high - low) * high <= BRUTE_FORCE_WORK:
+        for k in range(max(low + 1, 1), high + 1):
+            if error_at(k) <= tol:
+                return k, "every N of the bracket"
+        return high, "every N of the bracket"
+    lo, hi = low, high
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if error_at(mid) <= tol:
+            hi = mid
+        else:
+            lo = mid
+    return hi, "bisection"
+
+
+def check_below(
+    error_at: Callable[[int], float], start: int, end: int, tol: float
+) -> tuple[int | None, int | None, str]:
+    """Check that the error stays below ``tol`` on ``(start, end]``.
+
+    Every N when cheap (``BRUTE_FORCE_WORK``), else ``CHECK_POINTS`` evenly spaced N.
+
+    Returns
+    -------
+    first_above : int or None
+        The first N checked whose error exceeds ``tol``.
+    last_above : int or None
+        The last such N.
+    how : str
+        'every N' or 'N points'.
+    """
+    if end <= start:
+        return None, None, "nothing to check"
+    if (end - start) * end <= BRUTE_FORCE_WORK:
+        points = range(start + 1, end + 1)
+        how = f"every N up to {end}"
+    else:
+        points = sorted({int(round(x)) for x in np.linspace(start + 1, end, CHECK_POINTS)})
+        how = f"{len(points)} evenly spaced N up to {end}"
+    above = [k for k in points if error_at(k) > tol]
+    return (above[0], above[-1], how) if above else (None, None, how)
+
+
 def _elements_needed(
     tol: float,
+    quantity: str,
     sweep: Sweep,
-    fit: OrderFit,
-    states: SegmentStates,
-    environment: Environment,
-    epsilon: float,
-    rule: str,
-    ref: ReferenceResult,
-    ref_forces: NodeForces,
+    models: dict[str, ErrorModel],
+    ev: _Evaluator,
+    estimate: float,
 ) -> ElementsNeeded:
     n = sweep.n_elements
-    err = np.stack([sweep.error[q] for q in QUANTITIES])  # (4, K)
+    qs = QUANTITIES if quantity == "all" else (quantity,)
+    err = np.stack([sweep.error[q] for q in qs])
     worst = np.where(np.isfinite(err).all(axis=0), err.max(axis=0), np.nan)
+
+    def error_at(k: int) -> float:
+        return ev.errors(k)[quantity]
+
+    if not np.isfinite(worst).any():
+        return ElementsNeeded(tol, quantity, None, False, False, note="the errors are undefined (|D_ref| = 0)")
+    usable = (sweep.status != "near floor") & (sweep.status != "at floor")
     below = worst <= tol
     if below.any():
         i = int(np.argmax(below))
-        usable = sweep.status != "near floor"
-        usable &= sweep.status != "at floor"
-        again = np.flatnonzero((np.arange(len(n)) > i) & usable & (worst > tol))
-        exceeded = int(n[again[0]]) if again.size else None
-        note = f"reached in the sweep (largest error {worst[i]:.2e})"
+        low = int(n[i - 1]) if i > 0 else 0
+        answer, how = first_below(error_at, low, int(n[i]), tol)
+        end = int(n[i + 1]) if i + 1 < len(n) else int(n[i])
+        first, last, how_check = check_below(error_at, answer, end, tol)
+        # Sweep points beyond, above the floor.
+        beyond = [int(n[j]) for j in range(i + 2, len(n)) if usable[j] and worst[j] > tol]
+        if first is None and beyond:
+            first = beyond[0]
+        if beyond:
+            last = beyond[-1]
+        note = f"{how} between N_E = {low} and {int(n[i])}"
+        if low == 0:
+            note = "the first point of the sweep"
+        stays = None
+        if first is not None and last is not None:
+            if last < end:
+                stays = last + 1
+            else:
+                later = [int(k) for j, k in enumerate(n) if k > last and worst[j] <= tol]
+                stays = later[0] if later else None
+            note += f"; exceeded again at N_E = {first} (the error oscillates)"
         if sweep.status[i] in ("near floor", "at floor"):
-            note += f"; {sweep.status[i]} there: the smoothing bias or the reference is part of this error"
-        if exceeded is not None:
-            note += f"; exceeded again at N_E = {exceeded} (the error oscillates)"
-        return ElementsNeeded(tol, int(n[i]), False, exceeded, note)
-    estimate = float(ref.error_estimate[0])
+            note += f"; {sweep.status[i]} at N_E = {int(n[i])}: the smoothing bias or the reference is part of the error"
+        return ElementsNeeded(
+            tol,
+            quantity,
+            answer,
+            True,
+            False,
+            error=error_at(answer),
+            exceeded_again_at=first,
+            stays_below_from=stays,
+            checked=f"{how}; stays below: checked {how_check}",
+            note=note,
+        )
     if tol <= NEAR_FLOOR * (estimate + ROUNDOFF):
         return ElementsNeeded(
             tol,
+            quantity,
             None,
             False,
-            None,
-            f"below what the reference can verify ({NEAR_FLOOR:g} x its estimate + round-off)",
+            True,
+            note=f"below what the reference can verify ({NEAR_FLOOR:g} x its estimate + round-off)",
         )
-    orders = [(fit.order[q], fit.coefficient[q]) for q in QUANTITIES if math.isfinite(fit.order[q])]
-    if fit.fit_range is None or not orders:
-        return ElementsNeeded(tol, None, False, None, "not reached in the sweep, and no order was fitted")
-    if any(p <= 0.0 for p, _ in orders):
+    start = int(n[-1])
+    predicted: int | None = None
+    lo_hi: list[tuple[int, int]] = []
+    fitted: list[str] = []
+    for q in qs:
+        solver: _ModelSolver | None = getattr(models[q], "_solver", None)
+        if solver is None or not solver.candidates:
+            continue
+        best, rng = solver.solve(tol, start)
+        if best is None:
+            continue
+        predicted = best if predicted is None else max(predicted, best)
+        if rng is not None:
+            lo_hi.append(rng)
+        fitted.append(q)
+    if predicted is None:
         return ElementsNeeded(
-            tol, None, False, None, "not reached in the sweep, and an error does not fall with N_E"
+            tol, quantity, None, False, True, note="not reached in the sweep, and no error model could be fitted"
         )
-    need = max(math.ceil((c / tol) ** (1.0 / p) * (1.0 - 1e-12)) for p, c in orders)
-    if need <= int(n[-1]):
-        # The power law says the sweep should have reached it: the floor stopped it there.
-        j = int(np.searchsorted(n, need))
-        floor = max(float(sweep.floor[q][j]) for q in QUANTITIES)
-        return ElementsNeeded(
-            tol,
-            None,
-            False,
-            None,
-            f"not reached: the fitted power law gives N_E = {need}, but there the errors are at the "
-            f"floor (floor {floor:.1e} at N_E = {int(n[j])})",
-        )
-    note = "extrapolated by the fitted power law"
-    if not fit.stable:
-        note += "; the order is uncertain (oscillating error)"
-    if need > MAX_ELEMENTS:
-        return ElementsNeeded(
-            tol, need, True, None, note + f"; beyond {MAX_ELEMENTS} elements, floor not checked"
-        )
-    # The smoothing bias at the extrapolated N_E, computed directly: if it alone exceeds the
-    # tolerance, no N_E reaches it with this epsilon.
-    if epsilon != 0.0:
-        with_eps = node_forces(element_load(states, environment, need, epsilon), states, rule)
-        without = node_forces(element_load(states, environment, need, 0.0), states, rule)
-        scale = float(np.linalg.norm(ref_forces.total[0]))
-        bias = max(_normalised_difference(with_eps, without, scale, float(states.length[0])).values())
-        if bias + estimate + ROUNDOFF >= tol:
+    prange = (max(r[0] for r in lo_hi), max(r[1] for r in lo_hi)) if lo_hi else None
+    kinds = sorted({models[q].kind for q in fitted})
+    if len(kinds) == 1:
+        note = f"beyond the sweep: {kinds[0]} error model"
+    else:
+        note = "beyond the sweep: error models " + ", ".join(f"{q} {models[q].kind}" for q in fitted)
+    if prange is not None and prange[0] > predicted:
+        prange = (predicted, prange[1])
+    if prange is not None and prange[1] < predicted:
+        prange = (prange[0], predicted)
+    # Evaluate: search the exact answer beyond the sweep, up to VERIFY_LIMIT.
+    hi = max(predicted, prange[1] if prange else predicted, start + 1)
+    if hi <= VERIFY_LIMIT:
+        while error_at(hi) > tol and hi < VERIFY_LIMIT:
+            hi = min(2 * hi, VERIFY_LIMIT)
+        if error_at(hi) <= tol:
+            answer, how = first_below(error_at, start, hi, tol)
+            floor = ev.floor(answer)
+            first, last, how_check = check_below(error_at, answer, hi, tol)
+            if floor >= tol:
+                return ElementsNeeded(
+                    tol,
+                    quantity,
+                    None,
+                    False,
+                    True,
+                    predicted,
+                    prange,
+                    note=note + f"; below the floor: at N_E = {answer} the floor alone is {floor:.1e}",
+                )
+            if floor * NEAR_FLOOR > tol:
+                note += f"; the floor ({floor:.1e} at N_E = {answer}) is part of this error"
+            if first is not None:
+                note += f"; exceeded again at N_E = {first}"
             return ElementsNeeded(
                 tol,
-                None,
+                quantity,
+                answer,
                 True,
-                None,
-                f"below the floor: at the extrapolated N_E = {need} the smoothing bias of epsilon alone is {bias:.1e}",
+                True,
+                predicted,
+                prange,
+                error=error_at(answer),
+                exceeded_again_at=first,
+                stays_below_from=(last + 1) if last is not None else None,
+                checked=f"evaluated beyond the sweep: {how} between N_E = {start} and {hi}; stays below: checked {how_check}",
+                note=note + f", then evaluated ({how} between N_E = {start} and {hi})",
             )
-    return ElementsNeeded(tol, need, True, None, note)
+        note += f"; not reached when evaluated up to N_E = {VERIFY_LIMIT}"
+    else:
+        note += f"; beyond {VERIFY_LIMIT} elements: not evaluated"
+    return ElementsNeeded(tol, quantity, predicted, False, True, predicted, prange, note=note)
 
 
 def convergence_case(
@@ -666,8 +1202,12 @@ def convergence_case(
     rule: str | None = None,
     tolerances: Sequence[float] = DEFAULT_TOLERANCES,
     progress: Progress | None = None,
+    quantity: str = "all",
+    model: ElementModel = element_load,
 ) -> Convergence:
     """:func:`convergence_study` on a case's segment, with its epsilon and (unless given) its rule.
+
+    ``quantity`` and ``model`` as in :func:`convergence_study`.
 
     Examples
     --------
@@ -686,12 +1226,23 @@ def convergence_case(
         rule=rule if rule is not None else case.rule,
         tolerances=tolerances,
         progress=progress,
+        quantity=quantity,
+        model=model,
     )
 
 
 __all__ = [
+    "NEEDED_QUANTITIES",
     "Convergence",
+    "ElementModel",
     "ElementsNeeded",
+    "ErrorModel",
+    "PredictedOrder",
+    "check_below",
+    "first_below",
+    "fit_error_model",
+    "oscillation_count",
+    "predict_order",
     "OrderFit",
     "ReferenceSummary",
     "Richardson",
