@@ -11,36 +11,18 @@ from typing import Any
 import click
 
 from .options import (
-    InputFailure,
     elements_option,
     emit_json,
     handle_input_errors,
     json_option,
+    parse_sweep,
+    parse_tolerances,
     plot_dir_option,
+    quantity_option,
     rule_option,
+    sweep_option,
+    tolerances_option,
 )
-
-
-def _int_list(text: str | None) -> list[int]:
-    if not text:
-        return []
-    try:
-        values = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise InputFailure(f"--sweep: expected integers separated by commas, got {text!r}") from None
-    if not values or min(values) < 1:
-        raise InputFailure(f"--sweep: element counts must be >= 1, got {text!r}")
-    return values
-
-
-def _float_list(text: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise InputFailure(f"--tolerance: expected numbers separated by commas, got {text!r}") from None
-    if not values or not all(0 < v < 1 for v in values):
-        raise InputFailure(f"--tolerance: tolerances must lie in (0, 1), got {text!r}")
-    return values
 
 
 def _companion(export: str, given: str | None) -> str | None:
@@ -93,7 +75,15 @@ def trajectory_json(traj: Any, case: Any, analyses: list[Any], companion: str | 
             entry["sweep"] = a.sweep
             entry["elements_needed"] = {
                 f"{tol:g}": {
-                    q: {"n_elements": ans.n_elements, "extrapolated": ans.extrapolated}
+                    q: {
+                        "n_elements": ans.n_elements,
+                        "exact": ans.exact,
+                        "extrapolated": ans.extrapolated,
+                        "quantity": q,
+                        "predicted": ans.predicted,
+                        "exceeded_again_at": ans.exceeded_again_at,
+                        "note": ans.note,
+                    }
                     for q, ans in row.items()
                 }
                 for tol, row in a.needed.items()
@@ -191,27 +181,62 @@ def _tables(traj: Any, analyses: list[Any], console: Any) -> None:
                 title_justify="left",
             )
             n.add_column("tolerance", justify="right")
-            for q in ("upper", "lower", "total"):
-                n.add_column(f"{q}", justify="right")
+            shown = list(next(iter(a.needed.values())).keys()) if a.needed else []
+            for q in shown:
+                n.add_column("all (worst)" if q == "all" else q, justify="right")
             for tol, row in a.needed.items():
                 cells = []
-                for q in ("upper", "lower", "total"):
+                for q in shown:
                     ans = row[q]
                     if ans.n_elements is None:
                         cells.append("n/a")
+                    elif not ans.exact:
+                        cells.append(f"~{ans.n_elements} (model)")
                     else:
-                        cells.append(
-                            f"~{ans.n_elements} (extrapolated)" if ans.extrapolated else str(ans.n_elements)
-                        )
+                        cells.append(f"{ans.n_elements}" + (" (beyond)" if ans.extrapolated else ""))
                 n.add_row(f"{tol:g}", *cells)
             ns = a.sweep["n_elements"]
+            pred = a.sweep.get("predicted_order", {})
             n.caption = (
-                f"sweep N_E = {', '.join(str(k) for k in ns)}; answers within the sweep are exact (bisection between sweep "
-                "points); beyond it, extrapolated with the order of the last two points"
+                f"sweep N_E = {', '.join(str(k) for k in ns)}; each answer evaluated: the smallest N_E of its "
+                "bracket (every N, or bisection); '(beyond)': past the sweep, found from the error model "
+                "then evaluated; '~ (model)': the error model only\n"
+                f"predicted order at the worst instant: {pred.get('cause', '-')}"
             )
             n.caption_justify = "left"
             console.print(n)
         console.print()
+
+
+def write_sweep(group: Any, analysis: Any) -> None:
+    """``/segments/<id>/sweep``: the N_E sweep and the N_E needed (nothing without a sweep).
+
+    ``n_elements`` (K,); ``max_error/<quantity>`` (K,), the worst-instant error of 'multi';
+    ``tolerances`` (T,); ``needed/<quantity>`` (T,) the answers, -1 where there is none, with
+    ``needed/<quantity>_exact`` and ``_extrapolated`` (T,) flags; attribute ``predicted_cause``
+    and ``predicted_order/<quantity>`` attributes of the ``max_error`` group.
+    """
+    import numpy as np
+
+    if not analysis.sweep:
+        return
+    g = group.create_group("sweep")
+    g.create_dataset("n_elements", data=np.asarray(analysis.sweep["n_elements"], dtype=np.int64))
+    errors = g.create_group("max_error")
+    for q, values in analysis.sweep["max_error"].items():
+        errors.create_dataset(q, data=np.asarray(values, dtype=float))
+    pred = analysis.sweep.get("predicted_order", {})
+    g.attrs["predicted_cause"] = pred.get("cause", "")
+    for q, v in pred.get("value", {}).items():
+        errors.attrs[f"predicted_order_{q}"] = v
+    tols = list(analysis.needed)
+    g.create_dataset("tolerances", data=np.asarray(tols, dtype=float))
+    needed = g.create_group("needed")
+    for q in next(iter(analysis.needed.values()), {}):
+        answers = [analysis.needed[t][q] for t in tols]
+        needed.create_dataset(q, data=np.asarray([-1 if a.n_elements is None else a.n_elements for a in answers]))
+        needed.create_dataset(f"{q}_exact", data=np.asarray([a.exact for a in answers]))
+        needed.create_dataset(f"{q}_extrapolated", data=np.asarray([a.extrapolated for a in answers]))
 
 
 def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None:
@@ -255,6 +280,7 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
                             m.create_dataset(f"error/{q}", data=error[q], compression="gzip")
                 results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
                 results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
+                write_sweep(g, a)
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -271,14 +297,11 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
     help="Template case: wind, air, drag, models ([segment] not needed).",
 )
 @elements_option("N_E of 'multi' (default: the template's).")
-@click.option(
-    "--sweep",
-    default=None,
-    help="Comma-separated N_E to sweep for the N_E-needed answer, e.g. 1,2,4,8,16,32.",
+@sweep_option("N_E to sweep for the N_E-needed answer: 1,2,4,... or A..B for A, 2A, 4A, ... up to B.")
+@tolerances_option(
+    "Tolerance(s) of the N_E-needed answer, repeatable or comma-separated (default 1e-2,1e-3,1e-4)."
 )
-@click.option(
-    "--tolerance", default="1e-2,1e-3,1e-4", show_default=True, help="Tolerances of the N_E-needed answer."
-)
+@quantity_option("The error the tolerances apply to; 'all' shows each quantity and the worst of the four.")
 @rule_option("Split rule of 'single' and 'multi' (default: the template's).")
 @click.option(
     "--awebox-outputs",
@@ -297,7 +320,8 @@ def trajectory(
     template: str,
     elements: int | None,
     sweep: str | None,
-    tolerance: str,
+    tolerances: tuple[str, ...],
+    quantity: str,
     rule: str | None,
     awebox_outputs: str | None,
     out: str | None,
@@ -311,25 +335,30 @@ def trajectory(
     cycle-mean error of each model against the reference, the drag power dissipated by the
     tether, and, when the export (or a companion file) holds awebox's own tether-drag outputs,
     how far they are from the tool's numbers for the same model. --sweep answers which N_E the
-    orbit needs for each tolerance.
+    orbit needs for each tolerance and quantity (the smallest N_E whose worst-instant error is
+    below it, evaluated), stores the sweep in --out and draws it in --plot-dir.
 
     \b
     Example:
       tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml
       tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml \\
-          --sweep 1,2,4,8,16,32 --plot-dir fig/ --out orbit.h5
+          --sweep 1..32 -t 1e-3 --quantity upper --plot-dir fig/ --out orbit.h5
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
     from ..studies.trajectory import analyse_trajectory
     from .console import make_console
 
-    ns = _int_list(sweep)
-    tols = _float_list(tolerance)
+    from ..studies.convergence import NEEDED_QUANTITIES
+    from ..studies.trajectory import DEFAULT_TOLERANCES
+
+    ns = parse_sweep(sweep) if sweep is not None else []
+    tols = parse_tolerances(tolerances, DEFAULT_TOLERANCES)
+    quantities = NEEDED_QUANTITIES if quantity == "all" else (quantity,)
     case = load_case(template, require_segment=False)
     companion = _companion(export, awebox_outputs)
     traj = read_awebox_csv(export, companion)
-    analyses = analyse_trajectory(traj, case, elements, rule, ns, tols)
+    analyses = analyse_trajectory(traj, case, elements, rule, ns, tols, quantities=quantities)
     err = make_console(stderr=True)
     for a in analyses:
         ref = a.evaluation.reference

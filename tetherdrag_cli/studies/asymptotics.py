@@ -255,8 +255,9 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
                 f"the log wind's z0 = {z0:g} m is inside the segment (phi = {phi_s:.3g}): "
                 + ("a kink of f (the apparent wind is not zero there), order 2 with an oscillating part"
                    if kink else "a jump of f'' there (at rest), order 2")
-                + f"; reached only for N_E >> dz / z0 = {asymptotic_from:.3g}: below, the local slope "
-                "climbs from about 1 (the ln^2 of a node at z0)"
+                + f"; the elements resolve the profile near z0 only for N_E >> dz / z0 = "
+                f"{asymptotic_from:.3g}: below, the local slope may be less than 2 (towards the order 1 "
+                "of a node at z0), by as much as the drag near z0 weighs"
             )
             logarithmic = True
             causes.append(text)

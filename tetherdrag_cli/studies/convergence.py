@@ -995,11 +995,13 @@ class _Evaluator:
         return max(_normalised_difference(a, b, self.scale, self.length).values()) + self.estimate + ROUNDOFF
 
 
-def first_below(error_at: Callable[[int], float], low: int, high: int, tol: float) -> tuple[int, str]:
+def first_below(
+    error_at: Callable[[int], float], low: int, high: int, tol: float, work: float = BRUTE_FORCE_WORK
+) -> tuple[int, str]:
     """Smallest N in ``(low, high]`` with ``error_at(N) <= tol``, given ``error_at(high) <= tol``.
 
-    Every N of the bracket is evaluated when that costs at most ``BRUTE_FORCE_WORK`` element
-    evaluations (then the answer is exact whatever the error does in between); otherwise
+    Every N of the bracket is evaluated when that costs at most ``work`` element evaluations
+    (width x ``high``; then the answer is exact whatever the error does in between); otherwise
     bisection, which assumes the error falls monotonically in the bracket.
 
     Returns
@@ -1014,7 +1016,7 @@ def first_below(error_at: Callable[[int], float], low: int, high: int, tol: floa
     >>> first_below(lambda n: 1.0 / n**2, 4, 16, 0.01)
     (10, 'every N of the bracket')
     """
-    if (high - low) * high <= BRUTE_FORCE_WORK:
+    if (high - low) * high <= work:
         for k in range(max(low + 1, 1), high + 1):
             if error_at(k) <= tol:
                 return k, "every N of the bracket"
@@ -1030,11 +1032,12 @@ def first_below(error_at: Callable[[int], float], low: int, high: int, tol: floa
 
 
 def check_below(
-    error_at: Callable[[int], float], start: int, end: int, tol: float
+    error_at: Callable[[int], float], start: int, end: int, tol: float, work: float = BRUTE_FORCE_WORK
 ) -> tuple[int | None, int | None, str]:
     """Check that the error stays below ``tol`` on ``(start, end]``.
 
-    Every N when cheap (``BRUTE_FORCE_WORK``), else ``CHECK_POINTS`` evenly spaced N.
+    Every N when that costs at most ``work`` element evaluations, else ``CHECK_POINTS`` evenly
+    spaced N.
 
     Returns
     -------
@@ -1047,7 +1050,7 @@ def check_below(
     """
     if end <= start:
         return None, None, "nothing to check"
-    if (end - start) * end <= BRUTE_FORCE_WORK:
+    if (end - start) * end <= work:
         points = range(start + 1, end + 1)
         how = f"every N up to {end}"
     else:

@@ -7,7 +7,8 @@ The API behind ``tetherdrag trajectory``: pure computation on a
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,9 +17,12 @@ from numpy.typing import NDArray
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
 from ..physics.fast import model_forces
-from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states, normalised_errors
+from ..physics.models import MODEL_NAMES, QUANTITIES, Evaluation, NodeForces, evaluate_states, normalised_errors
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
+from .asymptotics import predict_order
+from .convergence import BRUTE_FORCE_WORK as BRUTE_WORK
+from .convergence import NEEDED_QUANTITIES, check_below, first_below
 
 #: Quantities whose error along the orbit is reported.
 ORBIT_QUANTITIES = ("upper", "lower", "total")
@@ -49,20 +53,34 @@ class OrbitError:
 
 @dataclass(frozen=True)
 class SweepAnswer:
-    """The N_E a segment needs for one tolerance and quantity.
+    """The N_E a segment needs for one tolerance and quantity, at the worst instant of the orbit.
 
     Parameters
     ----------
     n_elements : int or None
-        Smallest N_E meeting the tolerance at the worst instant; ``None`` if it cannot be told.
-        When the sweep reaches the tolerance, the N_E between the last failing and the first
-        passing sweep point are searched by bisection, so the answer is the smallest integer.
+        Smallest N_E whose worst-instant error is below the tolerance; ``None`` if it cannot be
+        told. Found as in ``convergence`` (:func:`tetherdrag_cli.studies.convergence.first_below`):
+        every N of the bracket between the last failing and the first passing sweep point, or
+        bisection where that would cost too much.
     extrapolated : bool
-        True when the answer comes from the power law fitted to the sweep, not the sweep itself.
+        True when the answer lies beyond the sweep (predicted by the error model, then
+        evaluated when ``exact``).
+    exact : bool
+        Whether the answer was evaluated (and its bracket searched).
+    predicted : int or None
+        The error model's answer beyond the sweep.
+    exceeded_again_at : int or None
+        The first larger N_E checked (up to the next sweep point) whose error is above again.
+    note : str
+        How it was found.
     """
 
     n_elements: int | None
     extrapolated: bool
+    exact: bool = False
+    predicted: int | None = None
+    exceeded_again_at: int | None = None
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -86,8 +104,10 @@ class SegmentAnalysis:
         ``{awebox model: {"upper": d, "lower": d}}``: largest ``|F_tool - F_awebox| / |D_ref|``
         over the instants, the tool evaluated like awebox (see ``AWEBOX_MODELS``) [-].
     sweep : dict
-        ``{"n_elements": [...], "max_error": {quantity: [...]}}``: the worst-instant error of
-        'multi' for each N_E of the sweep.
+        ``{"n_elements": [...], "max_error": {quantity: [...]}, "predicted_order": {...}}``: the
+        worst-instant error of 'multi' for each N_E of the sweep and each quantity ('total',
+        'upper', 'lower', 'moment', and 'all', the largest of the four), and the order
+        predicted at the worst instant of the finest point (``value`` per quantity, ``cause``).
     needed : dict
         ``needed[tolerance][quantity]``: :class:`SweepAnswer`.
     """
@@ -126,18 +146,26 @@ def _orbit_errors(error: dict[str, NDArray[np.float64]], time: NDArray[np.float6
     return out
 
 
-def elements_needed(n_elements: Sequence[int], max_error: Sequence[float], tolerance: float) -> SweepAnswer:
-    """Smallest N_E of a sweep whose error is below ``tolerance``, else a power-law estimate.
+def elements_needed(
+    n_elements: Sequence[int],
+    max_error: Sequence[float],
+    tolerance: float,
+    order: float = math.nan,
+    singular: float | None = None,
+) -> SweepAnswer:
+    """Smallest N_E of a sweep whose error is below ``tolerance``, else the error model's estimate.
 
-    The estimate fits ``error = C N^-p`` through the last two points of the sweep (the most
-    asymptotic ones) and is marked as extrapolated; ``None`` when the errors do not fall.
+    Beyond the sweep the model is ``C N^-p`` through the finest point with the predicted order
+    ``order`` (else the order of the last two points), or ``a N^-2 + b N^-singular`` fitted to the
+    finest three points when a singular term is predicted; the answer is marked as extrapolated,
+    ``None`` when the errors do not fall.
 
     Examples
     --------
     >>> elements_needed([1, 2, 4], [0.16, 0.04, 0.01], 1e-2)
-    SweepAnswer(n_elements=4, extrapolated=False)
-    >>> elements_needed([1, 2, 4], [0.16, 0.04, 0.01], 1e-4)
-    SweepAnswer(n_elements=40, extrapolated=True)
+    SweepAnswer(n_elements=4, extrapolated=False, exact=False, predicted=None, exceeded_again_at=None, note='')
+    >>> elements_needed([1, 2, 4], [0.16, 0.04, 0.01], 1e-4).n_elements
+    40
     """
     ns = np.asarray(n_elements, dtype=float)
     errs = np.asarray(max_error, dtype=float)
@@ -145,30 +173,99 @@ def elements_needed(n_elements: Sequence[int], max_error: Sequence[float], toler
     if ok.size:
         return SweepAnswer(int(ns[ok[0]]), False)
     if len(ns) < 2 or not (errs[-1] < errs[-2]) or errs[-1] <= 0.0:
-        return SweepAnswer(None, True)
-    order = np.log(errs[-2] / errs[-1]) / np.log(ns[-1] / ns[-2])
-    n = ns[-1] * (errs[-1] / tolerance) ** (1.0 / order)
-    return SweepAnswer(int(np.ceil(n - 1e-9)), True)
+        return SweepAnswer(None, True, note="not reached in the sweep, and the errors do not fall")
+    if singular is not None and len(ns) >= 3 and singular < 2.0:
+        x, y = ns[-3:], errs[-3:]
+        basis = np.stack([x**-2.0, x**-singular], axis=1) / y[:, None]
+        (a, b), *_ = np.linalg.lstsq(basis, np.ones(3), rcond=None)
+        n = ns[-1]
+        while a * n**-2.0 + b * n**-singular > tolerance and n < 1e12:
+            n *= 1.01
+        return SweepAnswer(int(np.ceil(n)), True, predicted=int(np.ceil(n)), note=f"a N^-2 + b N^-{singular:.3g}")
+    p = order if math.isfinite(order) else float(np.log(errs[-2] / errs[-1]) / np.log(ns[-1] / ns[-2]))
+    n = ns[-1] * (errs[-1] / tolerance) ** (1.0 / p)
+    m = int(np.ceil(n - 1e-9))
+    return SweepAnswer(m, True, predicted=m, note=f"C N^-{p:.3g}")
 
 
-def _bisect(
-    worst: Callable[[int], dict[str, float]], quantity: str, tolerance: float, ns: list[int], hit: int
-) -> int:
-    """Smallest N_E in (previous sweep point, hit] meeting the tolerance, by bisection.
+#: An answer beyond the sweep is evaluated while (instants x N_E) stays below this.
+SEARCH_WORK = 5e7
 
-    Assumes the worst-instant error falls monotonically with N_E between the two sweep points
-    (it does for the midpoint rule away from its round-off floor).
-    """
-    i = ns.index(hit)
-    low = ns[i - 1] if i > 0 else 0  # fails (or 0: nothing below the sweep is tried)
-    high = hit
-    while high - low > 1:
-        mid = (low + high) // 2
-        if worst(mid)[quantity] <= tolerance:
-            high = mid
-        else:
-            low = mid
-    return high
+
+def _sweep(
+    states: SegmentStates,
+    case: Case,
+    rule: str,
+    reference: NodeForces,
+    sweep: Sequence[int],
+    tolerances: Sequence[float],
+    quantities: Sequence[str],
+) -> tuple[dict[str, object], dict[float, dict[str, SweepAnswer]]]:
+    """The worst-instant errors over the sweep, and the N_E needed per tolerance and quantity."""
+    cache: dict[int, dict[str, float]] = {}
+    count = len(states)
+
+    def worst(k: int) -> dict[str, float]:
+        if k not in cache:
+            forces = model_forces(states, case.environment, k, case.epsilon, rule, ["multi"])["multi"]
+            err = normalised_errors(forces, reference, states.length)
+            out = {q: float(np.nanmax(err[q])) for q in QUANTITIES}
+            out["all"] = float(np.nanmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
+            cache[k] = out
+        return cache[k]
+
+    ns = sorted({int(k) for k in sweep})
+    max_error = {q: [worst(k)[q] for k in ns] for q in NEEDED_QUANTITIES}
+    # The order predicted at the worst instant of the finest point.
+    forces = model_forces(states, case.environment, ns[-1], case.epsilon, rule, ["multi"])["multi"]
+    err = normalised_errors(forces, reference, states.length)
+    at = int(np.nanargmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
+    predicted = predict_order(states.take([at]), case.environment, rule)
+    out: dict[str, object] = {
+        "n_elements": ns,
+        "max_error": max_error,
+        "predicted_order": {"value": dict(predicted.value), "cause": predicted.cause, "instant": at},
+    }
+    needed: dict[float, dict[str, SweepAnswer]] = {}
+    work = BRUTE_WORK / max(count, 1)
+    for tol in tolerances:
+        needed[tol] = {}
+        for q in quantities:
+            p = predicted.value["total" if q == "all" else q]
+            singular = predicted.singular if p < 2.0 else None
+            answer = elements_needed(ns, max_error[q], tol, p, singular)
+            if answer.n_elements is None:
+                needed[tol][q] = answer
+                continue
+
+            def error_at(k: int, q: str = q) -> float:
+                return worst(k)[q]
+
+            if not answer.extrapolated:
+                i = ns.index(answer.n_elements)
+                low = ns[i - 1] if i > 0 else 0
+                n, how = first_below(error_at, low, ns[i], tol, work)
+                end = ns[i + 1] if i + 1 < len(ns) else ns[i]
+                first, _, _ = check_below(error_at, n, end, tol, work)
+                note = f"{how} between N_E = {low} and {ns[i]}"
+                if first is not None:
+                    note += f"; exceeded again at N_E = {first}"
+                needed[tol][q] = SweepAnswer(n, False, True, None, first, note)
+                continue
+            # Beyond the sweep: evaluate from the prediction on, while affordable.
+            hi = max(answer.n_elements, ns[-1] + 1)
+            while error_at(hi) > tol and hi * count * 2 <= SEARCH_WORK:
+                hi *= 2
+            if hi * count <= SEARCH_WORK and error_at(hi) <= tol:
+                n, how = first_below(error_at, ns[-1], hi, tol, work)
+                needed[tol][q] = SweepAnswer(
+                    n, True, True, answer.predicted, None, f"predicted {answer.predicted} ({answer.note}); {how}"
+                )
+            else:
+                needed[tol][q] = SweepAnswer(
+                    answer.n_elements, True, False, answer.predicted, None, f"{answer.note}; not evaluated"
+                )
+    return out, needed
 
 
 def analyse_segment(
@@ -180,6 +277,7 @@ def analyse_segment(
     sweep: Sequence[int] = (),
     tolerances: Sequence[float] = DEFAULT_TOLERANCES,
     rtol: float = DEFAULT_RTOL,
+    quantities: Sequence[str] = NEEDED_QUANTITIES,
 ) -> SegmentAnalysis:
     """Evaluate one segment of a trajectory at every instant (see :class:`SegmentAnalysis`)."""
     states = trajectory.states(segment)
@@ -211,28 +309,7 @@ def analyse_segment(
     sweep_out: dict[str, object] = {}
     needed: dict[float, dict[str, SweepAnswer]] = {}
     if sweep:
-        cache: dict[int, dict[str, float]] = {}
-        reference_forces = ev.reference_forces
-
-        def worst(k: int) -> dict[str, float]:
-            if k not in cache:
-                forces = model_forces(states, case.environment, k, case.epsilon, used_rule, ["multi"])[
-                    "multi"
-                ]
-                err = normalised_errors(forces, reference_forces, states.length)
-                cache[k] = {q: float(np.nanmax(err[q])) for q in ORBIT_QUANTITIES}
-            return cache[k]
-
-        ns = sorted({int(k) for k in sweep})
-        max_error = {q: [worst(k)[q] for k in ns] for q in ORBIT_QUANTITIES}
-        sweep_out = {"n_elements": ns, "max_error": max_error}
-        for tol in tolerances:
-            needed[tol] = {}
-            for q in ORBIT_QUANTITIES:
-                answer = elements_needed(ns, max_error[q], tol)
-                if not answer.extrapolated and answer.n_elements is not None:
-                    answer = SweepAnswer(_bisect(worst, q, tol, ns, answer.n_elements), False)
-                needed[tol][q] = answer
+        sweep_out, needed = _sweep(states, case, used_rule, ev.reference_forces, sweep, tolerances, quantities)
     return SegmentAnalysis(segment, ev, errors, power, energy, deviation, sweep_out, needed)
 
 
@@ -244,6 +321,7 @@ def analyse_trajectory(
     sweep: Sequence[int] = (),
     tolerances: Sequence[float] = DEFAULT_TOLERANCES,
     rtol: float = DEFAULT_RTOL,
+    quantities: Sequence[str] = NEEDED_QUANTITIES,
 ) -> list[SegmentAnalysis]:
     """:func:`analyse_segment` for every segment of the trajectory, in node order.
 
@@ -257,7 +335,7 @@ def analyse_trajectory(
     ('10', True)
     """
     return [
-        analyse_segment(trajectory, seg, case, elements, rule, sweep, tolerances, rtol)
+        analyse_segment(trajectory, seg, case, elements, rule, sweep, tolerances, rtol, quantities)
         for seg in trajectory.segments
     ]
 
