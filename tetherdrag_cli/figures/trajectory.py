@@ -43,12 +43,109 @@ def _title(analysis: SegmentAnalysis, what: str) -> str:
     return f"{what}\nsegment {s.name}: {s.kind} tether from node {s.parent} to node {s.node}, d = {s.diameter * 1e3:.3g} mm"
 
 
+def coinciding_models(analysis: SegmentAnalysis, rtol: float = 1e-12) -> list[tuple[str, ...]]:
+    """The models in groups whose node forces agree at every instant (to ``rtol`` of |D_ref|).
+
+    'split' and 'single' coincide by construction (one element, no moment arm): they are drawn
+    once, with both names.
+    """
+    ev = analysis.evaluation
+    assert ev.reference_forces is not None
+    scale = float(np.max(np.linalg.norm(ev.reference_forces.total, axis=-1))) or 1.0
+    groups: list[list[str]] = []
+    for name, res in ev.models.items():
+        for g in groups:
+            other = ev.models[g[0]].forces
+            if all(
+                float(np.max(np.abs(res.forces.get(side) - other.get(side)))) <= rtol * scale
+                for side in ("upper", "lower")
+            ):
+                g.append(name)
+                break
+        else:
+            groups.append([name])
+    return [tuple(g) for g in groups]
+
+
+def sweep_figure(trajectory: Trajectory, analysis: SegmentAnalysis) -> Any:
+    """Worst-instant error of 'multi' against N_E, per quantity, with the N_E needed marked.
+
+    One line per quantity (distinct colours, markers and line styles), a horizontal line per
+    tolerance, and at each tolerance a marker at the N_E needed (open where it lies beyond the
+    sweep, found by the error model and evaluated there).
+    """
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    fig = _figure(7.5, 4.2)
+    ax = fig.subplots()
+    sweep = analysis.sweep
+    ns = np.asarray(sweep["n_elements"], dtype=float)
+    errors: dict[str, list[float]] = sweep["max_error"]  # type: ignore[assignment]
+    styles = {
+        "total": ("#1f77b4", "o", "-"),
+        "upper": ("#d62728", "s", "--"),
+        "lower": ("#2ca02c", "^", "-."),
+        "moment": ("#9467bd", "D", ":"),
+        "all": ("0.2", "", "-"),
+    }
+    shown = [q for q in ("total", "upper", "lower", "moment") if q in errors]
+    for k, q in enumerate(shown):
+        colour, marker, ls = styles[q]
+        e = np.asarray(errors[q], dtype=float)
+        offset = 1.0 + 0.025 * (k - 1.5)  # markers apart where the curves coincide
+        ax.plot(ns * offset, np.where(e > 0, e, np.nan), color=colour, marker=marker, ls=ls, ms=4, lw=1.1,
+                label=LABELS.get(q, "moment tau"), gid=f"sweep:{q}")
+    tops = []
+    for tol, row in analysis.needed.items():
+        ax.axhline(tol, color="0.55", lw=0.8, ls=(0, (1, 2)), gid=f"tolerance:{tol:g}")
+        for q, ans in row.items():
+            if ans.n_elements is None or q not in styles:
+                continue
+            colour, marker, _ = styles[q]
+            ax.plot([ans.n_elements], [tol], ls="none", marker=marker or "*", ms=7 if marker else 9,
+                    mfc=colour if not ans.extrapolated else "white", mec=colour, zorder=5, gid=f"needed:{q}:{tol:g}")
+            tops.append(ans.n_elements)
+        ax.annotate(
+            f"tolerance {tol:g}",
+            (0.0, tol),
+            xycoords=("axes fraction", "data"),
+            xytext=(3, 2),
+            textcoords="offset points",
+            ha="left",
+            fontsize=7,
+            color="0.4",
+        )
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    right = max([ns[-1], *tops])
+    ax.set_xlim(ns[0] / 1.3, right * 1.3)
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.0f}"))
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    values = np.concatenate([np.asarray(errors[q], dtype=float) for q in shown] + [np.asarray(list(analysis.needed))])
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size:
+        ax.set_ylim(values.min() / 3.0, values.max() * 3.0)
+    ax.set_xlabel("number of elements N_E")
+    ax.set_ylabel("largest error over the orbit [-]")
+    ax.grid(True, which="major", color="0.88", lw=0.6)
+    pred = sweep.get("predicted_order", {})
+    if pred:
+        ax.plot([], [], ls="none", label=f"predicted order {min(pred['value'].values()):.3g}")
+    if any("all" in row for row in analysis.needed.values()):
+        ax.plot([], [], ls="none", marker="*", ms=9, mfc="0.2", mec="0.2", label="N_E needed, worst of the four")
+    ax.plot([], [], ls="none", marker="o", mfc="0.3", mec="0.3", label="N_E needed (open: beyond the sweep)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, borderaxespad=0.0)
+    ax.set_title(_title(analysis, "N_E needed: worst instant of the orbit against N_E"), fontsize=9, loc="left")
+    return fig
+
+
 def forces_figure(trajectory: Trajectory, analysis: SegmentAnalysis) -> Any:
     """Magnitudes of the node forces over time, per model and for the reference [N]."""
     fig = _figure(9.0, 6.0)
     axes = fig.subplots(2, 1, sharex=True)
     ev = analysis.evaluation
     assert ev.reference_forces is not None
+    groups = coinciding_models(analysis)
     for ax, side in zip(axes, ("upper", "lower"), strict=True):
         ax.plot(
             trajectory.time,
@@ -56,12 +153,14 @@ def forces_figure(trajectory: Trajectory, analysis: SegmentAnalysis) -> Any:
             label="reference",
             **STYLE["reference"],
         )
-        for name, res in ev.models.items():
+        for names in groups:
+            res = ev.models[names[0]]
             ax.plot(
                 trajectory.time,
                 np.linalg.norm(res.forces.get(side), axis=-1),
-                label=_label(analysis, name),
-                **STYLE[name],
+                label=" = ".join(_label(analysis, name) for name in names),
+                gid="model:" + "=".join(names),
+                **STYLE[names[0]],
             )
         ax.set_ylabel(f"|{LABELS[side]}| [N]")
         ax.grid(True, alpha=0.3)
@@ -149,6 +248,8 @@ def orbit_figure(
 
 
 FIGURES = {"forces": forces_figure, "errors": errors_figure, "power": power_figure, "orbit": orbit_figure}
+#: Drawn only when the analysis holds a sweep.
+SWEEP_FIGURES = {"sweep": sweep_figure}
 
 
 def write_figures(
@@ -159,7 +260,8 @@ def write_figures(
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for analysis in analyses:
-        for key, make in FIGURES.items():
+        figures = {**FIGURES, **(SWEEP_FIGURES if analysis.sweep else {})}
+        for key, make in figures.items():
             path = out / f"segment-{analysis.segment.name}-{key}.{fmt}"
             make(trajectory, analysis).savefig(path, dpi=130)
             written.append(path)
