@@ -361,6 +361,14 @@ def _safe_name(name: str) -> str:
 @plot_option()
 @plot_dir_option("Write one figure per case into DIR, named after the case.")
 @click.option(
+    "--plot-width",
+    metavar="IN",
+    type=click.FloatRange(2.0, 40.0),
+    default=None,
+    help="Figure width in inches; 3.5 or less lays a panel out for a journal column "
+    "(legend below, smaller type). Default 10 per panel.",
+)
+@click.option(
     "--plot-format",
     metavar="FMT",
     default="png",
@@ -379,6 +387,7 @@ def convergence(
     csv_path: str | None,
     plot_path: str | None,
     plot_dir: str | None,
+    plot_width: float | None,
     plot_format: str,
 ) -> None:
     """How many elements does a case need? Sweep N_E of 'multi' and analyse the errors.
@@ -434,6 +443,14 @@ def convergence(
         if progress is not None:
             progress.close()
 
+    if plot_path is not None or plot_dir is not None:
+        from ..physics.models import QUANTITIES
+
+        for case, c in results:
+            if not any(math.isfinite(float(x)) for q in QUANTITIES for x in c.sweep.error[q]):
+                raise InputFailure(
+                    f"{case.path}: the reference drag is zero, so the errors are undefined: nothing to plot"
+                )
     err = make_console(stderr=True)
     for case, c in results:
         if not c.reference.converged:
@@ -445,9 +462,15 @@ def convergence(
         write_csv(csv_path, results)
     if plot_path is not None or plot_dir is not None:
         from ..figures.convergence import convergence_figure, save_figure
-
         if plot_path is not None:
-            save_figure(convergence_figure([(case.name, c) for case, c in results]), plot_path)
+            save_figure(
+                convergence_figure(
+                    [(case.name, c) for case, c in results],
+                    descriptions=[case.description for case, _ in results],
+                    width=plot_width,
+                ),
+                plot_path,
+            )
         if plot_dir is not None:
             directory = Path(plot_dir)
             try:
@@ -460,7 +483,10 @@ def convergence(
                 if stem in used:
                     stem = f"{stem}-{k + 1}"
                 used.add(stem)
-                save_figure(convergence_figure([(case.name, c)]), directory / f"{stem}.{plot_format}")
+                save_figure(
+                    convergence_figure([(case.name, c)], descriptions=[case.description], width=plot_width),
+                    directory / f"{stem}.{plot_format}",
+                )
     if as_json:
         payload = [convergence_json(case, c) for case, c in results]
         emit_json(payload[0] if len(payload) == 1 else payload)

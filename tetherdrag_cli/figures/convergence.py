@@ -8,7 +8,7 @@ smoothing-bias floor where it matters. :func:`save_figure` writes it in the form
 file's suffix.
 
 Every artist a test may look for carries a ``gid``: ``error:<quantity>``, ``fit:<quantity>``,
-``floor:reference`` and ``floor:smoothing``.
+``floor:reference``, ``floor:smoothing``, ``tolerance:<tol>`` and ``needed:<tol>``.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ LABELS = {
     "lower": "lower node F_l",
     "moment": "moment tau",
 }
+SHORT = {"total": "total D", "upper": "upper F_u", "lower": "lower F_l", "moment": "moment tau"}
 _STYLE = {
     "total": ("#1f77b4", "o"),
     "upper": ("#d62728", "s"),
@@ -66,147 +67,203 @@ def plot_format(path: str | Path) -> str:
     return FORMATS[suffix]
 
 
-def _panel(ax: Axes, key: Axes, result: Convergence, title: str) -> None:
-    from matplotlib.lines import Line2D
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+#: Line styles of the measured errors, so that coinciding curves stay apart in grey print too.
+_LINES = {"total": "-", "upper": (0, (5, 2)), "lower": (0, (3, 1.5, 1, 1.5)), "moment": (0, (1, 1.2))}
+#: Horizontal offsets of the four quantities' markers (factors of N_E), so that coinciding
+#: points stay visible side by side.
+_OFFSET = {"total": 0.955, "upper": 0.985, "lower": 1.015, "moment": 1.045}
+#: The y range shows at most this many decades below the smallest error, so that a floor far
+#: under the data (the reference estimate, often 1e-14) does not leave the panel empty.
+FLOOR_DECADES = 1.0
 
+
+def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, small: bool) -> None:
+    from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    fs = 7 if small else 8
     sweep, fit = result.sweep, result.fit
     n = sweep.n_elements.astype(float)
     if fit.fit_range is not None:
-        ax.axvspan(*fit.fit_range, color="0.93", zorder=0, lw=0)
+        ax.axvspan(*fit.fit_range, color="0.94", zorder=0, lw=0)
     near = np.isin(sweep.status, ("near floor", "at floor"))
     data, fits = [], []
     for q in QUANTITIES:
         colour, marker = _STYLE[q]
         e = np.where(np.isfinite(sweep.error[q]) & (sweep.error[q] > 0.0), sweep.error[q], np.nan)
-        # The measured errors: markers joined by a faint line, so that the dashed fit stays visible.
+        x = n * _OFFSET[q]
         (line,) = ax.plot(
-            n,
+            x,
             e,
             color=colour,
             marker=marker,
-            ms=4.5,
-            lw=0.8,
-            alpha=0.9,
-            label=LABELS[q],
+            ms=3.2 if small else 4.0,
+            ls=_LINES[q],
+            lw=0.9,
+            alpha=0.95,
+            label=f"{SHORT[q]}: slope {_slope(fit.order[q])} fitted, -{result.predicted.value[q]:.3g} predicted",
             gid=f"error:{q}",
             zorder=3,
         )
         data.append(line)
         if near.any():
-            ax.plot(n[near], e[near], ls="none", marker=marker, ms=4.5, mfc="white", mec=colour, zorder=4)
+            ax.plot(x[near], e[near], ls="none", marker=marker, ms=3.2 if small else 4.0, mfc="white", mec=colour, zorder=4)
         p, c = fit.order[q], fit.coefficient[q]
-        if math.isfinite(p):
+        if math.isfinite(p) and fit.fit_range is not None:
+            inside = (n >= fit.fit_range[0]) & (n <= fit.fit_range[1])
             (dashed,) = ax.plot(
-                n,
-                c * n**-p,
+                n[inside],
+                c * n[inside] ** -p,
                 color=colour,
                 ls=(0, (4, 2.5)),
-                lw=1.6,
-                alpha=0.75,
-                label=f"slope -{p:.2f}",
+                lw=1.2,
+                alpha=0.45,
                 gid=f"fit:{q}",
                 zorder=2,
             )
             fits.append(dashed)
-    floors = []
-    estimate = result.reference.error_estimate
-    if estimate > 0.0 and math.isfinite(estimate):
-        floors.append(
-            ax.axhline(
-                estimate,
-                color="0.35",
-                ls=":",
-                lw=1.4,
-                label="reference error estimate",
-                gid="floor:reference",
+    # Tolerances, and a marker at each answer on its line.
+    answers = [float(e.n_elements) for e in result.needed if e.n_elements is not None]
+    beyond = max([n[-1], *answers])
+    if beyond > n[-1]:
+        x = np.geomspace(n[-1], beyond * 1.3, 40)
+        for q in QUANTITIES:
+            solver = getattr(result.models[q], "_solver", None)
+            if solver is None or not solver.candidates:
+                continue
+            model = solver.candidates[solver.best]
+            ax.plot(x, [model(float(v)) for v in x], color=_STYLE[q][0], ls=(0, (2, 2)), lw=0.9, alpha=0.8, gid=f"model:{q}")
+        kinds = sorted({m.kind for m in result.models.values() if m.kind != "none"})
+        extra = Line2D([], [], color="0.4", ls=(0, (2, 2)), lw=0.9, label=f"error model beyond the sweep ({', '.join(kinds)})")
+    else:
+        extra = None
+    for e in result.needed:
+        ax.axhline(e.tolerance, color="0.5", lw=0.7, ls=(0, (1, 2)), zorder=1, gid=f"tolerance:{e.tolerance:g}")
+        if e.n_elements is not None:
+            colour, marker = _STYLE.get(e.quantity, ("0.15", "*"))
+            ax.plot(
+                [e.n_elements],
+                [e.tolerance],
+                ls="none",
+                marker=marker if e.quantity != "all" else "*",
+                ms=8 if e.quantity == "all" else 6,
+                mfc=colour if not e.extrapolated else "white",
+                mec=colour,
+                mew=1.0,
+                zorder=6,
+                gid=f"needed:{e.tolerance:g}",
             )
-        )
+            ax.annotate(
+                f"{e.n_elements}",
+                (e.n_elements, e.tolerance),
+                xytext=(4, 3),
+                textcoords="offset points",
+                fontsize=fs - 1,
+                color="0.2",
+                zorder=7,
+            )
+    floors = [extra] if extra is not None else []
+    if fits:
+        floors.insert(0, Line2D([], [], color="0.4", ls=(0, (4, 2.5)), lw=1.2, alpha=0.6, label="least-squares power law"))
+    estimate = result.reference.error_estimate
+    finite = np.concatenate(
+        [sweep.error[q][np.isfinite(sweep.error[q]) & (sweep.error[q] > 0)] for q in QUANTITIES]
+    )
+    tols = [e.tolerance for e in result.needed]
+    low = float(min(finite.min(), *tols)) if finite.size else 1e-16
+    high = float(max(finite.max(), *tols)) if finite.size else 1.0
+    bottom = low / 10.0**FLOOR_DECADES
+    if estimate > 0.0 and math.isfinite(estimate):
+        if estimate >= bottom:
+            floors.append(
+                ax.axhline(estimate, color="0.35", ls=":", lw=1.2, label="reference error estimate", gid="floor:reference")
+            )
+            bottom = min(bottom, estimate / 3.0)
+        else:
+            floors.append(
+                Line2D([], [], color="0.35", ls=":", lw=1.2, label=f"reference estimate {estimate:.0e} (below the axis)")
+            )
     bias = np.max(np.stack([sweep.smoothing_bias[q] for q in QUANTITIES]), axis=0)
-    if np.any(bias > max(estimate, 1e-14)):
+    if np.any(bias > max(estimate, 1e-14)) and np.any(bias >= bottom):
         (line,) = ax.plot(
             n,
-            np.where(bias > 0.0, bias, np.nan),
+            np.where(bias >= bottom, bias, np.nan),
             color="0.35",
             ls="-.",
-            lw=1.1,
+            lw=1.0,
             label="smoothing bias of epsilon",
             gid="floor:smoothing",
         )
         floors.append(line)
     if near.any():
         floors.append(
-            Line2D(
-                [],
-                [],
-                ls="none",
-                marker="o",
-                ms=4.5,
-                mfc="white",
-                mec="0.3",
-                label="near or at the floor: not fitted",
-            )
+            Line2D([], [], ls="none", marker="o", ms=4, mfc="white", mec="0.3", label="near or at the floor: not fitted")
+        )
+    if result.needed:
+        floors.append(
+            Line2D([], [], color="0.5", lw=0.7, ls=(0, (1, 2)), marker="*", ms=7, mfc="0.15", mec="0.15",
+                   label="tolerance, N_E needed (open: beyond the sweep)")
         )
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
-    ax.set_xlim(n[0] / 1.4, n[-1] * 1.4)
+    right = max([n[-1], *answers])
+    ax.set_xlim(n[0] / 1.4, right * 1.6)
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.0f}"))
     ax.xaxis.set_minor_formatter(NullFormatter())
-    if len(n) > 1 and n[-1] / n[0] > 2**12:  # keep the integer tick labels apart
-        ax.xaxis.set_major_locator(_power_of_two_locator(n[0], n[-1]))
-    finite = np.concatenate(
-        [sweep.error[q][np.isfinite(sweep.error[q]) & (sweep.error[q] > 0)] for q in QUANTITIES]
-    )
-    if finite.size:
-        low = min(float(finite.min()), estimate if estimate > 0 else float(finite.min()))
-        ax.set_ylim(low / 10.0, float(finite.max()) * 10.0)
-    ax.set_xlabel("number of elements N_E")
-    ax.set_ylabel("normalised error [-]")
-    ax.set_title(title, fontsize=10, loc="left")
-    ax.grid(True, which="major", color="0.85", lw=0.6)
-    # In the panel's own legend column: quantity | fitted slope side by side, then the floors.
+    if right / n[0] > 2 ** (8 if small else 12):  # keep the integer tick labels apart
+        ax.xaxis.set_major_locator(_power_of_two_locator(n[0], right, 4 if small else 2))
+    ax.set_ylim(bottom, high * 3.0)
+    ax.yaxis.set_major_locator(LogLocator(numticks=8 if small else 12))
+    ax.set_xlabel("number of elements N_E", fontsize=fs + 1)
+    ax.set_ylabel("normalised error [-]", fontsize=fs + 1)
+    ax.tick_params(labelsize=fs)
+    # The conditions in a smaller subtitle over the plot (the title is the panel's suptitle).
+    ax.set_title(subtitle, fontsize=fs, loc="left", color="0.25")
+    ax.grid(True, which="major", color="0.88", lw=0.5)
+    # The legend column (or row, at column width): quantity | its slopes, then the floors.
     key.axis("off")
     if fit.fit_range is None:
         heading = "no order fitted"
     else:
-        heading = f"least-squares fit over N_E {fit.fit_range[0]}..{fit.fit_range[1]} (shaded)"
+        heading = f"slopes: least-squares over N_E {fit.fit_range[0]}..{fit.fit_range[1]} (shaded)"
         if not fit.stable:
-            heading += "\nuncertain: the local slopes do not settle"
-    legend = key.legend(
-        handles=data + fits,
-        ncol=2 if len(fits) == len(data) else 1,
-        fontsize=8,
+            heading += "\n" + ("the error oscillates" if result.is_oscillating else "the local slopes drift")
+    key.legend(
+        handles=data + floors,
+        ncol=1,
+        fontsize=fs,
         loc="upper left",
         borderaxespad=0.0,
         frameon=False,
         title=heading,
-        title_fontsize=8,
+        title_fontsize=fs,
         alignment="left",
-        columnspacing=1.2,
+        handlelength=2.6,
     )
-    if floors:
-        key.add_artist(legend)
-        key.legend(
-            handles=floors,
-            fontsize=8,
-            loc="lower left",
-            borderaxespad=0.0,
-            frameon=False,
-            title="floor",
-            title_fontsize=8,
-            alignment="left",
-        )
 
 
-def _power_of_two_locator(first: float, last: float) -> Any:
+def _slope(p: float) -> str:
+    return f"-{p:.2f}" if math.isfinite(p) else "-"
+
+
+def _power_of_two_locator(first: float, last: float, step: int = 2) -> Any:
     from matplotlib.ticker import FixedLocator
 
     k0, k1 = math.floor(math.log2(first)), math.ceil(math.log2(last))
-    step = 2 if k1 - k0 <= 16 else 4
+    step = step if k1 - k0 <= 16 else 2 * step
     return FixedLocator([2.0**k for k in range(k0, k1 + 1, step)])
 
 
-def convergence_figure(results: Sequence[tuple[str, Convergence]], columns: int = 2) -> Figure:
+#: A journal's column width [in].
+COLUMN_WIDTH = 3.5
+
+
+def convergence_figure(
+    results: Sequence[tuple[str, Convergence]],
+    columns: int = 2,
+    descriptions: Sequence[str] = (),
+    width: float | None = None,
+) -> Figure:
     """A figure with one convergence panel per case.
 
     Parameters
@@ -215,11 +272,22 @@ def convergence_figure(results: Sequence[tuple[str, Convergence]], columns: int 
         Case name (the panel's title) and its study.
     columns : int
         Panels per row when there are several.
+    descriptions : sequence of str
+        The cases' descriptions, added to the titles; the conditions (rule, epsilon, L, the
+        predicted order's cause) go in a smaller subtitle.
+    width : float, optional
+        Width of the figure [in]; at ``COLUMN_WIDTH`` or less, one panel per row with its legend
+        below it, in smaller type (a journal column). Default: 9 in per panel.
 
     Returns
     -------
     matplotlib.figure.Figure
         Not attached to pyplot; save it with :func:`save_figure`.
+
+    Raises
+    ------
+    ValueError
+        Without results, or when a study has no defined error (zero drag).
 
     Examples
     --------
@@ -229,20 +297,40 @@ def convergence_figure(results: Sequence[tuple[str, Convergence]], columns: int 
     >>> sorted(l.get_gid() for l in fig.axes[0].get_lines() if str(l.get_gid()).startswith("error:"))
     ['error:lower', 'error:moment', 'error:total', 'error:upper']
     """
+    import textwrap
+
     from matplotlib.figure import Figure
 
     if not results:
         raise ValueError("no results to plot")
-    cols = min(columns, len(results))
+    for name, result in results:
+        if not any(np.isfinite(result.sweep.error[q]).any() for q in QUANTITIES):
+            raise ValueError(f"{name}: the errors are undefined (the reference drag is zero): nothing to plot")
+    small = width is not None and width <= COLUMN_WIDTH + 1e-9
+    cols = 1 if small else min(columns, len(results))
     rows = math.ceil(len(results) / cols)
-    fig = Figure(figsize=(9.0 * cols, 4.4 * rows), layout="constrained")
-    grid = fig.add_gridspec(rows, 2 * cols, width_ratios=[1.0, 0.5] * cols)
+    w = width if width is not None else 10.0 * cols
+    fig = Figure(figsize=(w, (5.6 if small else 5.0) * rows), layout="constrained")
+    panels = fig.subfigures(rows, cols, squeeze=False)
+    wrap = 40 if small else 100
     for k, (name, result) in enumerate(results):
         r, c = divmod(k, cols)
-        ax = fig.add_subplot(grid[r, 2 * c])
-        key = fig.add_subplot(grid[r, 2 * c + 1])
-        title = f"{name}\nrule '{result.rule}', epsilon = {result.epsilon:g}, L = {result.length:.4g} m"
-        _panel(ax, key, result, title)
+        sub = panels[r][c]
+        if small:
+            grid = sub.add_gridspec(2, 1, height_ratios=[1.0, 0.5])
+            ax, key = sub.add_subplot(grid[0, 0]), sub.add_subplot(grid[1, 0])
+        else:
+            grid = sub.add_gridspec(1, 2, width_ratios=[1.0, 0.62])
+            ax, key = sub.add_subplot(grid[0, 0]), sub.add_subplot(grid[0, 1])
+        description = descriptions[k] if k < len(descriptions) else ""
+        title = textwrap.fill(f"{name}: {description}" if description else name, wrap)
+        sub.suptitle(title, x=0.01, ha="left", fontsize=(7 if small else 8) + 1.5, fontweight="bold")
+        conditions = (
+            f"rule '{result.rule}', epsilon = {result.epsilon:g}, L = {result.length:.4g} m; "
+            f"predicted: {result.predicted.cause}"
+        )
+        subtitle = textwrap.fill(conditions, 56 if small else 90)
+        _panel(ax, key, result, title, subtitle, small)
     return fig
 
 
