@@ -108,7 +108,7 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
         "cause": p.cause,
         "singular_exponent": p.singular,
         "oscillating": p.oscillating,
-        "logarithmic": p.logarithmic,
+        "preasymptotic": p.preasymptotic,
         "asymptotic_from": p.asymptotic_from,
         "features": list(p.features),
     }

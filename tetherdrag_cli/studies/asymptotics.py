@@ -10,8 +10,9 @@ feature                                     local behaviour of f   order of the 
 none (smooth)                               analytic               2
 node on the ground, power law, node at rest  ``phi^(2 alpha)``      ``1 + 2 alpha``
 node on the ground, power law, node moving   ``f0 + c phi^alpha``   ``1 + alpha``
-log wind, a node at ``z0``                   ``ln^2 phi`` (at rest)  1 (up to log factors)
-log wind, ``z0`` inside the segment          kink (jump of f')      2, oscillating; from
+log wind, a node at ``z0``                   ~ ``ln^2 phi`` for     2 from ``N_E >> dz / z0``
+                                             ``phi >> z0 / dz``     on; about 1 below
+log wind, ``z0`` inside the segment          kink (jump of f')      2, oscillating, from
                                                                     ``N_E >> dz / z0`` on
 table wind, a table height inside            kink (jump of f')      2, oscillating
 apparent wind through zero inside            jump of f''            2
@@ -65,9 +66,9 @@ class PredictedOrder:
         error model is then ``C1 N^-2 + C2 N^-p``.
     oscillating : bool
         Whether a kink of the density is expected to make the error oscillate with ``N_E``.
-    logarithmic : bool
-        Whether the order holds only up to logarithmic factors (a log wind's ``z0`` at a node),
-        or only from ``asymptotic_from`` on.
+    preasymptotic : bool
+        Whether the order holds only from ``asymptotic_from`` on (a log wind's ``z0`` at a node
+        or inside the segment); below, the local slope is lower.
     asymptotic_from : float or None
         ``N_E`` from which the predicted order holds, where the density varies on a short scale
         (a log wind's ``z0`` just inside the segment) [-].
@@ -81,7 +82,7 @@ class PredictedOrder:
     cause: str
     singular: float | None = None
     oscillating: bool = False
-    logarithmic: bool = False
+    preasymptotic: bool = False
     asymptotic_from: float | None = None
     features: tuple[str, ...] = ()
 
@@ -177,7 +178,7 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     causes: list[str] = []
     features: list[str] = []
     singular: float | None = None
-    oscillating = logarithmic = False
+    oscillating = preasymptotic = False
     asymptotic_from: float | None = None
     length = float(states.length[0])
     ql, qu = states.lower_position[0], states.upper_position[0]
@@ -237,31 +238,35 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     if isinstance(wind, LogWind):
         z0 = float(wind.roughness)
         phi_s = crossing(z0)
-        if phi_s in (0.0, 1.0):
-            logarithmic = True
-            text = (
-                f"{where[phi_s]} is at the log wind's z0 = {z0:g} m: f ~ ln^2(phi) (at rest) or "
-                "ln(phi) (moving), order 1 up to logarithmic factors"
-            )
-            for q in QUANTITIES:
-                value[q] = min(value[q], 1.0)
-            causes.append(text)
-            features.append("log-z0-node")
-        elif phi_s is not None:
+        if phi_s is not None and dz != 0.0:
+            # ln(z / z0) is linear near z0, on the height scale z0: the density varies on the
+            # scale z0 / |dz| of phi. Beyond N_E ~ |dz| / z0 the elements resolve it (order 2);
+            # below, the density looks like ln^2(phi) to them: a local slope near 1.
+            preasymptotic = True
             asymptotic_from = abs(dz) / z0
-            kink = speed_at(phi_s) > 1e-12
-            oscillating = oscillating or kink
-            text = (
-                f"the log wind's z0 = {z0:g} m is inside the segment (phi = {phi_s:.3g}): "
-                + ("a kink of f (the apparent wind is not zero there), order 2 with an oscillating part"
-                   if kink else "a jump of f'' there (at rest), order 2")
-                + f"; the elements resolve the profile near z0 only for N_E >> dz / z0 = "
-                f"{asymptotic_from:.3g}: below, the local slope may be less than 2 (towards the order 1 "
-                "of a node at z0), by as much as the drag near z0 weighs"
-            )
-            logarithmic = True
+            if phi_s in (0.0, 1.0):
+                text = (
+                    f"{where[phi_s]} is at the log wind's z0 = {z0:g} m: one-sided, order 2, but only for "
+                    f"N_E >> dz / z0 = {asymptotic_from:.3g}; below, the elements see f ~ ln^2(phi) and "
+                    "the local slope is near 1"
+                )
+                features.append("log-z0-node")
+            else:
+                kink = speed_at(phi_s) > 1e-12
+                oscillating = oscillating or kink
+                text = (
+                    f"the log wind's z0 = {z0:g} m is inside the segment (phi = {phi_s:.3g}; the wind is "
+                    "zero below): "
+                    + (
+                        "a kink of f (the apparent wind is not zero there), order 2 with an oscillating part"
+                        if kink
+                        else "a jump of f'' there (at rest), order 2"
+                    )
+                    + f", reached for N_E >> dz / z0 = {asymptotic_from:.3g}; below, the local slope can "
+                    "be less than 2 (f ~ ln^2 seen from the elements), by as much as the drag near z0 weighs"
+                )
+                features.append("log-z0-inside")
             causes.append(text)
-            features.append("log-z0-inside")
     if isinstance(wind, TableWind):
         inside = [h for h in wind.kink_heights if (p := crossing(h)) is not None and 0.0 < p < 1.0]
         if inside:
@@ -309,7 +314,7 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     if not causes:
         causes.append("the drag density is smooth along the segment: order 2 (midpoint rule)")
     return PredictedOrder(
-        value, "; ".join(causes), singular, oscillating, logarithmic, asymptotic_from, tuple(features)
+        value, "; ".join(causes), singular, oscillating, preasymptotic, asymptotic_from, tuple(features)
     )
 
 

@@ -885,24 +885,23 @@ def _fit_model(
         )
         return m, _ModelSolver(m, [lambda x, c=hi: c * x**-p, lambda x, c=lo: c * x**-p], 0)
 
-    if predicted.logarithmic:
+    if predicted.preasymptotic and (predicted.asymptotic_from or 0.0) * 10.0 > nf[last]:
         # The predicted order holds only up to logarithms or beyond the sweep: the finest local
         # slope (conservative while the slope climbs) and the predicted order bound the answer.
         pairs = [(a, b) for a, b in zip(idx[:-1], idx[1:], strict=True) if b == a + 1]
-        if pairs:
-            a, b = pairs[-1]
-            s = -math.log(norm[b] / norm[a]) / math.log(nf[b] / nf[a])
-        else:
-            s = p
+        local = [-math.log(norm[b] / norm[a]) / math.log(nf[b] / nf[a]) for a, b in pairs[-2:]]
+        s = local[-1] if local else p
         e_last, n_last = float(norm[last]), float(nf[last])
-        slopes = sorted({s, max(p, s)}) if s > 0 else [p]
+        # The best: the finest slope; the range: the slope before it and the predicted order.
+        slopes = [s, *sorted({*local[:-1], max(p, s)} - {s})] if s > 0 else [p]
         m = ErrorModel(
             quantity,
             "local-slope",
             tuple(slopes),
             (int(n[last]) if not pairs else int(n[pairs[-1][0]]), int(n[last])),
-            f"e_K (N / N_K)^-s from the finest point, s = the finest local slope {s:.3g}; the predicted "
-            f"order {p:g} gives the other end of the range",
+            f"e_K (N / N_K)^-s from the finest point, s = the finest local slope {s:.3g} (the predicted "
+            f"order {p:g} holds only for N_E >> {predicted.asymptotic_from or 0.0:.3g}); the predicted "
+            "order gives the other end of the range",
         )
         cands = [lambda x, k=k: e_last * (x / n_last) ** -k for k in slopes if k > 0]
         return m, _ModelSolver(m, cands, 0)
