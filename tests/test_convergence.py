@@ -73,18 +73,27 @@ def test_worked_example_errors_are_exact() -> None:
 
 
 def test_worked_example_elements_needed() -> None:
-    # The largest error is the upper node's, 3/(8 N^2) (above): below 1e-2 from N = 6.1, 1e-3
-    # from 19.4, 1e-4 from 61.2: the sweep's powers of two give 8, 32, 64.
+    # The largest error is the upper node's, 3/(8 N^2) (above): below 1e-2 from N = 6.12, 1e-3
+    # from 19.4, 1e-4 from 61.2: the smallest integers are 7, 20 and 62 (not the sweep's 8, 32, 64).
     c = convergence_case(load_case(WORKED))
-    assert [(e.tolerance, e.n_elements, e.extrapolated) for e in c.needed] == [
-        (1e-2, 8, False),
-        (1e-3, 32, False),
-        (1e-4, 64, False),
+    assert [(e.tolerance, e.n_elements, e.exact, e.extrapolated) for e in c.needed] == [
+        (1e-2, 7, True, False),
+        (1e-3, 20, True, False),
+        (1e-4, 62, True, False),
     ]
-    # A sweep that stops at 8: 1e-3 and 1e-4 come from the fitted power law 3/(8 N^2):
-    # ceil(sqrt(375)) = 20 and ceil(sqrt(3750)) = 62.
+    assert all(e.exceeded_again_at is None and e.quantity == "all" for e in c.needed)
+    # A sweep that stops at 8: 1e-3 and 1e-4 lie beyond it. The error model (order 2 predicted,
+    # C N^-2 fitted) predicts ceil(sqrt(375)) = 20 and ceil(sqrt(3750)) = 62, and evaluating
+    # the model there confirms them.
     short = convergence_case(load_case(WORKED), [1, 2, 4, 8])
-    assert [(e.n_elements, e.extrapolated) for e in short.needed] == [(8, False), (20, True), (62, True)]
+    assert [(e.n_elements, e.exact, e.extrapolated, e.predicted) for e in short.needed] == [
+        (7, True, False, None),
+        (20, True, True, 20),
+        (62, True, True, 62),
+    ]
+    # Per quantity: the lower node's error is 1/(8 N^2): 1e-2 from N = 3.54, so 4.
+    lower = convergence_case(load_case(WORKED), tolerances=[1e-2], quantity="lower")
+    assert (lower.needed[0].n_elements, lower.needed[0].quantity) == (4, "lower")
 
 
 # --- orders on smooth and singular cases -------------------------------------------------------
@@ -169,11 +178,14 @@ def test_oscillating_error_is_reported_as_uncertain() -> None:
     # its element, so the local slopes never settle and no Richardson value is given.
     c = convergence_case(load_case(NEAR_PARALLEL))
     assert not c.fit.stable and c.fit.fit_range is not None
-    assert "uncertain" in c.fit.reason
+    assert "uncertain" in c.fit.reason and "oscillate" in c.fit.reason
+    assert c.is_oscillating and "parallel" in c.predicted.features
     assert c.richardson is None
-    # 1e-4 is reached at N_E = 32 (largest error 9.6e-5) but exceeded again at 64 (1.1e-4).
+    # 1e-4: every N between the sweep points 16 and 32 evaluated: the first below is 26, and the
+    # error comes back above at 27 (the kink's place in its element changes with N).
     e = {x.tolerance: x for x in c.needed}[1e-4]
-    assert (e.n_elements, e.exceeded_again_at) == (32, 64)
+    assert (e.n_elements, e.exceeded_again_at) == (26, 27)
+    assert e.stays_below_from is not None and e.stays_below_from > 27
 
 
 def _all_clean(n: np.ndarray) -> dict[str, np.ndarray]:
@@ -273,11 +285,10 @@ def test_elements_needed_is_monotone_in_the_tolerance(path: str) -> None:
     answers = sorted(((e.tolerance, e.n_elements) for e in c.needed), reverse=True)
     counts = [math.inf if n is None else n for _, n in answers]
     assert counts == sorted(counts), answers
-    # and every answer from the sweep does meet its tolerance
+    # and every evaluated answer does meet its tolerance
     for e in c.needed:
-        if e.n_elements is not None and not e.extrapolated:
-            i = int(np.flatnonzero(c.sweep.n_elements == e.n_elements)[0])
-            assert max(c.sweep.error[q][i] for q in QUANTITIES) <= e.tolerance
+        if e.n_elements is not None and e.exact:
+            assert e.error is not None and e.error <= e.tolerance
 
 
 def test_tolerance_key() -> None:
@@ -310,12 +321,16 @@ def test_json_contract() -> None:
     assert set(data["elements_needed"]) == {"1e-2", "1e-3", "1e-4"}
     for entry in data["elements_needed"].values():
         assert isinstance(entry["n_elements"], int) and isinstance(entry["extrapolated"], bool)
+        assert entry["exact"] is True and entry["quantity"] == "all"
+    assert data["predicted_order"]["value"] == dict.fromkeys(QUANTITIES, 2.0)
+    assert "z0" in data["predicted_order"]["cause"]  # the log wind's z0 inside the segment
+    assert data["oscillating"] is False
     assert 0 < data["reference"]["error_estimate"] < 1e-12
 
 
 def test_csv_and_json_agree(tmp_path: Path) -> None:
     out = tmp_path / "conv.csv"
-    result = run("convergence", CROSSWIND, NEAR_PARALLEL, "--json", "--csv", str(out), "-n", "1..256")
+    result = run("convergence", CROSSWIND, NEAR_PARALLEL, "--json", "--csv", str(out), "-s", "1..256")
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
     with out.open() as fh:
@@ -331,7 +346,7 @@ def test_csv_and_json_agree(tmp_path: Path) -> None:
 
 
 def test_table_is_self_explanatory() -> None:
-    result = run("convergence", CROSSWIND, "--elements", "1..16384")
+    result = run("convergence", CROSSWIND, "--sweep", "1..16384")
     assert result.exit_code == 0, result.output
     out = result.stdout
     for words in (
@@ -343,7 +358,8 @@ def test_table_is_self_explanatory() -> None:
         "moment tau",
         "floor",
         "AT FLOOR",
-        "observed order",
+        "observed p",
+        "predicted",
         "fit range: N_E 1..2048",
         "Richardson",
         "smallest N_E with every error below the tolerance",
@@ -382,8 +398,19 @@ def test_figure_has_one_line_per_quantity() -> None:
         gids = [str(line.get_gid()) for line in ax.get_lines()]
         assert sorted(g for g in gids if g.startswith("error:")) == sorted(f"error:{q}" for q in QUANTITIES)
         assert sorted(g for g in gids if g.startswith("fit:")) == sorted(f"fit:{q}" for q in QUANTITIES)
-        assert "floor:reference" in gids
-        assert ax.get_title(loc="left").startswith(name)
+        # the reference's estimate: a line, or (far below the data) a legend entry saying so
+        texts = [t.get_text() for a in fig.axes for leg in _legends(a) for t in leg.get_texts()]
+        assert "floor:reference" in gids or any("(below the axis)" in t for t in texts)
+        # each tolerance a horizontal line, each answer a marker on it
+        tols = [e.tolerance for e in c.needed]
+        assert sorted(g for g in gids if g.startswith("tolerance:")) == sorted(f"tolerance:{t:g}" for t in tols)
+        for e in c.needed:
+            (mark,) = [line for line in ax.get_lines() if line.get_gid() == f"needed:{e.tolerance:g}"]
+            assert mark.get_xdata()[0] == e.n_elements and mark.get_ydata()[0] == e.tolerance
+        # the y range is clipped: at most a decade below the smallest error or tolerance
+        smallest = min(min(float(np.nanmin(c.sweep.error[q])) for q in QUANTITIES), *tols)
+        assert ax.get_ylim()[0] >= smallest / 10.0 ** 1.01
+        assert "predicted" in ax.get_title(loc="left")  # the conditions; the name is the panel's title
         assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
         assert "N_E" in ax.get_xlabel() and "error" in ax.get_ylabel()
         # the data line of each quantity holds the sweep's errors
@@ -393,8 +420,8 @@ def test_figure_has_one_line_per_quantity() -> None:
                 assert_allclose(np.asarray(line.get_ydata(), dtype=float), c.sweep.error[gid.split(":")[1]])
         # the fitted slope is in the legend: the key axes beside the panel holds the labels
     labels = [t.get_text() for ax in fig.axes for leg in _legends(ax) for t in leg.get_texts()]
-    assert "slope -2.00" in labels  # the worked example's order
-    assert any(t.startswith("total drag D") for t in labels)
+    # the worked example's fitted and predicted orders
+    assert "total D: slope -2.00 fitted, -2 predicted" in labels
 
 
 def _legends(ax):
@@ -410,13 +437,17 @@ def test_near_parallel_figure_shows_the_smoothing_floor() -> None:
 
 
 BAD_OPTIONS = {
-    "elements zero": (["--elements", "0"], "--elements: 0 is out of range"),
-    "elements word": (["--elements", "many"], "--elements: 'many' is not a positive integer"),
-    "elements range": (["--elements", "8..2"], "--elements: '8..2'"),
-    "elements too many": (["--elements", "2000000"], "out of range 1..1000000"),
-    "tolerance negative": (["--tolerance", "-1e-3"], "--tolerance: must be a finite number > 0"),
+    "sweep zero": (["--sweep", "0"], "--sweep: '0' is not a positive integer"),
+    "sweep word": (["--sweep", "many"], "--sweep: 'many' is not a positive integer"),
+    "sweep range": (["-s", "8..2"], "--sweep: '8..2'"),
+    "sweep too many": (["--sweep", "2000000"], "--sweep: '2000000' is out of range 1..1000000"),
+    "sweep as typed": (["--sweep", "1, 2,x "], "--sweep: 'x ' is not a positive integer"),
+    "elements alias": (["--elements", "many"], "--elements: 'many' is not a positive integer"),
+    "sweep twice": (["--elements", "1..8", "--sweep", "1..8"], "--elements: give the sweep once"),
+    "tolerance negative": (["--tolerance", "-1e-3"], "--tolerance: '-1e-3' must be a finite number > 0"),
     "tolerance word": (["--tolerance", "1e-3,tight"], "--tolerance: 'tight' is not a number"),
-    "tolerance nan": (["--tolerance", "nan"], "--tolerance: must be a finite number > 0"),
+    "tolerance nan": (["--tolerance", "nan"], "--tolerance: 'nan' must be a finite number > 0"),
+    "quantity": (["--quantity", "kite"], "--quantity: 'kite' is not one of total, upper, lower, moment, all"),
     "rule": (["--rule", "magic"], "--rule: unknown split rule 'magic'"),
     "plot suffix": (["--plot", "conv.gif"], "unknown plot format '.gif'"),
     "plot no suffix": (["--plot", "conv"], "unknown plot format '(no suffix)'"),
@@ -456,7 +487,7 @@ def test_tolerances_repeatable_and_comma_separated() -> None:
 
 
 def test_elements_range_and_n1_row() -> None:
-    result = run("convergence", WORKED, "--elements", "16..128,3", "--json")
+    result = run("convergence", WORKED, "--sweep", "16..128,3", "--json")
     data = json.loads(result.stdout)
     # N_E = 1, the row of 'split' and 'single', is always there
     assert [r["n_elements"] for r in data["rows"]] == [1, 3, 16, 32, 64, 128]
@@ -466,3 +497,40 @@ def test_elements_range_and_n1_row() -> None:
 def test_help_has_an_example() -> None:
     result = run("convergence", "--help")
     assert result.exit_code == 0 and "Example:" in result.output and "--plot-dir" in result.output
+
+
+def test_elements_is_a_deprecated_alias_of_sweep() -> None:
+    new = run("convergence", WORKED, "--sweep", "1..64", "--json")
+    old = run("convergence", WORKED, "-n", "1..64", "--json")
+    assert new.exit_code == old.exit_code == 0
+    assert json.loads(new.stdout) == json.loads(old.stdout)
+    assert new.stderr == ""
+    assert old.stderr.strip().splitlines() == [
+        "note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST"
+    ]
+
+
+def test_quantity_option_answers_per_quantity() -> None:
+    # The worked example's errors are k/N^2 with k = 3/8 (upper), 1/8 (lower), 1/4 (total,
+    # moment), test above: 1.1e-2 is met from N = ceil(sqrt(k / 1.1e-2)) (1e-2 would put the
+    # total's answer exactly on the tolerance, at the mercy of rounding).
+    for q, n in (("upper", 6), ("lower", 4), ("total", 5), ("moment", 5), ("all", 6)):
+        result = run("convergence", WORKED, "-t", "1.1e-2", "--quantity", q, "--json")
+        entry = json.loads(result.stdout)["elements_needed"]["1.1e-2"]
+        assert (entry["n_elements"], entry["quantity"], entry["exact"]) == (n, q, True), q
+
+
+def test_plot_of_zero_drag_is_one_line(tmp_path: Path) -> None:
+    case = tmp_path / "calm.toml"
+    case.write_text(Path(WORKED).read_text().replace("[segment]", "[segment]", 1))
+    text = Path(WORKED).read_text()
+    # no wind and a tether at rest: the reference drag is zero (docs/theory.md)
+    import re
+
+    text = re.sub(r"velocity = \[[^\]]*\]", "velocity = [0.0, 0.0, 0.0]", text)
+    case.write_text(text)
+    result = run("convergence", str(case), "--plot", str(tmp_path / "z.png"))
+    assert result.exit_code == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "the reference drag is zero" in lines[0], lines
+    assert not (tmp_path / "z.png").exists()

@@ -16,7 +16,7 @@ from test_awebox_csv import _dual_kite, _write_export
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.io.awebox_csv import read_awebox_csv
 from tetherdrag_cli.io.case import load_case
-from tetherdrag_cli.physics.models import evaluate_states
+from tetherdrag_cli.physics.models import QUANTITIES, evaluate_states
 from tetherdrag_cli.studies.trajectory import analyse_trajectory, cycle_mean, elements_needed
 
 DATA = ROOT / "tests" / "data"
@@ -91,7 +91,7 @@ def test_elements_needed_by_bisection(analysis) -> None:
     states = traj.states(a.segment)
     for tol, row in a.needed.items():
         for q, ans in row.items():
-            if ans.extrapolated:
+            if not ans.exact:
                 continue
             for n, ok in ((ans.n_elements, True), (ans.n_elements - 1, False)):
                 if n < 1:
@@ -101,9 +101,9 @@ def test_elements_needed_by_bisection(analysis) -> None:
                 )
                 from tetherdrag_cli.physics.models import normalised_errors
 
-                err = normalised_errors(
-                    ev.models["multi"].forces, a.evaluation.reference_forces, states.length
-                )[q]
+                errors = normalised_errors(ev.models["multi"].forces, a.evaluation.reference_forces, states.length)
+                # 'all': the largest of the four quantities at each instant
+                err = np.max([errors[k] for k in QUANTITIES], axis=0) if q == "all" else errors[q]
                 assert (err.max() <= tol) == ok, (tol, q, n)
 
 
@@ -159,22 +159,30 @@ def test_cli_json_and_outputs(tmp_path: Path) -> None:
     assert data["awebox_outputs"].endswith("awebox-single-kite-tether-drag.csv")  # found beside the export
     assert seg["awebox"]["multi"]["upper"] < 1e-9
     assert set(seg["elements_needed"]) == {"0.01", "0.001", "0.0001"}
+    assert set(seg["elements_needed"]["0.01"]) == {"total", "upper", "lower", "moment", "all"}
+    assert "cause" in seg["sweep"]["predicted_order"]
     with h5py.File(out) as f:
         assert f["time"].shape == (400,)
         for model in ("split", "single", "multi", "reference"):
             for q in ("total", "moment", "upper", "lower"):
                 assert f[f"segments/10/results/{model}/{q}"].shape == (400, 3)
         assert f["segments/10/results/multi/error/upper"].shape == (400,)
+        # the sweep, as in the JSON
+        sweep = f["segments/10/sweep"]
+        assert sweep["n_elements"][:].tolist() == seg["sweep"]["n_elements"] == [1, 2, 4, 8]
+        assert_allclose(sweep["max_error/upper"][:], seg["sweep"]["max_error"]["upper"], rtol=0)
+        assert sweep["needed/all"][:].tolist() == [seg["elements_needed"][k]["all"]["n_elements"] for k in ("0.01", "0.001", "0.0001")]
     pngs = sorted(p.name for p in figs.glob("*.png"))
-    assert pngs == [f"segment-10-{k}.png" for k in ("errors", "forces", "orbit", "power")]
+    assert pngs == [f"segment-10-{k}.png" for k in ("errors", "forces", "orbit", "power", "sweep")]
     assert all((figs / p).read_bytes()[:4] == b"\x89PNG" for p in pngs)
 
 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--sweep", "1,x"], "--sweep: expected integers"),
-        (["--tolerance", "2"], "--tolerance: tolerances must lie in (0, 1)"),
+        (["--sweep", "1,x"], "--sweep: 'x' is not a positive integer or a range A..B"),
+        (["--tolerance", "0"], "--tolerance: '0' must be a finite number > 0"),
+        (["--quantity", "kite"], "--quantity: 'kite' is not one of"),
     ],
 )
 def test_cli_bad_options(args: list[str], message: str) -> None:

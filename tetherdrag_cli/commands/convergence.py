@@ -414,10 +414,8 @@ def convergence(
 
     from ..studies.convergence import DEFAULT_TOLERANCES
 
-    if elements is not None:
-        click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)
-        if sweep is not None:
-            raise InputFailure("--elements: give the sweep once, with --sweep")
+    if elements is not None and sweep is not None:
+        raise InputFailure("--elements: give the sweep once, with --sweep (--elements LIST is deprecated)")
     ns = parse_elements(sweep if sweep is not None else elements, "--sweep" if sweep is not None else "--elements")
     tols = parse_tolerances(tolerances, DEFAULT_TOLERANCES)
     if plot_format not in PLOT_FORMATS:
@@ -433,6 +431,8 @@ def convergence(
         raise InputFailure(f"--plot-dir: {plot_dir}: exists and is not a directory")
 
     loaded = load_cases(list(cases))
+    if elements is not None:  # after every check: bad input stays one line
+        click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)
     progress = _LazyProgress(len(ns) * len(loaded)) if (stderr_is_terminal() and not as_json) else None
     results: list[tuple[Case, Convergence]] = []
     try:

@@ -1154,8 +1154,23 @@ def _elements_needed(
         prange = (predicted, prange[1])
     if prange is not None and prange[1] < predicted:
         prange = (prange[0], predicted)
-    # Evaluate: search the exact answer beyond the sweep, up to VERIFY_LIMIT.
+    # Evaluate: search the exact answer beyond the sweep, up to VERIFY_LIMIT; first the floor at
+    # the predicted N_E (two evaluations): where it alone reaches the tolerance, no N_E will.
     hi = max(predicted, prange[1] if prange else predicted, start + 1)
+    # (The smoothing bias grows like N^2: beyond MAX_ELEMENTS its value there is a lower bound.)
+    probe = min(predicted, MAX_ELEMENTS)
+    if ev.floor(probe) * 2.0 >= tol:
+        return ElementsNeeded(
+            tol,
+            quantity,
+            None,
+            False,
+            True,
+            predicted,
+            prange,
+            note=note + f"; below the floor: at N_E = {probe} the floor (smoothing bias of "
+            f"epsilon + reference) is {ev.floor(probe):.1e}",
+        )
     if hi <= VERIFY_LIMIT:
         while error_at(hi) > tol and hi < VERIFY_LIMIT:
             hi = min(2 * hi, VERIFY_LIMIT)
@@ -1192,7 +1207,15 @@ def _elements_needed(
                 checked=f"evaluated beyond the sweep: {how} between N_E = {start} and {hi}; stays below: checked {how_check}",
                 note=note + f", then evaluated ({how} between N_E = {start} and {hi})",
             )
-        note += f"; not reached when evaluated up to N_E = {VERIFY_LIMIT}"
+        floor = ev.floor(min(predicted, VERIFY_LIMIT))
+        if floor * 2.0 >= tol:
+            note += (
+                f"; below the floor: evaluated up to N_E = {VERIFY_LIMIT} without reaching it, and at "
+                f"N_E = {min(predicted, VERIFY_LIMIT)} the floor (smoothing bias of epsilon + reference) is {floor:.1e}"
+            )
+        else:
+            note += f"; not reached when evaluated up to N_E = {VERIFY_LIMIT}"
+        return ElementsNeeded(tol, quantity, None, False, True, predicted, prange, note=note)
     else:
         note += f"; beyond {VERIFY_LIMIT} elements: not evaluated"
     return ElementsNeeded(tol, quantity, predicted, False, True, predicted, prange, note=note)
