@@ -72,6 +72,10 @@ class PredictedOrder:
     asymptotic_from : float or None
         ``N_E`` from which the predicted order holds, where the density varies on a short scale
         (a log wind's ``z0`` just inside the segment) [-].
+    terms : tuple of float
+        Every exponent ``p < 2`` of the singular expansion, ``singular`` first: ``(1 + 2 alpha,)``
+        for a ground node at rest; ``(1 + alpha, 1 + 2 alpha, ...)`` for a moving one, whose
+        density expands in powers of ``u ~ phi^alpha``.
     features : tuple of str
         Short tags of the features found: ``ground-power-rest``, ``ground-power-moving``,
         ``log-z0-node``, ``log-z0-inside``, ``table-height``, ``zero-apparent-wind``,
@@ -85,6 +89,7 @@ class PredictedOrder:
     preasymptotic: bool = False
     asymptotic_from: float | None = None
     features: tuple[str, ...] = ()
+    terms: tuple[float, ...] = ()
 
 
 def _apparent(states: SegmentStates, environment: Environment, phi: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -178,6 +183,7 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     causes: list[str] = []
     features: list[str] = []
     singular: float | None = None
+    terms: tuple[float, ...] = ()
     oscillating = preasymptotic = False
     asymptotic_from: float | None = None
     length = float(states.length[0])
@@ -233,6 +239,14 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
             if beta < 1.0:
                 singular = 1.0 + beta
                 apply(phi_s, singular)
+                # At rest |u_a| u_a ~ c phi^(2 alpha) + c' phi^(1 + alpha) + ...: one singular term
+                # below order 2. Moving, f = g(u_w) with g smooth at u_a(0) = -v_l != 0 expands in
+                # powers of u_w ~ phi^alpha: f0 + c1 phi^alpha + c2 phi^(2 alpha) + ..., every
+                # N^-(1 + k alpha) below N^-2.
+                if at_rest or "measured" in features:
+                    terms = (singular,)
+                else:
+                    terms = tuple(1.0 + k * alpha for k in range(1, 64) if 1.0 + k * alpha < 2.0 - 1e-9)
             causes.append(text)
             features.append(tag)
     if isinstance(wind, LogWind):
@@ -314,7 +328,7 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     if not causes:
         causes.append("the drag density is smooth along the segment: order 2 (midpoint rule)")
     return PredictedOrder(
-        value, "; ".join(causes), singular, oscillating, preasymptotic, asymptotic_from, tuple(features)
+        value, "; ".join(causes), singular, oscillating, preasymptotic, asymptotic_from, tuple(features), terms
     )
 
 

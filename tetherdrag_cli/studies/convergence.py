@@ -71,8 +71,8 @@ NEEDED_QUANTITIES: tuple[str, ...] = (*QUANTITIES, "all")
 #: A change of the local slope between neighbours smaller than this is noise, not a trend [-].
 OSCILLATION = 0.05
 #: Bracket searches evaluate every N when (bracket width x its largest N) is at most this many
-#: element evaluations (about a second), else bisect / sample.
-BRUTE_FORCE_WORK = 3e7
+#: element evaluations (a fraction of a second), else bisect / sample.
+BRUTE_FORCE_WORK = 4e6
 #: Points sampled when checking that an error stays below its tolerance over a wide interval.
 CHECK_POINTS = 64
 #: An extrapolated answer is evaluated (and searched exactly) up to this N_E.
@@ -906,9 +906,12 @@ def _fit_model(
         cands = [lambda x, k=k: e_last * (x / n_last) ** -k for k in slopes if k > 0]
         return m, _ModelSolver(m, cands, 0)
 
-    exps: tuple[float, ...] = (2.0, p) if p < 2.0 - 1e-9 else (p,)
-    kind = "two-term" if len(exps) == 2 else "power"
-    k_min = len(exps) + (1 if len(exps) == 2 else 0)
+    # The singular terms of the expansion (at most three: more would need more points than a
+    # sweep has above the floor).
+    singular_terms = tuple(t for t in predicted.terms if t >= p - 1e-9)[:3] or (p,)
+    exps: tuple[float, ...] = (2.0, *singular_terms) if p < 2.0 - 1e-9 else (p,)
+    kind = "two-term" if len(exps) == 2 else ("power" if len(exps) == 1 else f"{len(exps)}-term")
+    k_min = len(exps) + (1 if len(exps) >= 2 else 0)
     if idx.size < k_min:
         exps, kind, k_min = (p,), "power", 1
     # Windows: the finest k clean points, k = k_min .. k_min + 3; the best is k_min + 1 (or the
@@ -928,8 +931,8 @@ def _fit_model(
     cands = [fitted(w, exps) for w in windows]
     # The range also holds the model with the next term of the expansion, N^-(p+1), where
     # enough points allow it: how much the neglected terms could move the answer.
-    if kind == "two-term":
-        cands += [fitted(idx[-k:], (*exps, p + 1.0)) for k in (5, 6) if idx.size >= k]
+    if len(exps) >= 2:
+        cands += [fitted(idx[-k:], (*exps, p + 1.0)) for k in (k_min + 2, k_min + 3) if idx.size >= k]
     best = min(1, len(windows) - 1)
     w = windows[best]
     terms = " + ".join(f"C{j + 1} N^-{x:.3g}" for j, x in enumerate(exps))
@@ -1000,8 +1003,10 @@ def first_below(
     """Smallest N in ``(low, high]`` with ``error_at(N) <= tol``, given ``error_at(high) <= tol``.
 
     Every N of the bracket is evaluated when that costs at most ``work`` element evaluations
-    (width x ``high``; then the answer is exact whatever the error does in between); otherwise
-    bisection, which assumes the error falls monotonically in the bracket.
+    (width x ``high``; then the answer is exact whatever the error does in between), and every N
+    from 1 when even that is affordable (``high^2 / 2``), so that an oscillating error that dips
+    below ``tol`` before the bracket is found too; otherwise bisection, which assumes the error
+    falls monotonically in the bracket.
 
     Returns
     -------
@@ -1014,7 +1019,11 @@ def first_below(
     --------
     >>> first_below(lambda n: 1.0 / n**2, 4, 16, 0.01)
     (10, 'every N of the bracket')
+    >>> first_below(lambda n: 1.0 / n**2, 4, 16, 0.01, work=100)
+    (10, 'bisection')
     """
+    if high * high / 2.0 <= work:  # every N from 1: also a dip below tol before the bracket
+        low = 0
     if (high - low) * high <= work:
         for k in range(max(low + 1, 1), high + 1):
             if error_at(k) <= tol:
