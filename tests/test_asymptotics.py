@@ -10,6 +10,7 @@ the local slopes of the error are held against the prediction.
 from __future__ import annotations
 
 import math
+
 import mpmath
 import numpy as np
 import pytest
@@ -71,7 +72,9 @@ def _power(alpha: float, u_ref: float = 10.0, z_ref: float = 10.0):
 
 
 def _log(u_ref: float, z_ref: float, z0: float):
-    return lambda z: u_ref * mpmath.log(z / z0) / mpmath.log(mpmath.mpf(z_ref) / z0) if z > z0 else mpmath.mpf(0)
+    return lambda z: (
+        u_ref * mpmath.log(z / z0) / mpmath.log(mpmath.mpf(z_ref) / z0) if z > z0 else mpmath.mpf(0)
+    )
 
 
 # --- the predicted order, class by class -----------------------------------------------------
@@ -106,7 +109,9 @@ def test_ground_power_law_moving_node_has_order_one_plus_alpha() -> None:
     p = predict_order(states, case.environment, case.rule)
     assert p.singular == pytest.approx(1.14) and "ground-power-moving" in p.features
     assert p.terms == pytest.approx((1.14, 1.28, 1.42, 1.56, 1.70, 1.84, 1.98))
-    e = _independent_errors(states, case.environment, _power(0.14), (1, 0, 0), [64, 128, 256, 2048, 4096, 8192])
+    e = _independent_errors(
+        states, case.environment, _power(0.14), (1, 0, 0), [64, 128, 256, 2048, 4096, 8192]
+    )
     # The density expands in powers of u ~ phi^alpha: f0 + c1 phi^alpha + c2 phi^(2 alpha) + ...,
     # so the singular terms N^-(1 + k alpha) are only N^-0.14 apart: with N^-2 removed the slope
     # lies between 1 + alpha and 1 + 2 alpha and falls towards 1 + alpha as N grows.
@@ -136,7 +141,9 @@ def test_log_wind_node_at_z0_is_order_two_only_beyond_dz_over_z0() -> None:
     assert p.value["total"] == 2.0 and p.preasymptotic and p.asymptotic_from == pytest.approx(1000.0)
     ns = [4, 8, 16384, 32768]
     e = np.linalg.norm(
-        _independent_errors(case.states, case.environment, _log(5.0, 10.0, 0.1), (1, 0, 0), ns, (1e-4, 1e-3, 1e-2)),
+        _independent_errors(
+            case.states, case.environment, _log(5.0, 10.0, 0.1), (1, 0, 0), ns, (1e-4, 1e-3, 1e-2)
+        ),
         axis=1,
     )
     assert 0.8 < _slope(4, e[0], 8, e[1]) < 1.6  # pre-asymptotic
@@ -161,7 +168,8 @@ def test_log_wind_z0_inside_is_order_two_with_a_kink() -> None:
     phi0 = 0.5 / 99.5
     a, b = list(range(1000, 1016)), list(range(4000, 4016))
     e = np.linalg.norm(
-        _independent_errors(case.states, case.environment, _log(6.0, 10.0, 1.0), (1, 0, 0), a + b, (phi0,)), axis=1
+        _independent_errors(case.states, case.environment, _log(6.0, 10.0, 1.0), (1, 0, 0), a + b, (phi0,)),
+        axis=1,
     )
     # N^2 e is bounded (order 2): its largest value over 16 consecutive N moves by < 20 % when
     # N grows 4x (a lower order would multiply it by 4^(2-p)).
@@ -212,7 +220,8 @@ def test_vanishing_apparent_wind_keeps_order_two() -> None:
     assert p.value["total"] == 2.0 and not p.oscillating and "zero-apparent-wind" in p.features
     ns = [256, 512, 1024]
     e = np.linalg.norm(
-        _independent_errors(case.states, case.environment, lambda z: mpmath.mpf(10), (1, 0, 0), ns, (2 / 3,)), axis=1
+        _independent_errors(case.states, case.environment, lambda z: mpmath.mpf(10), (1, 0, 0), ns, (2 / 3,)),
+        axis=1,
     )
     assert _slope(256, e[0], 512, e[1]) == pytest.approx(2.0, abs=0.03)
     assert _slope(512, e[1], 1024, e[2]) == pytest.approx(2.0, abs=0.03)
@@ -259,7 +268,9 @@ def _brute_errors(case, n_max: int) -> dict[str, np.ndarray]:
     ref = node_forces(reference_load(s, env, rtol=1e-14).load, s, case.rule)
     out = {q: np.empty(n_max) for q in (*QUANTITIES, "all")}
     for n in range(1, n_max + 1):
-        e = normalised_errors(model_forces(s, env, n, case.epsilon, case.rule, ["multi"])["multi"], ref, s.length)
+        e = normalised_errors(
+            model_forces(s, env, n, case.epsilon, case.rule, ["multi"])["multi"], ref, s.length
+        )
         for q in QUANTITIES:
             out[q][n - 1] = float(e[q][0])
         out["all"][n - 1] = max(out[q][n - 1] for q in QUANTITIES)
@@ -320,7 +331,9 @@ def test_extrapolated_n_is_within_30_percent_on_the_ground_cases(name: str) -> N
     ref = node_forces(reference_load(s, env, rtol=1e-14).load, s, case.rule)
 
     def worst(n: int) -> float:
-        e = normalised_errors(model_forces(s, env, n, case.epsilon, case.rule, ["multi"])["multi"], ref, s.length)
+        e = normalised_errors(
+            model_forces(s, env, n, case.epsilon, case.rule, ["multi"])["multi"], ref, s.length
+        )
         return max(float(e[q][0]) for q in QUANTITIES)
 
     for e in c.needed:

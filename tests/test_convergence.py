@@ -403,14 +403,17 @@ def test_figure_has_one_line_per_quantity() -> None:
         assert "floor:reference" in gids or any("(below the axis)" in t for t in texts)
         # each tolerance a horizontal line, each answer a marker on it
         tols = [e.tolerance for e in c.needed]
-        assert sorted(g for g in gids if g.startswith("tolerance:")) == sorted(f"tolerance:{t:g}" for t in tols)
+        assert sorted(g for g in gids if g.startswith("tolerance:")) == sorted(
+            f"tolerance:{t:g}" for t in tols
+        )
         for e in c.needed:
             (mark,) = [line for line in ax.get_lines() if line.get_gid() == f"needed:{e.tolerance:g}"]
             assert mark.get_xdata()[0] == e.n_elements and mark.get_ydata()[0] == e.tolerance
         # the y range is clipped: at most a decade below the smallest error or tolerance
         smallest = min(min(float(np.nanmin(c.sweep.error[q])) for q in QUANTITIES), *tols)
-        assert ax.get_ylim()[0] >= smallest / 10.0 ** 1.01
-        assert "predicted" in ax.get_title(loc="left")  # the conditions; the name is the panel's title
+        assert ax.get_ylim()[0] >= smallest / 10.0**1.01
+        assert "predicted" in ax.get_title(loc="left")  # the conditions, under the title
+        assert ax.figure.get_suptitle().startswith(name)  # the panel's title: the case's name
         assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
         assert "N_E" in ax.get_xlabel() and "error" in ax.get_ylabel()
         # the data line of each quantity holds the sweep's errors

@@ -101,7 +101,9 @@ def test_elements_needed_by_bisection(analysis) -> None:
                 )
                 from tetherdrag_cli.physics.models import normalised_errors
 
-                errors = normalised_errors(ev.models["multi"].forces, a.evaluation.reference_forces, states.length)
+                errors = normalised_errors(
+                    ev.models["multi"].forces, a.evaluation.reference_forces, states.length
+                )
                 # 'all': the largest of the four quantities at each instant
                 err = np.max([errors[k] for k in QUANTITIES], axis=0) if q == "all" else errors[q]
                 assert (err.max() <= tol) == ok, (tol, q, n)
@@ -171,7 +173,9 @@ def test_cli_json_and_outputs(tmp_path: Path) -> None:
         sweep = f["segments/10/sweep"]
         assert sweep["n_elements"][:].tolist() == seg["sweep"]["n_elements"] == [1, 2, 4, 8]
         assert_allclose(sweep["max_error/upper"][:], seg["sweep"]["max_error"]["upper"], rtol=0)
-        assert sweep["needed/all"][:].tolist() == [seg["elements_needed"][k]["all"]["n_elements"] for k in ("0.01", "0.001", "0.0001")]
+        assert sweep["needed/all"][:].tolist() == [
+            seg["elements_needed"][k]["all"]["n_elements"] for k in ("0.01", "0.001", "0.0001")
+        ]
     pngs = sorted(p.name for p in figs.glob("*.png"))
     assert pngs == [f"segment-10-{k}.png" for k in ("errors", "forces", "orbit", "power", "sweep")]
     assert all((figs / p).read_bytes()[:4] == b"\x89PNG" for p in pngs)

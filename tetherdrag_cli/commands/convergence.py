@@ -409,14 +409,14 @@ def convergence(
       tetherdrag convergence cases/*.toml --plot-dir figures --csv conv.csv
     """
     from ..io.case import load_cases
-    from ..studies.convergence import convergence_case
+    from ..studies.convergence import DEFAULT_TOLERANCES, convergence_case
     from .console import make_console, stderr_is_terminal
-
-    from ..studies.convergence import DEFAULT_TOLERANCES
 
     if elements is not None and sweep is not None:
         raise InputFailure("--elements: give the sweep once, with --sweep (--elements LIST is deprecated)")
-    ns = parse_elements(sweep if sweep is not None else elements, "--sweep" if sweep is not None else "--elements")
+    ns = parse_elements(
+        sweep if sweep is not None else elements, "--sweep" if sweep is not None else "--elements"
+    )
     tols = parse_tolerances(tolerances, DEFAULT_TOLERANCES)
     if plot_format not in PLOT_FORMATS:
         raise InputFailure(f"--plot-format: unknown format {plot_format!r}; expected png, svg or pdf")
@@ -462,6 +462,7 @@ def convergence(
         write_csv(csv_path, results)
     if plot_path is not None or plot_dir is not None:
         from ..figures.convergence import convergence_figure, save_figure
+
         if plot_path is not None:
             save_figure(
                 convergence_figure(

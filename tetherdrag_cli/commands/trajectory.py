@@ -234,7 +234,9 @@ def write_sweep(group: Any, analysis: Any) -> None:
     needed = g.create_group("needed")
     for q in next(iter(analysis.needed.values()), {}):
         answers = [analysis.needed[t][q] for t in tols]
-        needed.create_dataset(q, data=np.asarray([-1 if a.n_elements is None else a.n_elements for a in answers]))
+        needed.create_dataset(
+            q, data=np.asarray([-1 if a.n_elements is None else a.n_elements for a in answers])
+        )
         needed.create_dataset(f"{q}_exact", data=np.asarray([a.exact for a in answers]))
         needed.create_dataset(f"{q}_extrapolated", data=np.asarray([a.extrapolated for a in answers]))
 
@@ -346,11 +348,9 @@ def trajectory(
     """
     from ..io.awebox_csv import read_awebox_csv
     from ..io.case import load_case
-    from ..studies.trajectory import analyse_trajectory
-    from .console import make_console
-
     from ..studies.convergence import NEEDED_QUANTITIES
-    from ..studies.trajectory import DEFAULT_TOLERANCES
+    from ..studies.trajectory import DEFAULT_TOLERANCES, analyse_trajectory
+    from .console import make_console
 
     ns = parse_sweep(sweep) if sweep is not None else []
     tols = parse_tolerances(tolerances, DEFAULT_TOLERANCES)

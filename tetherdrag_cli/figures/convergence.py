@@ -107,7 +107,16 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
         )
         data.append(line)
         if near.any():
-            ax.plot(x[near], e[near], ls="none", marker=marker, ms=3.2 if small else 4.0, mfc="white", mec=colour, zorder=4)
+            ax.plot(
+                x[near],
+                e[near],
+                ls="none",
+                marker=marker,
+                ms=3.2 if small else 4.0,
+                mfc="white",
+                mec=colour,
+                zorder=4,
+            )
         p, c = fit.order[q], fit.coefficient[q]
         if math.isfinite(p) and fit.fit_range is not None:
             inside = (n >= fit.fit_range[0]) & (n <= fit.fit_range[1])
@@ -132,30 +141,47 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
             if solver is None or not solver.candidates:
                 continue
             model = solver.candidates[solver.best]
-            ax.plot(x, [model(float(v)) for v in x], color=_STYLE[q][0], ls=(0, (2, 2)), lw=0.9, alpha=0.8, gid=f"model:{q}")
+            ax.plot(
+                x,
+                [model(float(v)) for v in x],
+                color=_STYLE[q][0],
+                ls=(0, (2, 2)),
+                lw=0.9,
+                alpha=0.8,
+                gid=f"model:{q}",
+            )
         kinds = sorted({m.kind for m in result.models.values() if m.kind != "none"})
-        extra = Line2D([], [], color="0.4", ls=(0, (2, 2)), lw=0.9, label=f"error model beyond the sweep ({', '.join(kinds)})")
+        extra = Line2D(
+            [],
+            [],
+            color="0.4",
+            ls=(0, (2, 2)),
+            lw=0.9,
+            label=f"error model beyond the sweep ({', '.join(kinds)})",
+        )
     else:
         extra = None
-    for e in result.needed:
-        ax.axhline(e.tolerance, color="0.5", lw=0.7, ls=(0, (1, 2)), zorder=1, gid=f"tolerance:{e.tolerance:g}")
-        if e.n_elements is not None:
-            colour, marker = _STYLE.get(e.quantity, ("0.15", "*"))
+    for need in result.needed:
+        ax.axhline(
+            need.tolerance, color="0.5", lw=0.7, ls=(0, (1, 2)), zorder=1, gid=f"tolerance:{need.tolerance:g}"
+        )
+        if need.n_elements is not None:
+            colour, marker = _STYLE.get(need.quantity, ("0.15", "*"))
             ax.plot(
-                [e.n_elements],
-                [e.tolerance],
+                [need.n_elements],
+                [need.tolerance],
                 ls="none",
-                marker=marker if e.quantity != "all" else "*",
-                ms=8 if e.quantity == "all" else 6,
-                mfc=colour if not e.extrapolated else "white",
+                marker=marker if need.quantity != "all" else "*",
+                ms=8 if need.quantity == "all" else 6,
+                mfc=colour if not need.extrapolated else "white",
                 mec=colour,
                 mew=1.0,
                 zorder=6,
-                gid=f"needed:{e.tolerance:g}",
+                gid=f"needed:{need.tolerance:g}",
             )
             ax.annotate(
-                f"{e.n_elements}",
-                (e.n_elements, e.tolerance),
+                f"{need.n_elements}",
+                (need.n_elements, need.tolerance),
                 xytext=(4, 3),
                 textcoords="offset points",
                 fontsize=fs - 1,
@@ -164,7 +190,10 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
             )
     floors = [extra] if extra is not None else []
     if fits:
-        floors.insert(0, Line2D([], [], color="0.4", ls=(0, (4, 2.5)), lw=1.2, alpha=0.6, label="least-squares power law"))
+        floors.insert(
+            0,
+            Line2D([], [], color="0.4", ls=(0, (4, 2.5)), lw=1.2, alpha=0.6, label="least-squares power law"),
+        )
     estimate = result.reference.error_estimate
     finite = np.concatenate(
         [sweep.error[q][np.isfinite(sweep.error[q]) & (sweep.error[q] > 0)] for q in QUANTITIES]
@@ -176,12 +205,26 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
     if estimate > 0.0 and math.isfinite(estimate):
         if estimate >= bottom:
             floors.append(
-                ax.axhline(estimate, color="0.35", ls=":", lw=1.2, label="reference error estimate", gid="floor:reference")
+                ax.axhline(
+                    estimate,
+                    color="0.35",
+                    ls=":",
+                    lw=1.2,
+                    label="reference error estimate",
+                    gid="floor:reference",
+                )
             )
             bottom = min(bottom, estimate / 3.0)
         else:
             floors.append(
-                Line2D([], [], color="0.35", ls=":", lw=1.2, label=f"reference estimate {estimate:.0e} (below the axis)")
+                Line2D(
+                    [],
+                    [],
+                    color="0.35",
+                    ls=":",
+                    lw=1.2,
+                    label=f"reference estimate {estimate:.0e} (below the axis)",
+                )
             )
     bias = np.max(np.stack([sweep.smoothing_bias[q] for q in QUANTITIES]), axis=0)
     if np.any(bias > max(estimate, 1e-14)) and np.any(bias >= bottom):
@@ -197,12 +240,31 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
         floors.append(line)
     if near.any():
         floors.append(
-            Line2D([], [], ls="none", marker="o", ms=4, mfc="white", mec="0.3", label="near or at the floor: not fitted")
+            Line2D(
+                [],
+                [],
+                ls="none",
+                marker="o",
+                ms=4,
+                mfc="white",
+                mec="0.3",
+                label="near or at the floor: not fitted",
+            )
         )
     if result.needed:
         floors.append(
-            Line2D([], [], color="0.5", lw=0.7, ls=(0, (1, 2)), marker="*", ms=7, mfc="0.15", mec="0.15",
-                   label="tolerance, N_E needed (open: beyond the sweep)")
+            Line2D(
+                [],
+                [],
+                color="0.5",
+                lw=0.7,
+                ls=(0, (1, 2)),
+                marker="*",
+                ms=7,
+                mfc="0.15",
+                mec="0.15",
+                label="tolerance, N_E needed (open: beyond the sweep)",
+            )
         )
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
@@ -305,7 +367,9 @@ def convergence_figure(
         raise ValueError("no results to plot")
     for name, result in results:
         if not any(np.isfinite(result.sweep.error[q]).any() for q in QUANTITIES):
-            raise ValueError(f"{name}: the errors are undefined (the reference drag is zero): nothing to plot")
+            raise ValueError(
+                f"{name}: the errors are undefined (the reference drag is zero): nothing to plot"
+            )
     small = width is not None and width <= COLUMN_WIDTH + 1e-9
     cols = 1 if small else min(columns, len(results))
     rows = math.ceil(len(results) / cols)

@@ -93,17 +93,35 @@ def sweep_figure(trajectory: Trajectory, analysis: SegmentAnalysis) -> Any:
         colour, marker, ls = styles[q]
         e = np.asarray(errors[q], dtype=float)
         offset = 1.0 + 0.025 * (k - 1.5)  # markers apart where the curves coincide
-        ax.plot(ns * offset, np.where(e > 0, e, np.nan), color=colour, marker=marker, ls=ls, ms=4, lw=1.1,
-                label=LABELS.get(q, "moment tau"), gid=f"sweep:{q}")
+        ax.plot(
+            ns * offset,
+            np.where(e > 0, e, np.nan),
+            color=colour,
+            marker=marker,
+            ls=ls,
+            ms=4,
+            lw=1.1,
+            label=LABELS.get(q, "moment tau"),
+            gid=f"sweep:{q}",
+        )
     tops = []
     for tol, row in analysis.needed.items():
         ax.axhline(tol, color="0.55", lw=0.8, ls=(0, (1, 2)), gid=f"tolerance:{tol:g}")
-        for q, ans in row.items():
-            if ans.n_elements is None or q not in styles:
+        for name, ans in row.items():
+            if ans.n_elements is None or name not in styles:
                 continue
-            colour, marker, _ = styles[q]
-            ax.plot([ans.n_elements], [tol], ls="none", marker=marker or "*", ms=7 if marker else 9,
-                    mfc=colour if not ans.extrapolated else "white", mec=colour, zorder=5, gid=f"needed:{q}:{tol:g}")
+            colour, marker, _ = styles[name]
+            ax.plot(
+                [ans.n_elements],
+                [tol],
+                ls="none",
+                marker=marker or "*",
+                ms=7 if marker else 9,
+                mfc=colour if not ans.extrapolated else "white",
+                mec=colour,
+                zorder=5,
+                gid=f"needed:{name}:{tol:g}",
+            )
             tops.append(ans.n_elements)
         ax.annotate(
             f"tolerance {tol:g}",
@@ -121,21 +139,27 @@ def sweep_figure(trajectory: Trajectory, analysis: SegmentAnalysis) -> Any:
     ax.set_xlim(ns[0] / 1.3, right * 1.3)
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.0f}"))
     ax.xaxis.set_minor_formatter(NullFormatter())
-    values = np.concatenate([np.asarray(errors[q], dtype=float) for q in shown] + [np.asarray(list(analysis.needed))])
+    values = np.concatenate(
+        [np.asarray(errors[q], dtype=float) for q in shown] + [np.asarray(list(analysis.needed))]
+    )
     values = values[np.isfinite(values) & (values > 0)]
     if values.size:
         ax.set_ylim(values.min() / 3.0, values.max() * 3.0)
     ax.set_xlabel("number of elements N_E")
     ax.set_ylabel("largest error over the orbit [-]")
     ax.grid(True, which="major", color="0.88", lw=0.6)
-    pred = sweep.get("predicted_order", {})
+    pred: dict[str, Any] = sweep.get("predicted_order", {})  # type: ignore[assignment]
     if pred:
         ax.plot([], [], ls="none", label=f"predicted order {min(pred['value'].values()):.3g}")
     if any("all" in row for row in analysis.needed.values()):
-        ax.plot([], [], ls="none", marker="*", ms=9, mfc="0.2", mec="0.2", label="N_E needed, worst of the four")
+        ax.plot(
+            [], [], ls="none", marker="*", ms=9, mfc="0.2", mec="0.2", label="N_E needed, worst of the four"
+        )
     ax.plot([], [], ls="none", marker="o", mfc="0.3", mec="0.3", label="N_E needed (open: beyond the sweep)")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, borderaxespad=0.0)
-    ax.set_title(_title(analysis, "N_E needed: worst instant of the orbit against N_E"), fontsize=9, loc="left")
+    ax.set_title(
+        _title(analysis, "N_E needed: worst instant of the orbit against N_E"), fontsize=9, loc="left"
+    )
     return fig
 
 

@@ -92,7 +92,9 @@ class PredictedOrder:
     terms: tuple[float, ...] = ()
 
 
-def _apparent(states: SegmentStates, environment: Environment, phi: NDArray[np.float64]) -> NDArray[np.float64]:
+def _apparent(
+    states: SegmentStates, environment: Environment, phi: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Apparent velocity ``u_inf(z) - v(phi)`` at positions ``phi`` of the one state, shape (P, 3)."""
     ql, qu = states.lower_position[0], states.upper_position[0]
     vl, vu = states.lower_velocity[0], states.upper_velocity[0]
@@ -100,7 +102,9 @@ def _apparent(states: SegmentStates, environment: Environment, phi: NDArray[np.f
     return environment.wind.velocity(z) - (vl[None, :] + phi[:, None] * (vu - vl)[None, :])
 
 
-def _refine_minimum(func: object, phi: NDArray[np.float64], values: NDArray[np.float64]) -> tuple[float, float]:
+def _refine_minimum(
+    func: object, phi: NDArray[np.float64], values: NDArray[np.float64]
+) -> tuple[float, float]:
     """Refine a sampled interior minimum of ``func`` by bounded scalar minimisation: (phi, value)."""
     from scipy.optimize import minimize_scalar
 
@@ -131,7 +135,9 @@ def _weights(states: SegmentStates, rule: str, phi_s: float, c: NDArray[np.float
     }
 
 
-def _measured_exponent(states: SegmentStates, environment: Environment, phi_s: float) -> tuple[float, NDArray[np.float64]]:
+def _measured_exponent(
+    states: SegmentStates, environment: Environment, phi_s: float
+) -> tuple[float, NDArray[np.float64]]:
     """Exponent ``beta`` of ``f(phi) - f(phi_s) ~ c |phi - phi_s|^beta`` and the direction ``c``.
 
     Measured from the exact density (``epsilon = 0``) at distances 1e-9 and 1e-8 from ``phi_s``,
@@ -315,7 +321,9 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
             return float(np.linalg.norm(np.cross(t, u))) / (length * n) if n > 0 else 1.0
 
         with np.errstate(invalid="ignore", divide="ignore"):
-            sines = np.linalg.norm(np.cross(t[None, :], ua), axis=-1) / (length * np.where(speed > 0, speed, np.nan))
+            sines = np.linalg.norm(np.cross(t[None, :], ua), axis=-1) / (
+                length * np.where(speed > 0, speed, np.nan)
+            )
         sines = np.where(np.isfinite(sines), sines, 1.0)
         x, v = _refine_minimum(sine, phi, sines)
         if v <= ZERO and 1e-6 < x < 1.0 - 1e-6:
@@ -328,7 +336,14 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     if not causes:
         causes.append("the drag density is smooth along the segment: order 2 (midpoint rule)")
     return PredictedOrder(
-        value, "; ".join(causes), singular, oscillating, preasymptotic, asymptotic_from, tuple(features), terms
+        value,
+        "; ".join(causes),
+        singular,
+        oscillating,
+        preasymptotic,
+        asymptotic_from,
+        tuple(features),
+        terms,
     )
 
 

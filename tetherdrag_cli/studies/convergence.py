@@ -39,7 +39,7 @@ from ..io.case import MAX_ELEMENTS, Case
 from ..physics.elements import SegmentLoad, element_load
 from ..physics.environment import Environment
 from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
-from ..physics.reference import DEFAULT_RTOL, ReferenceResult, reference_load
+from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 from .asymptotics import PredictedOrder, predict_order
@@ -644,7 +644,18 @@ def convergence_study(
         evaluator.seed(ne, f)
     needed = tuple(_elements_needed(t, quantity, sweep, models, evaluator, estimate) for t in tols)
     return Convergence(
-        sweep, fit, richardson, needed, reference, rule, epsilon, length, predicted, models, oscillating, quantity
+        sweep,
+        fit,
+        richardson,
+        needed,
+        reference,
+        rule,
+        epsilon,
+        length,
+        predicted,
+        models,
+        oscillating,
+        quantity,
     )
 
 
@@ -716,7 +727,9 @@ def oscillation_count(
     slopes = []
     for a, b in zip(idx[:-1], idx[1:], strict=True):
         slopes.append(
-            -math.log(error[b] / error[a]) / math.log(n_elements[b] / n_elements[a]) if b == a + 1 else math.nan
+            -math.log(error[b] / error[a]) / math.log(n_elements[b] / n_elements[a])
+            if b == a + 1
+            else math.nan
         )
     trend = np.diff(np.array(slopes))
     signs = [int(np.sign(d)) for d in trend if math.isfinite(d) and abs(d) > OSCILLATION]
@@ -754,7 +767,13 @@ def _describe_drift(
             "predicted terms"
         )
     return OrderFit(
-        fit.order, fit.coefficient, fit.fit_range, fit.stable, fit.slope_spread, f"{fit.reason}; {what}", fit.quantities
+        fit.order,
+        fit.coefficient,
+        fit.fit_range,
+        fit.stable,
+        fit.slope_spread,
+        f"{fit.reason}; {what}",
+        fit.quantities,
     )
 
 
@@ -883,7 +902,7 @@ def _fit_model(
             f"the error oscillates: C N^-{p:g} with C the largest N^{p:g} e over N_E {rng[0]}..{rng[1]} "
             f"(the smallest gives the other end of the range); C = {hi:.3g}..{lo:.3g}",
         )
-        return m, _ModelSolver(m, [lambda x, c=hi: c * x**-p, lambda x, c=lo: c * x**-p], 0)
+        return m, _ModelSolver(m, [_power_law(hi, p), _power_law(lo, p)], 0)
 
     if predicted.preasymptotic and (predicted.asymptotic_from or 0.0) * 10.0 > nf[last]:
         # The predicted order holds only up to logarithms or beyond the sweep: the finest local
@@ -903,7 +922,7 @@ def _fit_model(
             f"order {p:g} holds only for N_E >> {predicted.asymptotic_from or 0.0:.3g}); the predicted "
             "order gives the other end of the range",
         )
-        cands = [lambda x, k=k: e_last * (x / n_last) ** -k for k in slopes if k > 0]
+        cands: list[Callable[[float], float]] = [_power_law(e_last * n_last**k, k) for k in slopes if k > 0]
         return m, _ModelSolver(m, cands, 0)
 
     # The singular terms of the expansion (at most three: more would need more points than a
@@ -949,6 +968,15 @@ def _fit_model(
     return m, _ModelSolver(m, cands, best)
 
 
+def _power_law(c: float, p: float) -> Callable[[float], float]:
+    """``N -> c N^-p``."""
+
+    def err(x: float) -> float:
+        return float(c * x**-p)
+
+    return err
+
+
 def _jumps(e: NDArray[np.float64]) -> bool:
     """Whether consecutive errors of an expected-oscillating case do not fall monotonically."""
     return bool(np.any(np.diff(e) >= 0.0))
@@ -981,7 +1009,9 @@ class _Evaluator:
         if n not in self.cache:
             f = self.forces.get(n)
             if f is None:
-                f = node_forces(self.model(self.states, self.environment, n, self.epsilon), self.states, self.rule)
+                f = node_forces(
+                    self.model(self.states, self.environment, n, self.epsilon), self.states, self.rule
+                )
             e = normalised_errors(f, self.reference, self.states.length)
             out = {q: float(e[q][0]) for q in QUANTITIES}
             out["all"] = max(out.values())
@@ -1059,7 +1089,7 @@ def check_below(
     if end <= start:
         return None, None, "nothing to check"
     if (end - start) * end <= work:
-        points = range(start + 1, end + 1)
+        points = list(range(start + 1, end + 1))
         how = f"every N up to {end}"
     else:
         points = sorted({int(round(x)) for x in np.linspace(start + 1, end, CHECK_POINTS)})
@@ -1085,7 +1115,9 @@ def _elements_needed(
         return ev.errors(k)[quantity]
 
     if not np.isfinite(worst).any():
-        return ElementsNeeded(tol, quantity, None, False, False, note="the errors are undefined (|D_ref| = 0)")
+        return ElementsNeeded(
+            tol, quantity, None, False, False, note="the errors are undefined (|D_ref| = 0)"
+        )
     usable = (sweep.status != "near floor") & (sweep.status != "at floor")
     below = worst <= tol
     if below.any():
@@ -1151,7 +1183,12 @@ def _elements_needed(
         fitted.append(q)
     if predicted is None:
         return ElementsNeeded(
-            tol, quantity, None, False, True, note="not reached in the sweep, and no error model could be fitted"
+            tol,
+            quantity,
+            None,
+            False,
+            True,
+            note="not reached in the sweep, and no error model could be fitted",
         )
     prange = (max(r[0] for r in lo_hi), max(r[1] for r in lo_hi)) if lo_hi else None
     kinds = sorted({models[q].kind for q in fitted})

@@ -17,7 +17,14 @@ from numpy.typing import NDArray
 from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
 from ..physics.fast import model_forces
-from ..physics.models import MODEL_NAMES, QUANTITIES, Evaluation, NodeForces, evaluate_states, normalised_errors
+from ..physics.models import (
+    MODEL_NAMES,
+    QUANTITIES,
+    Evaluation,
+    NodeForces,
+    evaluate_states,
+    normalised_errors,
+)
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 from .asymptotics import predict_order
@@ -181,7 +188,9 @@ def elements_needed(
         n = ns[-1]
         while a * n**-2.0 + b * n**-singular > tolerance and n < 1e12:
             n *= 1.01
-        return SweepAnswer(int(np.ceil(n)), True, predicted=int(np.ceil(n)), note=f"a N^-2 + b N^-{singular:.3g}")
+        return SweepAnswer(
+            int(np.ceil(n)), True, predicted=int(np.ceil(n)), note=f"a N^-2 + b N^-{singular:.3g}"
+        )
     p = order if math.isfinite(order) else float(np.log(errs[-2] / errs[-1]) / np.log(ns[-1] / ns[-2]))
     n = ns[-1] * (errs[-1] / tolerance) ** (1.0 / p)
     m = int(np.ceil(n - 1e-9))
@@ -259,7 +268,12 @@ def _sweep(
             if hi * count <= SEARCH_WORK and error_at(hi) <= tol:
                 n, how = first_below(error_at, ns[-1], hi, tol, work)
                 needed[tol][q] = SweepAnswer(
-                    n, True, True, answer.predicted, None, f"predicted {answer.predicted} ({answer.note}); {how}"
+                    n,
+                    True,
+                    True,
+                    answer.predicted,
+                    None,
+                    f"predicted {answer.predicted} ({answer.note}); {how}",
                 )
             else:
                 needed[tol][q] = SweepAnswer(
@@ -309,7 +323,9 @@ def analyse_segment(
     sweep_out: dict[str, object] = {}
     needed: dict[float, dict[str, SweepAnswer]] = {}
     if sweep:
-        sweep_out, needed = _sweep(states, case, used_rule, ev.reference_forces, sweep, tolerances, quantities)
+        sweep_out, needed = _sweep(
+            states, case, used_rule, ev.reference_forces, sweep, tolerances, quantities
+        )
     return SegmentAnalysis(segment, ev, errors, power, energy, deviation, sweep_out, needed)
 
 
