@@ -41,10 +41,13 @@ format: $(STAMP)
 	$(BIN)/ruff check --fix tetherdrag_cli tests benchmarks docs/*.py
 
 # The README's convergence figure: the main tether swept to 65536 elements, so that it shows
-# the order-2 fit and, beyond about 4096 elements, the smoothing bias of epsilon taking over.
+# the order-2 fit and, beyond about 4096 elements, the smoothing bias of epsilon taking over;
+# and the ground case of docs/convergence.md at full and at a journal's column width.
 figures: $(STAMP)
 	mkdir -p docs/figures
-	$(BIN)/tetherdrag convergence cases/crosswind-main-tether.toml --elements 1..65536 --plot docs/figures/convergence.png
+	$(BIN)/tetherdrag convergence cases/crosswind-main-tether.toml --sweep 1..65536 --plot docs/figures/convergence.png
+	$(BIN)/tetherdrag convergence cases/ground-power-main-tether.toml -t 1e-2,1e-4,1e-7 --plot docs/figures/convergence-ground.png
+	$(BIN)/tetherdrag convergence cases/ground-power-main-tether.toml -t 1e-2,1e-4,1e-7 --plot-width 3.5 --plot docs/figures/convergence-ground-column.png
 	$(BIN)/python docs/make_figures.py
 	$(BIN)/tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml --plot-dir out/trajectory > /dev/null
 	cp out/trajectory/segment-10-errors.png docs/figures/trajectory-errors.png

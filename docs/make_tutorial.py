@@ -53,7 +53,9 @@ instead of the case's 5 (`--json` prints the same numbers as JSON, for scripts):
         """## 3. How many elements?
 
 `convergence` sweeps N_E from 1 to 1024, fits the observed order over the range where the
-errors follow one power law, and answers "how many elements for this tolerance":""",
+errors follow one power law, predicts the order from the case, and answers "how many elements
+for this tolerance" with the smallest N_E whose error is below it (evaluated between and, if
+need be, beyond the sweep points):""",
         "tetherdrag convergence cases/crosswind-main-tether.toml --plot out/tutorial/convergence.png",
     ),
     (
@@ -63,8 +65,14 @@ the smoothing bias of `epsilon` takes over):
 ![convergence](figures/convergence.png)
 
 A power-law wind from the ground is less forgiving: the drag density behaves like
-`z^(2 alpha)` at the anchor, and the order drops to about `1 + 2 alpha`
-([theory.md](theory.md#convergence-in-n_e)).
+`z^(2 alpha)` at the anchor, and the error is `C1 N^-2 + C2 N^-(1 + 2 alpha)`
+([convergence.md](convergence.md#the-predicted-order)). Asked for 1 % at the kite node
+(`--quantity upper`) and for 1e-7:""",
+        "tetherdrag convergence cases/ground-power-main-tether.toml -t 1e-2 -t 1e-7 --quantity upper",
+    ),
+    (
+        """The local slopes drift from 2 towards the predicted 1.28; the answer for 1e-7 lies beyond
+the sweep, is predicted by the error model with those two terms, and then evaluated.
 
 ## 4. Do the node forces reproduce the drag?
 
@@ -98,7 +106,7 @@ key named).
 instant, compares awebox's own exported tether forces with the tool's, and answers which N_E
 the orbit needs. The template case supplies wind, air and drag (awebox does not export them):""",
         "tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml "
-        "--sweep 1,2,4,8,16,32 --plot-dir out/tutorial/fig",
+        "--sweep 1..32 --plot-dir out/tutorial/fig",
     ),
     (
         """awebox's 'split' and 'multi' outputs agree with the tool to about 1e-12 of the drag: the

@@ -1043,22 +1043,23 @@ def first_below(
     n : int
         The answer.
     how : str
-        'every N of the bracket' or 'bisection'.
+        'every N from A to B' or 'bisection between A and B'.
 
     Examples
     --------
     >>> first_below(lambda n: 1.0 / n**2, 4, 16, 0.01)
-    (10, 'every N of the bracket')
+    (10, 'every N from 1 to 16')
     >>> first_below(lambda n: 1.0 / n**2, 4, 16, 0.01, work=100)
-    (10, 'bisection')
+    (10, 'bisection between 4 and 16')
     """
     if high * high / 2.0 <= work:  # every N from 1: also a dip below tol before the bracket
         low = 0
     if (high - low) * high <= work:
+        how = f"every N from {max(low + 1, 1)} to {high}"
         for k in range(max(low + 1, 1), high + 1):
             if error_at(k) <= tol:
-                return k, "every N of the bracket"
-        return high, "every N of the bracket"
+                return k, how
+        return high, how
     lo, hi = low, high
     while hi - lo > 1:
         mid = (lo + hi) // 2
@@ -1066,7 +1067,7 @@ def first_below(
             hi = mid
         else:
             lo = mid
-    return hi, "bisection"
+    return hi, f"bisection between {low} and {high}"
 
 
 def check_below(
@@ -1132,9 +1133,7 @@ def _elements_needed(
             first = beyond[0]
         if beyond:
             last = beyond[-1]
-        note = f"{how} between N_E = {low} and {int(n[i])}"
-        if low == 0:
-            note = "the first point of the sweep"
+        note = f"evaluated: {how}"
         stays = None
         if first is not None and last is not None:
             if last < end:
@@ -1154,7 +1153,7 @@ def _elements_needed(
             error=error_at(answer),
             exceeded_again_at=first,
             stays_below_from=stays,
-            checked=f"{how}; stays below: checked {how_check}",
+            checked=f"{how}; stays below up to the next sweep point: checked {how_check}",
             note=note,
         )
     if tol <= NEAR_FLOOR * (estimate + ROUNDOFF):
@@ -1250,8 +1249,8 @@ def _elements_needed(
                 error=error_at(answer),
                 exceeded_again_at=first,
                 stays_below_from=(last + 1) if last is not None else None,
-                checked=f"evaluated beyond the sweep: {how} between N_E = {start} and {hi}; stays below: checked {how_check}",
-                note=note + f", then evaluated ({how} between N_E = {start} and {hi})",
+                checked=f"evaluated beyond the sweep: {how}; stays below: checked {how_check}",
+                note=note + f", then evaluated ({how})",
             )
         floor = ev.floor(min(predicted, VERIFY_LIMIT))
         if floor * 2.0 >= tol:

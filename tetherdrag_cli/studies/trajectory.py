@@ -256,7 +256,7 @@ def _sweep(
                 n, how = first_below(error_at, low, ns[i], tol, work)
                 end = ns[i + 1] if i + 1 < len(ns) else ns[i]
                 first, _, _ = check_below(error_at, n, end, tol, work)
-                note = f"{how} between N_E = {low} and {ns[i]}"
+                note = f"evaluated: {how}"
                 if first is not None:
                     note += f"; exceeded again at N_E = {first}"
                 needed[tol][q] = SweepAnswer(n, False, True, None, first, note)
