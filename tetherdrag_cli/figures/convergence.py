@@ -269,7 +269,7 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     right = max([n[-1], *answers])
-    ax.set_xlim(n[0] / 1.4, right * 1.6)
+    ax.set_xlim(n[0] / 1.4, right * (2.4 if right > n[-1] else 1.6))  # room for the label
     ax.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:.0f}"))
     ax.xaxis.set_minor_formatter(NullFormatter())
     if right / n[0] > 2 ** (8 if small else 12):  # keep the integer tick labels apart
@@ -302,6 +302,29 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
         alignment="left",
         handlelength=2.6,
     )
+
+
+#: The predicted order's cause in a few words, per feature (the full text is in the table/JSON).
+SHORT_CAUSES = {
+    "ground-power-rest": "a node at rest on the ground in a power-law wind",
+    "ground-power-moving": "a moving node on the ground in a power-law wind",
+    "log-z0-node": "a node at the log wind's z0 (order 2 only for N_E >> dz/z0)",
+    "log-z0-inside": "the log wind's z0 inside (a kink; order 2 for N_E >> dz/z0)",
+    "table-height": "kinks at the wind table's heights",
+    "zero-apparent-wind": "the apparent wind passing through zero",
+    "parallel": "the tether parallel to the apparent wind (a kink)",
+    "measured": "exponent measured from the density",
+}
+
+
+def _short_cause(result: Convergence) -> str:
+    features = result.predicted.features
+    return "; ".join(SHORT_CAUSES.get(f, f) for f in features) if features else "a smooth drag density"
+
+
+def _orders(result: Convergence) -> str:
+    values = sorted({f"{v:.3g}" for v in result.predicted.value.values()})
+    return "/".join(values)
 
 
 def _slope(p: float) -> str:
@@ -391,7 +414,7 @@ def convergence_figure(
         sub.suptitle(title, x=0.01, ha="left", fontsize=(7 if small else 8) + 1.5, fontweight="bold")
         conditions = (
             f"rule '{result.rule}', epsilon = {result.epsilon:g}, L = {result.length:.4g} m; "
-            f"predicted: {result.predicted.cause}"
+            f"predicted order {_orders(result)}: {_short_cause(result)}"
         )
         subtitle = textwrap.fill(conditions, 56 if small else 90)
         _panel(ax, key, result, title, subtitle, small)
