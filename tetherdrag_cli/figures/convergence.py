@@ -227,7 +227,7 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
                 )
             )
     bias = np.max(np.stack([sweep.smoothing_bias[q] for q in QUANTITIES]), axis=0)
-    if np.any(bias > max(estimate, 1e-14)) and np.any(bias >= bottom):
+    if np.any(bias > max(estimate, 1e-14)) and np.count_nonzero(bias >= bottom) >= 2:  # a visible line
         (line,) = ax.plot(
             n,
             np.where(bias >= bottom, bias, np.nan),
