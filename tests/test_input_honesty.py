@@ -197,7 +197,7 @@ def test_a_non_finite_result_is_a_one_line_error(tmp_path: Path, monkeypatch: py
     path = ROOT / "cases" / "note-worked-example.toml"
     one_line_error(run("evaluate", str(path)), str(path), "non-finite result")
     one_line_error(run("check", str(path)), str(path), "non-finite result")
-    one_line_error(run("convergence", str(path), "--elements", "1,2,4"), str(path), "non-finite result")
+    one_line_error(run("convergence", str(path), "--sweep", "1,2,4"), str(path), "non-finite result")
     result = run("validate", str(path))
     assert result.exit_code == 2 and "non-finite result" in result.output + result.stderr
     result = run(

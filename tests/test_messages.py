@@ -318,9 +318,9 @@ def test_check_convergence_validate_warn_alike(tmp_path: Path) -> None:
     check = run("check", path, "--json")
     assert check.exit_code == 0 and json.loads(check.stdout)["warnings"] == [expected]
     assert run("check", path, "--strict").exit_code == 2
-    conv = run("convergence", path, "--elements", "1,2,4", "--json")
+    conv = run("convergence", path, "--sweep", "1,2,4", "--json")
     assert conv.exit_code == 0 and json.loads(conv.stdout)["warnings"] == [expected]
-    assert run("convergence", path, "--elements", "1,2,4", "--strict").exit_code == 2
+    assert run("convergence", path, "--sweep", "1,2,4", "--strict").exit_code == 2
     val = run("validate", path, "--json")
     assert val.exit_code == 0 and json.loads(val.stdout)["results"][0]["warnings"] == [expected]
     assert run("validate", path, "--strict").exit_code == 2
@@ -336,7 +336,7 @@ def test_reynolds_range_reported_by_every_command(tmp_path: Path) -> None:
     ev = run("evaluate", path, "--json")
     assert any(expect in w for w in json.loads(ev.stdout)["warnings"])
     assert any("'quarter' (estimate)" in w for w in json.loads(ev.stdout)["warnings"])
-    for args in (["check", path, "--json"], ["convergence", path, "-n", "1,2", "--json"]):
+    for args in (["check", path, "--json"], ["convergence", path, "--sweep", "1,2", "--json"]):
         result = run(*args)
         assert any(expect in w for w in json.loads(result.stdout)["warnings"]), args
     val = run("validate", path, "--json")

@@ -96,8 +96,8 @@ ALIAS_COMMANDS = {
         lambda f, o: ["trajectory", f["export"], "--case", f["template"], "--out", o],
     ),
     "validate --junit": ("case", lambda f, o: ["validate", f["case"], "--junit", o]),
-    "convergence --csv": ("case", lambda f, o: ["convergence", f["case"], "-n", "1..4", "--csv", o]),
-    "convergence --plot": ("case", lambda f, o: ["convergence", f["case"], "-n", "1..4", "--plot", o]),
+    "convergence --csv": ("case", lambda f, o: ["convergence", f["case"], "--sweep", "1..4", "--csv", o]),
+    "convergence --plot": ("case", lambda f, o: ["convergence", f["case"], "--sweep", "1..4", "--plot", o]),
     "cd --plot": ("case", lambda f, o: ["cd", "--case", f["case"], "--plot", o]),
     "batch --out": ("states", lambda f, o: ["batch", f["states"], "--case", f["case"], "--out", o]),
 }
@@ -128,7 +128,7 @@ def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind:
 
 def test_two_outputs_that_are_one_file_are_refused(tmp_path: Path) -> None:
     result = tetherdrag(
-        "convergence", CASE, "-n", "1..4", "--csv", "a.png", "--plot", "./a.png", cwd=tmp_path
+        "convergence", CASE, "--sweep", "1..4", "--csv", "a.png", "--plot", "./a.png", cwd=tmp_path
     )
     assert result.returncode == 2 and "are the same file" in result.stderr
     assert listing(tmp_path) == []
@@ -217,8 +217,8 @@ def _file_size_limit(limit: int) -> Callable[[], None]:
 # SIGXFSZ): each output is larger than the limit (a PNG about 100 kB, the HDF5 file about
 # 260 kB, the CSV about 400 B for two rows, the XML about 2 kB).
 FULL_DISK = {
-    "convergence --plot": (["convergence", CASE, "-n", "1..8", "--plot", "good.png"], 20_000),
-    "convergence --csv": (["convergence", CASE, "-n", "1..2", "--csv", "good.png"], 200),
+    "convergence --plot": (["convergence", CASE, "--sweep", "1..8", "--plot", "good.png"], 20_000),
+    "convergence --csv": (["convergence", CASE, "--sweep", "1..2", "--csv", "good.png"], 200),
     "trajectory --out": (["trajectory", EXPORT, "--case", TEMPLATE, "--out", "good.png"], 50_000),
     "trajectory --plot-dir": (["trajectory", EXPORT, "--case", TEMPLATE, "--plot-dir", "."], 20_000),
     "validate --junit": (["validate", CASE, "--junit", "good.png"], 500),
@@ -363,8 +363,8 @@ def test_every_written_file_is_0644_under_umask_022_and_announced(tmp_path: Path
 
     runs = {
         "cd.png": ["cd", "--plot", "cd.png"],
-        "c.csv": ["convergence", CASE, "-n", "1..4", "--csv", "c.csv"],
-        "c.png": ["convergence", CASE, "-n", "1..4", "--plot", "c.png", "--json"],
+        "c.csv": ["convergence", CASE, "--sweep", "1..4", "--csv", "c.csv"],
+        "c.png": ["convergence", CASE, "--sweep", "1..4", "--plot", "c.png", "--json"],
         "r.xml": ["validate", CASE, "--junit", "r.xml", "--json"],
         "o.h5": ["trajectory", EXPORT, "--case", TEMPLATE, "--out", "o.h5"],
         "s.h5": ["batch", "--example", "s.h5", "--states", "100"],
@@ -467,13 +467,13 @@ def test_an_interrupted_convergence_writes_nothing(tmp_path: Path) -> None:
     cases = sorted(str(p) for p in tmp_path.iterdir())
     work = tmp_path / "work"
     work.mkdir()
-    args: list[str | Path] = ["convergence", *cases, "-n", "1..1000000", "--csv", "c.csv", "--plot", "c.png"]
+    args: list[str | Path] = ["convergence", *cases, "--sweep", "1..1000000", "--csv", "c.csv", "--plot", "c.png"]
     returncode, stderr, _ = _interrupt(args, work, signal.SIGTERM)
     assert returncode == 143, stderr
     assert stderr.strip().splitlines()[-1] == "interrupted: nothing written to c.csv, c.png"
     assert listing(work) == []
     returncode, stderr, _ = _interrupt(
-        ["convergence", *cases, "-n", "1..1000000", "--json"], work, signal.SIGINT
+        ["convergence", *cases, "--sweep", "1..1000000", "--json"], work, signal.SIGINT
     )
     assert returncode == 130 and stderr.strip().splitlines()[-1] == "interrupted"
 
@@ -513,7 +513,7 @@ def test_a_sweep_beyond_the_limit_is_refused_in_one_line() -> None:
     )
     assert result.exit_code == 2 and result.stdout == ""
     assert result.stderr.strip() == (
-        "Error: --sweep: N_E = 1000000000 is above the limit of 1000000 (memory and time grow with N_E); "
+        "Error: --sweep: '1000000000' is out of range 1..1000000 (memory and time grow with N_E); "
         "sweep fewer elements"
     )
 

@@ -20,19 +20,22 @@ from .options import (
     exit_if_strict,
     handle_input_errors,
     json_option,
+    parse_sweep,
+    parse_tolerances,
     plot_dir_option,
     plot_option,
     print_warnings,
+    quantity_option,
     rule_option,
     strict_option,
+    sweep_option,
+    tolerances_option,
 )
 
 if TYPE_CHECKING:
     from ..io.case import Case
     from ..studies.convergence import Convergence
 
-#: Largest N_E accepted on the command line (as ``[models] elements``).
-MAX_ELEMENTS = 1_000_000
 #: The sweep must take longer than this before a progress bar appears [s].
 PROGRESS_DELAY = 0.5
 PLOT_FORMATS = ("png", "svg", "pdf")
@@ -52,53 +55,13 @@ STATUS_TEXT = {
 }
 
 
-def parse_elements(text: str | None) -> list[int]:
-    """``1,2,4,...`` or ``A..B`` (A, 2A, 4A, ... up to B); raise :class:`InputFailure` on bad input."""
+def parse_elements(text: str | None, option: str = "--sweep") -> list[int]:
+    """The sweep of ``--sweep`` (default ``1..1024``); see :func:`options.parse_sweep`."""
     from ..studies.convergence import DEFAULT_ELEMENTS
 
     if text is None:
         return list(DEFAULT_ELEMENTS)
-    out: list[int] = []
-    for part in (p.strip() for p in text.split(",")):
-        m = re.fullmatch(r"(\d+)\s*\.\.\s*(\d+)", part)
-        try:
-            if m:
-                first, last = int(m.group(1)), int(m.group(2))
-                if first < 1 or last < first:
-                    raise ValueError
-                values = [first * 2**k for k in range(64) if first * 2**k <= last]
-            else:
-                values = [int(part)]
-        except ValueError:
-            raise InputFailure(
-                f"--elements: {part!r} is not a positive integer or a range A..B (A <= B)"
-            ) from None
-        for v in values:
-            if not 1 <= v <= MAX_ELEMENTS:
-                # Quote what was typed: the doubling of A..B reaches numbers the user never wrote.
-                raise InputFailure(f"--elements: {part} is out of range 1..{MAX_ELEMENTS}")
-        out.extend(values)
-    return sorted(set(out))
-
-
-def parse_tolerances(texts: Sequence[str]) -> list[float]:
-    """Repeated and/or comma-separated tolerances, each finite and > 0; default 1e-2,1e-3,1e-4."""
-    from ..studies.convergence import DEFAULT_TOLERANCES
-
-    if not texts:
-        return list(DEFAULT_TOLERANCES)
-    out: list[float] = []
-    for text in texts:
-        for part in (p.strip() for p in text.split(",")):
-            try:
-                value = float(part)
-            except ValueError:
-                raise InputFailure(f"--tolerance: {part!r} is not a number") from None
-            if not (math.isfinite(value) and value > 0.0):
-                raise InputFailure(f"--tolerance: must be a finite number > 0, got {part!r}")
-            if value not in out:
-                out.append(value)
-    return out
+    return parse_sweep(text, option)
 
 
 def _num(x: float) -> float | None:
@@ -131,11 +94,37 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
     needed = {
         tolerance_key(e.tolerance): {
             "n_elements": e.n_elements,
+            "exact": e.exact,
             "extrapolated": e.extrapolated,
+            "quantity": e.quantity,
+            "predicted": e.predicted,
+            "predicted_range": list(e.predicted_range) if e.predicted_range is not None else None,
+            "error": _num(e.error) if e.error is not None else None,
             "exceeded_again_at": e.exceeded_again_at,
+            "stays_below_from": e.stays_below_from,
+            "checked": e.checked,
             "note": e.note,
         }
         for e in c.needed
+    }
+    p = c.predicted
+    predicted = {
+        "value": {q: p.value[q] for q in QUANTITIES},
+        "cause": p.cause,
+        "singular_exponent": p.singular,
+        "oscillating": p.oscillating,
+        "preasymptotic": p.preasymptotic,
+        "asymptotic_from": p.asymptotic_from,
+        "features": list(p.features),
+    }
+    models = {
+        q: {
+            "kind": m.kind,
+            "exponents": list(m.exponents),
+            "fit_range": list(m.fit_range) if m.fit_range is not None else None,
+            "note": m.note,
+        }
+        for q, m in c.models.items()
     }
     richardson = None
     if c.richardson is not None:
@@ -152,7 +141,13 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
         "epsilon": c.epsilon,
         "length": c.length,
         "rows": rows,
+        "description": case.description,
         "observed_order": {q: _num(c.fit.order[q]) for q in QUANTITIES},
+        "predicted_order": predicted,
+        "oscillating": c.is_oscillating,
+        "oscillation_count": dict(c.oscillating),
+        "error_model": models,
+        "quantity": c.quantity,
         "fit_range": list(c.fit.fit_range) if c.fit.fit_range is not None else None,
         "fit": {
             "stable": c.fit.stable,
@@ -251,9 +246,9 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         ]
     )
 
-    title = f"{case.name}: observed order p (error ~ C N_E^-p)"
+    title = f"{case.name}: order of convergence, observed (error ~ C N_E^-p) and predicted"
     orders = Table(title=title, title_justify="left", min_width=len(title))
-    for col in ("quantity", "order p", "spread of local slopes", "Richardson - reference"):
+    for col in ("quantity", "observed p", "predicted", "spread of local slopes", "Richardson - reference"):
         orders.add_column(col, justify="left" if col == "quantity" else "right")
     for q in QUANTITIES:
         p = fit.order[q]
@@ -261,12 +256,19 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         orders.add_row(
             QUANTITY_LABELS[q],
             f"{p:.3f}" if math.isfinite(p) else "-",
+            f"{c.predicted.value[q]:.3g}",
             f"{fit.slope_spread[q]:.3f}" if math.isfinite(fit.slope_spread[q]) else "-",
             _e(rich_diff) if c.richardson is not None else "-",
         )
-    notes = [f"fit range: {fit.reason}"]
+    notes = [f"predicted: {c.predicted.cause}", f"fit range: {fit.reason}"]
     if not fit.stable and fit.fit_range is not None:
-        notes.append(f"UNCERTAIN: the local slopes vary by more than {SLOPE_SPREAD:g} in every range")
+        if c.is_oscillating:
+            notes.append("OSCILLATING: the local slopes go up and down; the order is uncertain")
+        else:
+            notes.append(
+                f"the local slopes vary by more than {SLOPE_SPREAD:g}: one power law does not fit the "
+                "whole range; compare the predicted order"
+            )
     if c.richardson is not None:
         a, b = c.richardson.n_elements
         finest = max(float(s.error[q][int(list(s.n_elements).index(b))]) for q in QUANTITIES)
@@ -280,23 +282,31 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         notes.append("Richardson: not computed (no stable fit range)")
     order_notes = "\n".join(notes)
 
-    title = f"{case.name}: smallest N_E with every error below the tolerance"
+    which = "every error" if c.quantity == "all" else f"the error of {QUANTITY_LABELS[c.quantity]}"
+    title = f"{case.name}: smallest N_E with {which} below the tolerance"
     needed = Table(title=title, title_justify="left", min_width=len(title))
-    for col in ("tolerance", "N_E", "how"):
+    for col in ("tolerance", "N_E", "predicted (range)", "how"):
         needed.add_column(col, justify="left" if col == "how" else "right")
     for e in c.needed:
-        answer = (
-            "-" if e.n_elements is None else (f"~{e.n_elements}" if e.extrapolated else str(e.n_elements))
-        )
-        needed.add_row(f"{e.tolerance:g}", answer, e.note)
+        answer = "-" if e.n_elements is None else (str(e.n_elements) if e.exact else f"~{e.n_elements}")
+        pred = "-"
+        if e.predicted is not None:
+            pred = f"{e.predicted}"
+            if e.predicted_range is not None:
+                pred += f" ({e.predicted_range[0]}..{e.predicted_range[1]})"
+        needed.add_row(f"{e.tolerance:g}", answer, pred, e.note)
     state = "converged" if ref.converged else "NOT CONVERGED"
     needed_notes = (
         f"reference: adaptive Gauss-Kronrod, error estimate {_e(ref.error_estimate)} (tolerance "
         f"{ref.tolerance:g}{', tightened for this sweep' if ref.tightened else ''}, {state}, "
         f"{ref.n_intervals} interval(s))"
     )
-    if any(e.extrapolated and e.n_elements is not None for e in c.needed):
-        needed_notes += "\n'~': extrapolated by the fitted power law, not evaluated"
+    needed_notes += (
+        "\nN_E: evaluated, the smallest of its bracket; 'predicted': the error model's answer where the "
+        "sweep does not reach the tolerance (then evaluated up to N_E = 262144)"
+    )
+    if any(not e.exact and e.n_elements is not None for e in c.needed):
+        needed_notes += "\n'~': from the error model only, not evaluated"
     return [sweep, Text(sweep_notes), orders, Text(order_notes), needed, Text(needed_notes)]
 
 
@@ -351,27 +361,28 @@ def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]
 
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
-@click.option(
-    "--elements",
-    "-n",
-    metavar="LIST",
-    default=None,
-    help="N_E values to sweep: 1,2,4,... or A..B for A, 2A, 4A, ... up to B (default 1..1024). "
-    "N_E = 1, the row of 'split' and 'single', is always included.",
+@sweep_option(
+    "N_E values to sweep: 1,2,4,... or A..B for A, 2A, 4A, ... up to B (default 1..1024). "
+    "N_E = 1, the row of 'split' and 'single', is always included."
 )
-@click.option(
-    "--tolerance",
-    "-t",
-    "tolerances",
-    metavar="TOL",
-    multiple=True,
-    help="Tolerance(s) for 'elements needed', repeatable or comma-separated (default 1e-2,1e-3,1e-4).",
+@click.option("--elements", "-n", "elements", metavar="LIST", default=None, hidden=True)
+@tolerances_option(
+    "Tolerance(s) for 'elements needed', repeatable or comma-separated (default 1e-2,1e-3,1e-4)."
 )
+@quantity_option("The error the tolerances apply to; 'all' is the largest of the four.")
 @rule_option("Split rule of 'multi' and the reference (default: the case's).")
 @json_option()
 @click.option("--csv", "csv_path", metavar="FILE", default=None, help="Write the sweep as CSV to FILE.")
 @plot_option()
 @plot_dir_option("Write one figure per case into DIR, named after the case.")
+@click.option(
+    "--plot-width",
+    metavar="IN",
+    type=click.FloatRange(2.0, 40.0),
+    default=None,
+    help="Figure width in inches; 3.5 or less lays a panel out for a journal column "
+    "(legend below, smaller type). Default 10 per panel.",
+)
 @click.option(
     "--plot-format",
     metavar="FMT",
@@ -384,13 +395,16 @@ def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]
 @handle_input_errors
 def convergence(
     cases: tuple[str, ...],
+    sweep: str | None,
     elements: str | None,
     tolerances: tuple[str, ...],
+    quantity: str,
     rule: str | None,
     as_json: bool,
     csv_path: str | None,
     plot_path: str | None,
     plot_dir: str | None,
+    plot_width: float | None,
     plot_format: str,
     strict: bool,
 ) -> None:
@@ -399,24 +413,31 @@ def convergence(
     For every case: the errors of the total drag, the node forces and the moment against the
     reference for each N_E (N_E = 1 is also 'split' and 'single'); the observed order of
     convergence, fitted over the asymptotic range read from the data; Richardson-extrapolated
-    values as a second opinion on the reference; the smallest N_E with every error below each
-    tolerance; and the floor (smoothing bias of epsilon, reference error) below which errors
-    stop measuring the discretisation. See docs/convergence.md.
+    values as a second opinion on the reference; the order predicted from the case; for each
+    tolerance the smallest N_E whose error (--quantity; default the largest of the four) is
+    below it, found by evaluating between the sweep points, or beyond the sweep from an error
+    model with the predicted terms; and the floor (smoothing bias of epsilon, reference error)
+    below which errors stop measuring the discretisation. See docs/convergence.md.
 
     \b
     Example:
       tetherdrag convergence cases/crosswind-main-tether.toml --plot conv.png
-      tetherdrag convergence cases/*.toml --elements 1..4096 -t 1e-5 --json > conv.json
+      tetherdrag convergence cases/ground-power-main-tether.toml -t 1e-2 -t 1e-7 --quantity upper
+      tetherdrag convergence cases/*.toml --sweep 1..4096 -t 1e-5 --json > conv.json
       tetherdrag convergence cases/*.toml --plot-dir figures --csv conv.csv
     """
     from ..api import case_warnings
     from ..io.case import load_cases
     from ..io.outputs import Transaction, check_directory, check_output, refuse_aliases
-    from ..studies.convergence import convergence_case
+    from ..studies.convergence import DEFAULT_TOLERANCES, convergence_case
     from .console import make_console, stderr_is_terminal
 
-    ns = parse_elements(elements)
-    tols = parse_tolerances(tolerances)
+    if elements is not None and sweep is not None:
+        raise InputFailure("--elements: give the sweep once, with --sweep (--elements LIST is deprecated)")
+    ns = parse_elements(
+        sweep if sweep is not None else elements, "--sweep" if sweep is not None else "--elements"
+    )
+    tols = parse_tolerances(tolerances, DEFAULT_TOLERANCES)
     if plot_format not in PLOT_FORMATS:
         from ..errors import did_you_mean
 
@@ -438,16 +459,26 @@ def convergence(
         [("--csv", csv_path), ("--plot", plot_path), *(("--plot-dir", f) for f in figure_files)],
         [("CASE", c) for c in cases],
     )
+    if elements is not None:  # after every check: bad input stays one line
+        click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)
     progress = _LazyProgress(len(ns) * len(loaded)) if (stderr_is_terminal() and not as_json) else None
     results: list[tuple[Case, Convergence]] = []
     try:
         for case in loaded:
             step = progress.callback(case.name) if progress is not None else None
-            results.append((case, convergence_case(case, ns, rule, tols, progress=step)))
+            results.append((case, convergence_case(case, ns, rule, tols, progress=step, quantity=quantity)))
     finally:
         if progress is not None:
             progress.close()
 
+    if plot_path is not None or plot_dir is not None:
+        from ..physics.models import QUANTITIES
+
+        for case, c in results:
+            if not any(math.isfinite(float(x)) for q in QUANTITIES for x in c.sweep.error[q]):
+                raise InputFailure(
+                    f"{case.path}: the reference drag is zero, so the errors are undefined: nothing to plot"
+                )
     err = make_console(stderr=True)
     for case, c in results:
         if not c.reference.converged:
@@ -469,9 +500,22 @@ def convergence(
             from ..figures.convergence import convergence_figure, save_figure
 
             if plot_path is not None:
-                save_figure(convergence_figure([(case.name, c) for case, c in results]), plot_path, tx)
+                save_figure(
+                    convergence_figure(
+                        [(case.name, c) for case, c in results],
+                        descriptions=[case.description for case, _ in results],
+                        width=plot_width,
+                    ),
+                    plot_path,
+                    tx,
+                )
             for path, (case, c) in zip(figure_files, results, strict=False):
-                save_figure(convergence_figure([(case.name, c)]), path, tx, "--plot-dir")
+                save_figure(
+                    convergence_figure([(case.name, c)], descriptions=[case.description], width=plot_width),
+                    path,
+                    tx,
+                    "--plot-dir",
+                )
         if as_json:
             payload = [
                 {**convergence_json(case, c), "warnings": w}

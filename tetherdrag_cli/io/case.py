@@ -89,7 +89,9 @@ MAX_ISA_HEIGHT = 4e4
 #: The hard range of every number of a case file, by its key as error messages name it (a value
 #: outside is an error). Vectors: each component; ``[drag] points``: (Re, C_D) by column.
 RANGES: dict[str, Range | tuple[Range, ...]] = {
-    "[segment] diameter": Range(1e-5, 100.0, "m"),  # up to 100 m: 5 m (millimetres as metres) must run, with a warning
+    "[segment] diameter": Range(
+        1e-5, 100.0, "m"
+    ),  # up to 100 m: 5 m (millimetres as metres) must run, with a warning
     "[segment.upper] position": Range(-MAX_COORDINATE, MAX_COORDINATE, "m"),
     "[segment.lower] position": Range(-MAX_COORDINATE, MAX_COORDINATE, "m"),
     "[segment.upper] velocity": Range(-MAX_SPEED, MAX_SPEED, "m/s"),
