@@ -18,7 +18,11 @@ from .physics.reference import DEFAULT_RTOL
 
 
 def evaluate_case(
-    case: Case, elements: int | None = None, rule: str | None = None, rtol: float = DEFAULT_RTOL
+    case: Case,
+    elements: int | None = None,
+    rule: str | None = None,
+    rtol: float = DEFAULT_RTOL,
+    quadrature: str | None = None,
 ) -> Evaluation:
     """Evaluate 'split', 'single', 'multi' and the reference on a case's segment.
 
@@ -32,6 +36,8 @@ def evaluate_case(
         Split rule of 'single' and 'multi'; default the case's ``[models] rule``.
     rtol : float
         Relative tolerance of the reference [-].
+    quadrature : str, optional
+        Quadrature rule of 'multi'; default the case's ``[models] quadrature``.
 
     Examples
     --------
@@ -49,6 +55,7 @@ def evaluate_case(
         epsilon=case.epsilon,
         rule=rule if rule is not None else case.rule,
         rtol=rtol,
+        quadrature=quadrature if quadrature is not None else case.quadrature,
     )
 
 

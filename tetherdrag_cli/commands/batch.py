@@ -14,6 +14,7 @@ import click
 from .options import (
     elements_option,
     handle_input_errors,
+    quadrature_option,
     reference_tolerance_option,
     rule_option,
 )
@@ -105,6 +106,9 @@ def _progress_bar(console: Any) -> Any:
 @click.option("--out", type=click.Path(dir_okay=False), help="Result file to write (HDF5).")
 @elements_option("N_E of 'multi', overriding the template's [models] elements.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule.")
+@quadrature_option(
+    "Quadrature rule of 'multi', overriding [models] quadrature (-q is --quiet here).", short=False
+)
 @click.option(
     "--reference/--no-reference",
     default=False,
@@ -165,6 +169,7 @@ def batch(
     out: str | None,
     elements: int | None,
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     reference: bool,
     reference_tolerance: float,
     models: tuple[str, ...],
@@ -225,6 +230,7 @@ def batch(
         case,
         elements,
         rule,
+        quadrature=quadrature[0] if quadrature else None,
         models=models,
         reference=reference,
         rtol=reference_tolerance,

@@ -11,6 +11,7 @@ from .options import (
     emit_json,
     handle_input_errors,
     json_option,
+    quadrature_option,
 )
 
 if TYPE_CHECKING:
@@ -140,6 +141,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @elements_option("N_E of the drag the rules are applied to, overriding [models] elements.")
+@quadrature_option("Quadrature rule of the drag, overriding [models] quadrature (default: midpoint).")
 @_tolerance_option("force", "Largest accepted force residual.")
 @_tolerance_option("moment", "Largest accepted moment residual.")
 @_tolerance_option("axial", "Largest accepted axial-share residual.")
@@ -149,6 +151,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 def check(
     cases: tuple[str, ...],
     elements: int | None,
+    quadrature: tuple[str, ...] | None,
     force_tolerance: float,
     moment_tolerance: float,
     axial_tolerance: float,
@@ -175,7 +178,8 @@ def check(
 
     tolerances = Tolerances(force_tolerance, moment_tolerance, axial_tolerance, power_tolerance)
     loaded = load_cases(list(cases))
-    results = [check_case(c, elements, tolerances) for c in loaded]
+    quad = quadrature[0] if quadrature else None
+    results = [check_case(c, elements, tolerances, quad) for c in loaded]
     passed = all(bool(r.rules[c.rule].passed[0]) for c, r in zip(loaded, results, strict=True))
     if as_json:
         payload = [check_json(c, r) for c, r in zip(loaded, results, strict=True)]

@@ -19,6 +19,7 @@ from .options import (
     json_option,
     plot_dir_option,
     plot_option,
+    quadrature_option,
     rule_option,
 )
 
@@ -143,6 +144,7 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
         "case": case.name,
         "path": case.path,
         "rule": c.rule,
+        "quadrature": c.quadrature,
         "epsilon": c.epsilon,
         "length": c.length,
         "rows": rows,
@@ -352,6 +354,11 @@ def _safe_name(name: str) -> str:
     help="Tolerance(s) for 'elements needed', repeatable or comma-separated (default 1e-2,1e-3,1e-4).",
 )
 @rule_option("Split rule of 'multi' and the reference (default: the case's).")
+@quadrature_option(
+    "Quadrature rule of 'multi' (default: the case's); several: sweep every rule and compare "
+    "them at each --tolerance by drag evaluations.",
+    many=True,
+)
 @json_option()
 @click.option("--csv", "csv_path", metavar="FILE", default=None, help="Write the sweep as CSV to FILE.")
 @plot_option()
@@ -369,6 +376,7 @@ def convergence(
     elements: str | None,
     tolerances: tuple[str, ...],
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     as_json: bool,
     csv_path: str | None,
     plot_path: str | None,
@@ -414,7 +422,8 @@ def convergence(
     try:
         for case in loaded:
             step = progress.callback(case.name) if progress is not None else None
-            results.append((case, convergence_case(case, ns, rule, tols, progress=step)))
+            quad = quadrature[0] if quadrature else None
+            results.append((case, convergence_case(case, ns, rule, tols, progress=step, quadrature=quad)))
     finally:
         if progress is not None:
             progress.close()

@@ -9,6 +9,7 @@ from .options import (
     emit_json,
     handle_input_errors,
     json_option,
+    quadrature_option,
     reference_tolerance_option,
     rule_option,
 )
@@ -18,11 +19,17 @@ from .options import (
 @click.argument("cases", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @elements_option("N_E of 'multi', overriding [models] elements of every case.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
+@quadrature_option("Quadrature rule of 'multi', overriding [models] quadrature (default: midpoint).")
 @reference_tolerance_option()
 @json_option()
 @handle_input_errors
 def evaluate(
-    cases: tuple[str, ...], elements: int | None, rule: str | None, reference_tolerance: float, as_json: bool
+    cases: tuple[str, ...],
+    elements: int | None,
+    rule: str | None,
+    quadrature: tuple[str, ...] | None,
+    reference_tolerance: float,
+    as_json: bool,
 ) -> None:
     """Evaluate the three drag models and the reference on CASE files.
 
@@ -34,6 +41,7 @@ def evaluate(
     Example:
       tetherdrag evaluate cases/note-worked-example.toml
       tetherdrag evaluate cases/*.toml --elements 40 --json > results.json
+      tetherdrag evaluate cases/crosswind-main-tether.toml -q graded -n 8
     """
     from ..api import evaluate_case, evaluation_warnings
     from ..io.case import load_cases
@@ -41,7 +49,8 @@ def evaluate(
     from .report import evaluation_json, evaluation_table
 
     loaded = load_cases(list(cases))
-    results = [evaluate_case(c, elements, rule, reference_tolerance) for c in loaded]
+    quad = quadrature[0] if quadrature else None
+    results = [evaluate_case(c, elements, rule, reference_tolerance, quad) for c in loaded]
     err = make_console(stderr=True)
     for case, ev in zip(loaded, results, strict=True):
         assert ev.reference is not None

@@ -121,3 +121,52 @@ def plot_dir_option(text: str) -> Decorator:
     return click.option(
         "--plot-dir", "plot_dir", metavar="DIR", type=click.Path(file_okay=False), default=None, help=text
     )
+
+
+#: Quadrature-rule names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
+QUADRATURE_NAMES = ("midpoint", "trapezoid", "gauss", "graded")
+
+
+def _check_quadratures(
+    ctx: click.Context, param: click.Parameter, value: str | None
+) -> tuple[str, ...] | None:
+    if value is None:
+        return None
+    names = tuple(n.strip() for n in value.split(",") if n.strip())
+    many = getattr(param, "_tetherdrag_many", False)
+    if not names or (len(names) > 1 and not many):
+        expected = "a rule or a comma-separated list of rules" if many else "one rule"
+        raise InputFailure(f"--quadrature: expected {expected}, got {value!r}")
+    for name in names:
+        if name not in QUADRATURE_NAMES:
+            raise InputFailure(
+                f"--quadrature: unknown quadrature rule {name!r}; expected one of {', '.join(QUADRATURE_NAMES)}"
+            )
+    if len(set(names)) != len(names):
+        raise InputFailure(f"--quadrature: a rule is named twice in {value!r}")
+    return names
+
+
+def quadrature_option(text: str, many: bool = False, short: bool = True) -> Decorator:
+    """``--quadrature/-q NAME[,NAME...]``: quadrature rules of 'multi', passed as ``quadrature``.
+
+    A tuple of names (one unless ``many``), or ``None`` when absent (the case's
+    ``[models] quadrature``). ``short=False`` leaves out ``-q`` where a command already uses it.
+    """
+    flags = ("--quadrature", "-q") if short else ("--quadrature",)
+
+    def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
+        decorated = click.option(
+            *flags,
+            "quadrature",
+            metavar="NAME[,NAME...]" if many else "NAME",
+            default=None,
+            callback=_check_quadratures,
+            help=f"{text} One of {', '.join(QUADRATURE_NAMES)}.",
+        )(func)
+        for p in getattr(decorated, "__click_params__", []):
+            if p.name == "quadrature":
+                p._tetherdrag_many = many  # type: ignore[attr-defined]
+        return decorated
+
+    return decorate

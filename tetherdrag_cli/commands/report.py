@@ -59,6 +59,9 @@ def evaluation_json(case: Case, ev: Evaluation, i: int = 0) -> dict[str, Any]:
     models: dict[str, Any] = {}
     for name, result in ev.models.items():
         entry: dict[str, Any] = {"n_elements": result.n_elements, "rule": result.rule}
+        if name == "multi":
+            entry["quadrature"] = result.quadrature
+            entry["evaluations"] = result.evaluations
         entry.update(_forces_json(result.forces, i))
         if result.error is not None:
             entry["error"] = {q: finite_or_none(result.error[q][i]) for q in QUANTITIES}
@@ -130,6 +133,8 @@ def evaluation_table(case: Case, ev: Evaluation, i: int = 0) -> Any:
         rows.append(("reference", "", ev.reference_forces, None))
     for name, result in ev.models.items():
         label = name if result.rule == ev.rule or name == "split" else f"{name} ({result.rule})"
+        if name == "multi" and result.quadrature != "midpoint":
+            label = f"{label} [{result.quadrature}, {result.evaluations} evaluations]"
         rows.append((label, str(result.n_elements), result.forces, result.error))
     for name, estimate in ev.estimates.items():
         rows.append((f"{name} (est.)", "", estimate.forces, estimate.error))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import tempfile
@@ -17,6 +18,7 @@ from .options import (
     handle_input_errors,
     json_option,
     plot_dir_option,
+    quadrature_option,
     rule_option,
 )
 
@@ -280,6 +282,11 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
     "--tolerance", default="1e-2,1e-3,1e-4", show_default=True, help="Tolerances of the N_E-needed answer."
 )
 @rule_option("Split rule of 'single' and 'multi' (default: the template's).")
+@quadrature_option(
+    "Quadrature rule of 'multi' (default: the template's); several: which fixed rule is the "
+    "cheapest for the whole orbit at each --tolerance.",
+    many=True,
+)
 @click.option(
     "--awebox-outputs",
     default=None,
@@ -299,6 +306,7 @@ def trajectory(
     sweep: str | None,
     tolerance: str,
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     awebox_outputs: str | None,
     out: str | None,
     plot_dir: str | None,
@@ -327,6 +335,8 @@ def trajectory(
     ns = _int_list(sweep)
     tols = _float_list(tolerance)
     case = load_case(template, require_segment=False)
+    if quadrature:
+        case = dataclasses.replace(case, quadrature=quadrature[0])
     companion = _companion(export, awebox_outputs)
     traj = read_awebox_csv(export, companion)
     analyses = analyse_trajectory(traj, case, elements, rule, ns, tols)

@@ -10,6 +10,7 @@ from .options import (
     InputFailure,
     emit_json,
     json_option,
+    quadrature_option,
 )
 
 if TYPE_CHECKING:
@@ -82,7 +83,14 @@ def _print_summary(report: ValidationReport) -> None:
 )
 @json_option("Print a JSON summary on stdout and nothing else.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first check that fails or errors.")
-def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool) -> None:
+@quadrature_option("Quadrature rule of 'multi' for every case, overriding [models] quadrature.")
+def validate(
+    paths: tuple[str, ...],
+    junit: str | None,
+    as_json: bool,
+    fail_fast: bool,
+    quadrature: tuple[str, ...] | None,
+) -> None:
     """Run the checks and the [validate] tolerances of case files.
 
     PATH is a case file or a folder, searched recursively for *.toml. Every case gets the
@@ -109,7 +117,8 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
         if errors:
             err.print(f"Error: {errors[0].message}", soft_wrap=True, markup=False, highlight=False)
 
-    report = run_validation(paths, fail_fast=fail_fast, progress=progress)
+    quad = quadrature[0] if quadrature else None
+    report = run_validation(paths, fail_fast=fail_fast, progress=progress, quadrature=quad)
     if junit is not None:
         try:
             write_junit(report, junit)

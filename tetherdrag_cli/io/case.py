@@ -40,6 +40,7 @@ from ..physics.environment import (
     WindProfile,
 )
 from ..physics.laws import DRAG_LAWS, CrossflowLaw, NoteLaw
+from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 
@@ -77,6 +78,9 @@ class Case:
         Split rule of 'single' and 'multi' (``[models] rule``).
     extra : dict
         Tables other commands read (``[validate]``), passed through as parsed.
+    quadrature : str
+        Quadrature rule of 'multi' (``[models] quadrature``, a key of ``QUADRATURES``;
+        default the note's midpoint rule).
 
     Examples
     --------
@@ -94,6 +98,7 @@ class Case:
     epsilon: float
     rule: str = DEFAULT_RULE
     extra: dict[str, Any] = field(default_factory=dict)
+    quadrature: str = DEFAULT_QUADRATURE
 
 
 class _Table:
@@ -604,13 +609,14 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     models = top.table("models", required=False) or _Table(source, "models", {})
     n_elements = models.integer("elements", DEFAULT_ELEMENTS, 1, MAX_ELEMENTS)
     rule = models.string("rule", DEFAULT_RULE, choices=tuple(SPLIT_RULES))
+    quadrature = models.string("quadrature", DEFAULT_QUADRATURE, choices=tuple(QUADRATURES))
     models.finish()
     extra = {}
     if top.has("validate"):
         extra["validate"] = top.raw("validate")
     top.finish()
     environment = Environment(wind=wind, air=air, drag_coefficient=drag_coefficient, law=law)
-    return Case(name, description, source, states, environment, n_elements, epsilon, rule, extra)
+    return Case(name, description, source, states, environment, n_elements, epsilon, rule, extra, quadrature)
 
 
 def load_case(path: str | Path, require_segment: bool = True) -> Case:

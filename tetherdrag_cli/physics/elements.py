@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .environment import Environment
-from .quadrature import midpoint_rule
+from .quadrature import QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 
 
@@ -143,7 +143,7 @@ def drag_density(
     phi: NDArray[np.float64],
     environment: Environment,
     epsilon: float = 0.0,
-    length_smoothing: float = 0.0,
+    length_smoothing: float | NDArray[np.float64] = 0.0,
 ) -> NDArray[np.float64]:
     """Drag per unit ``phi`` along the segment, ``f(phi)`` [N].
 
@@ -158,9 +158,10 @@ def drag_density(
     epsilon : float
         Smoothing ``eps`` of the smooth norm ``|v|_eps = sqrt(v.v + eps^2)`` applied to the
         apparent velocity (eq. 8) [m/s]. 0 gives the exact norm.
-    length_smoothing : float
+    length_smoothing : float or ndarray, broadcastable to (M, P)
         Smoothing of the perpendicular length, ``N_E eps`` for an element model (eq. 9 scaled
-        to the whole segment) [m]. 0 for the exact reference.
+        to the whole segment), ``eps / w_i`` at node ``i`` of a quadrature rule [m]. 0 for the
+        exact reference.
 
     Returns
     -------
@@ -205,8 +206,16 @@ def element_midpoints(n_elements: int) -> NDArray[np.float64]:
     return midpoint_rule(n_elements).nodes
 
 
+def _rule(n_elements: int, quadrature: QuadratureRule | None) -> QuadratureRule:
+    return midpoint_rule(n_elements) if quadrature is None else quadrature
+
+
 def element_drag(
-    states: SegmentStates, environment: Environment, n_elements: int, epsilon: float = 1e-6
+    states: SegmentStates,
+    environment: Environment,
+    n_elements: int,
+    epsilon: float = 1e-6,
+    quadrature: QuadratureRule | None = None,
 ) -> NDArray[np.float64]:
     """Drag ``D_e`` of each of ``N_E`` equal elements (eqs. 1-10) [N], shape (M, N_E, 3).
 
@@ -217,9 +226,13 @@ def element_drag(
     environment : Environment
         Wind, air and drag-coefficient models, and the drag law.
     n_elements : int
-        Number of elements ``N_E`` >= 1.
+        Number of elements ``N_E`` >= 1 (of the midpoint rule, when ``quadrature`` is None).
     epsilon : float
         Smooth-norm parameter ``eps`` of eqs. (8) and (9) [m/s, m]; awebox uses 1e-6.
+    quadrature : QuadratureRule, optional
+        Another rule (:mod:`tetherdrag_cli.physics.quadrature`): the drag carried by each of
+        its ``K`` nodes, ``w_i f(phi_i)`` with the length smoothing ``eps / w_i``, shape
+        (M, K, 3). Default: the midpoint rule of ``n_elements``, the note's elements.
 
     Examples
     --------
@@ -233,18 +246,25 @@ def element_drag(
     >>> float(element_drag(s, env, 1, epsilon=0.0)[0, 0, 0])
     16.0
     """
-    phi = element_midpoints(n_elements)
-    f = drag_density(states, phi, environment, epsilon, n_elements * epsilon)
-    return f / n_elements
+    rule = _rule(n_elements, quadrature)
+    f = drag_density(states, rule.nodes, environment, epsilon, rule.length_smoothing(epsilon))
+    if rule.name == "midpoint" and not rule.per_state:
+        return f / rule.n_elements  # the note's D_e = f(phi_e) / N_E, bit for bit
+    return f * np.broadcast_to(rule.weights, f.shape[:2])[..., None]
 
 
 def element_load(
-    states: SegmentStates, environment: Environment, n_elements: int, epsilon: float = 1e-6
+    states: SegmentStates,
+    environment: Environment,
+    n_elements: int,
+    epsilon: float = 1e-6,
+    quadrature: QuadratureRule | None = None,
 ) -> SegmentLoad:
     """Total drag and first moment of the ``N_E``-element model (eqs. 1-11, 17, 19).
 
-    Parameters and units as :func:`element_drag`. The moment about the midpoint follows as
-    ``SegmentLoad.moment(states.axis)``.
+    Parameters and units as :func:`element_drag`; with a ``quadrature`` rule,
+    ``D = sum_i w_i f(phi_i)`` and ``M1 = sum_i w_i phi_i f(phi_i)``. The moment about the
+    midpoint follows as ``SegmentLoad.moment(states.axis)``.
 
     Examples
     --------
@@ -255,7 +275,17 @@ def element_load(
     >>> load = element_load(s, env, 2, epsilon=0.0)
     >>> load.total.tolist(), load.moment(s.axis).tolist()
     ([[20.0, 0.0, 0.0]], [[0.0, 4.0, 0.0]])
+
+    Two Gauss nodes integrate the worked example's ``64 phi^2`` exactly, ``64/3``:
+
+    >>> from tetherdrag_cli.physics.quadrature import gauss_rule
+    >>> round(float(element_load(s, env, 2, 0.0, gauss_rule(2)).total[0, 0]) * 3, 12)
+    64.0
     """
-    phi = element_midpoints(n_elements)
-    drag = element_drag(states, environment, n_elements, epsilon)
-    return SegmentLoad(total=drag.sum(axis=1), first_moment=np.einsum("n,mnk->mk", phi, drag))
+    rule = _rule(n_elements, quadrature)
+    drag = element_drag(states, environment, n_elements, epsilon, rule)
+    if rule.per_state:
+        first = np.einsum("mn,mnk->mk", rule.nodes, drag)
+    else:
+        first = np.einsum("n,mnk->mk", rule.nodes, drag)
+    return SegmentLoad(total=drag.sum(axis=1), first_moment=first)

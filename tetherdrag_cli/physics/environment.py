@@ -91,7 +91,7 @@ class DragLaw(Protocol):
         density: NDArray[np.float64],
         diameter: NDArray[np.float64],
         epsilon: float,
-        length_smoothing: float,
+        length_smoothing: float | NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """Drag per unit ``phi`` [N], shape (M, P, 3); see ``laws.NoteLaw``."""
         ...

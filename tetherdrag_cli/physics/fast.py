@@ -37,6 +37,7 @@ from .drag_coefficient import ConstantDragCoefficient
 from .elements import SegmentLoad
 from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
 from .models import MODEL_NAMES, NodeForces, evaluate_states
+from .quadrature import QuadratureRule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
 
@@ -371,6 +372,7 @@ def numpy_model_forces(
     epsilon: float,
     rule: str,
     models: Sequence[str],
+    quadrature: QuadratureRule | None = None,
 ) -> dict[str, NodeForces]:
     """The models' node forces by :func:`~tetherdrag_cli.physics.models.evaluate_states` (numpy).
 
@@ -383,7 +385,10 @@ def numpy_model_forces(
     out = {name: [np.empty((m, 3)) for _ in range(4)] for name in models}
     for start in range(0, m, step):
         part = state_rows(states, start, start + step)
-        ev = evaluate_states(part, environment, n_elements, epsilon, rule, models, reference=False)
+        quad = quadrature.take(slice(start, start + step)) if quadrature is not None else None
+        ev = evaluate_states(
+            part, environment, n_elements, epsilon, rule, models, reference=False, quadrature=quad
+        )
         for name in models:
             forces = ev.models[name].forces
             for q, j in _QUANTITY_INDEX.items():
@@ -398,6 +403,7 @@ def model_forces(
     epsilon: float = 1e-6,
     rule: str = DEFAULT_RULE,
     models: Sequence[str] = MODEL_NAMES,
+    quadrature: QuadratureRule | None = None,
 ) -> dict[str, NodeForces]:
     """Total drag, moment and node forces of the note's models on ``M`` states.
 
@@ -418,6 +424,9 @@ def model_forces(
         Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``); 'split' always halves.
     models : sequence of str
         Which of 'split', 'single', 'multi'.
+    quadrature : QuadratureRule, optional
+        The rule of 'multi', built for these states (default: the midpoint rule of
+        ``n_elements``). Any rule other than the midpoint runs on the numpy path.
 
     Returns
     -------
@@ -444,6 +453,8 @@ def model_forces(
         raise ValueError(f"unknown model {unknown[0]!r}; known: {', '.join(MODEL_NAMES)}")
     if n_elements < 1:
         raise ValueError(f"n_elements must be >= 1, got {n_elements}")
+    if quadrature is not None and (quadrature.name != "midpoint" or quadrature.per_state):
+        return numpy_model_forces(states, environment, n_elements, epsilon, rule, models, quadrature)
     params = kernel_parameters(environment)
     loop = compiled_loop() if params is not None else None
     if params is None or loop is None:

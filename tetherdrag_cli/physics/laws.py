@@ -44,7 +44,7 @@ class NoteLaw:
         density: NDArray[np.float64],
         diameter: NDArray[np.float64],
         epsilon: float,
-        length_smoothing: float,
+        length_smoothing: float | NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """Drag per unit ``phi`` [N], shape (M, P, 3).
 
@@ -64,7 +64,7 @@ class NoteLaw:
             Tether diameter ``d`` [m].
         epsilon : float
             Smooth-norm parameter [m/s].
-        length_smoothing : float
+        length_smoothing : float or ndarray, broadcastable to (M, P)
             Smoothing ``s`` of the perpendicular length [m].
         """
         t = axis
@@ -119,7 +119,7 @@ class CrossflowLaw:
         density: NDArray[np.float64],
         diameter: NDArray[np.float64],
         epsilon: float,
-        length_smoothing: float,
+        length_smoothing: float | NDArray[np.float64],
     ) -> NDArray[np.float64]:
         """Drag per unit ``phi`` [N], shape (M, P, 3); parameters as :meth:`NoteLaw.force_density`
         (``speed_squared`` and ``length_smoothing`` are unused: this law smooths the norms of the

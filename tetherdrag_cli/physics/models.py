@@ -36,6 +36,7 @@ from .elements import (
     reynolds_numbers,
 )
 from .environment import Environment
+from .quadrature import DEFAULT_QUADRATURE, QuadratureRule, quadrature_rule
 from .reference import DEFAULT_RTOL, ReferenceResult, reference_load
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES, half_split
@@ -88,6 +89,11 @@ class ModelResult:
     error : dict of str to ndarray, shape (M,)
         Normalised errors of 'total', 'upper', 'lower' and 'moment' [-]; absent (``None``) when
         the reference was not computed.
+    quadrature : str
+        The quadrature rule (a key of ``QUADRATURES``; 'midpoint' for 'split' and 'single').
+    evaluations : int
+        Drag evaluations per segment (``N_E`` for the midpoint rule, ``N_E + 1`` for the
+        trapezoid).
     """
 
     name: str
@@ -95,6 +101,8 @@ class ModelResult:
     rule: str
     forces: NodeForces
     error: dict[str, NDArray[np.float64]] | None
+    quadrature: str = DEFAULT_QUADRATURE
+    evaluations: int = 0
 
 
 @dataclass(frozen=True)
@@ -270,6 +278,7 @@ def evaluate_states(
     reference: bool = True,
     rtol: float = DEFAULT_RTOL,
     estimates: Sequence[str] = ESTIMATE_NAMES,
+    quadrature: str | QuadratureRule | None = None,
 ) -> Evaluation:
     """Evaluate the note's models, the estimates, and the reference, on ``M`` segment states.
 
@@ -293,6 +302,10 @@ def evaluate_states(
         Relative tolerance of the reference [-].
     estimates : sequence of str
         Which of ``ESTIMATES`` to evaluate (default: all).
+    quadrature : str or QuadratureRule, optional
+        The quadrature rule of 'multi': a name of ``QUADRATURES`` (built for ``n_elements`` and,
+        for 'graded', these states), or a rule already built for them. Default: the midpoint
+        rule, the note's 'multi'.
 
     Returns
     -------
@@ -310,6 +323,11 @@ def evaluate_states(
     """
     if rule not in SPLIT_RULES:
         raise ValueError(f"unknown split rule {rule!r}; known: {', '.join(SPLIT_RULES)}")
+    if isinstance(quadrature, QuadratureRule):
+        multi_rule = quadrature
+    else:
+        multi_rule = quadrature_rule(quadrature or DEFAULT_QUADRATURE, n_elements, states, environment)
+    single_rule = quadrature_rule(DEFAULT_QUADRATURE, 1)
     ref_result = reference_load(states, environment, rtol=rtol) if reference else None
     ref_forces = node_forces(ref_result.load, states, rule) if ref_result is not None else None
     length = states.length
@@ -326,12 +344,13 @@ def evaluate_states(
             assert one is not None
             forces, n, used = node_forces(one, states, rule), 1, rule
         elif name == "multi":
-            load = element_load(states, environment, n_elements, epsilon)
+            load = element_load(states, environment, n_elements, epsilon, multi_rule)
             forces, n, used = node_forces(load, states, rule), n_elements, rule
         else:
             raise ValueError(f"unknown model {name!r}; known: {', '.join(MODEL_NAMES)}")
         error = normalised_errors(forces, ref_forces, length) if ref_forces is not None else None
-        results[name] = ModelResult(name, n, used, forces, error)
+        quad = multi_rule if name == "multi" else single_rule
+        results[name] = ModelResult(name, n, used, forces, error, quad.name, quad.evaluations)
     guesses: dict[str, EstimateResult] = {}
     for name in estimates:
         if name not in ESTIMATES:
@@ -345,7 +364,7 @@ def evaluate_states(
     checks: dict[str, ReynoldsCheck] = {}
     if valid is not None:
         positions = {"split": element_midpoints(1), "single": element_midpoints(1)}
-        positions["multi"] = element_midpoints(n_elements)
+        positions["multi"] = multi_rule.nodes
         for name in results:
             re = reynolds_numbers(states, positions[name], environment, epsilon)
             checks[name] = check_reynolds(re, correlation)

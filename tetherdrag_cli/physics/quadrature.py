@@ -2,17 +2,47 @@
 
 Every element model is a quadrature rule on the drag density ``f(phi)``: the total drag
 ``D = sum_i w_i f(phi_i)`` and its first moment ``M1 = sum_i w_i phi_i f(phi_i)`` [N], from which
-the moment and every split rule follow (:mod:`tetherdrag_cli.physics.split`). The note's 'multi'
-with ``N_E`` elements is the midpoint rule, ``phi_e = (e + 1/2) / N_E``, ``w_e = 1 / N_E``.
+the moment and every split rule follow (:mod:`tetherdrag_cli.physics.split`). A rule built for
+``N`` (``[models] elements``) costs :attr:`QuadratureRule.evaluations` drag evaluations per segment.
+``QUADRATURES``, by their case-file name (``[models] quadrature``):
+
+- ``midpoint``: the note's 'multi' with ``N_E`` elements, ``phi_e = (e + 1/2) / N_E``,
+  ``w_e = 1 / N_E`` (``N`` evaluations);
+- ``trapezoid``: the nodes ``phi_i = i / N``, ``i = 0..N``, weights ``1 / N`` inside and
+  ``1 / (2N)`` at the ends (``N + 1`` evaluations): MoorDyn's node-based drag;
+- ``gauss``: Gauss-Legendre on ``[0, 1]`` (``N`` evaluations, exact for polynomials of degree
+  ``2N - 1``);
+- ``graded``: Gauss-Legendre panels split at the heights where the case's wind profile has a
+  kink, graded towards a ground node in a power-law wind (``N`` evaluations; plain Gauss where
+  the segment meets no kink). Its nodes depend on each state: see :func:`graded_rule`.
+
+The length smoothing of node ``i`` (the perpendicular length's smoothing of the note's eq. 9,
+scaled to the whole segment) is ``eps / w_i``: ``N_E eps`` for the midpoint rule, as the note.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .environment import LogWind, PowerWind
+from .segment import SegmentStates
+
+#: Velocity [m/s] below which the point of a segment at the ground counts as at rest in
+#: :func:`graded_rule` (then the drag density vanishes like ``z^(2 alpha)``, not ``z^alpha``).
+AT_REST_SPEED = 1e-9
+#: Grading exponent towards the roughness length of a log-law wind (panel above ``z0``).
+#: ``u = u_ref ln(z/z0) / ln(z_ref/z0)`` varies on the scale ``z0`` just above ``z0`` (its
+#: derivative is ``1/z0`` there, its branch point at ``z = 0`` only ``z0`` away): a boundary
+#: layer at the panel's end. Measured at 8 evaluations on the log-law states of
+#: ``benchmarks/quadrature_states.py`` (upper-node error): 6e-6 to 7e-5 without grading
+#: (``k = 1``), 1.5e-7 to 2.5e-6 with ``k = 2``, 8e-8 to 1.3e-6 with ``k = 3``; on
+#: ``int ln(z/z0)^2 dz`` over [z0, 1500 z0] with 7 nodes: 7e-4, 2.7e-5, 6.7e-7 (``k = 4``: 3.3e-6).
+LOG_GRADING = 3.0
 
 
 @dataclass(frozen=True)
@@ -25,10 +55,11 @@ class QuadratureRule:
         The rule's name (a key of ``QUADRATURES``).
     n_elements : int
         The ``N`` the rule was built for (``elements`` of a case).
-    nodes : ndarray, shape (K,)
-        ``phi_i`` in [0, 1] [-], increasing.
-    weights : ndarray, shape (K,)
-        ``w_i`` [-], summing to 1.
+    nodes : ndarray, shape (K,) or (M, K)
+        ``phi_i`` in [0, 1] [-], increasing; one row per state for a rule that depends on the
+        state (``graded``).
+    weights : ndarray, same shape as ``nodes``
+        ``w_i`` [-], summing to 1 (per state).
 
     Examples
     --------
@@ -45,10 +76,34 @@ class QuadratureRule:
     @property
     def evaluations(self) -> int:
         """Drag evaluations per segment (``K``, the number of nodes)."""
-        return int(self.nodes.shape[0])
+        return int(self.nodes.shape[-1])
+
+    @property
+    def per_state(self) -> bool:
+        """Whether the nodes are given per state (shape (M, K))."""
+        return bool(self.nodes.ndim == 2)
+
+    def length_smoothing(self, epsilon: float) -> float | NDArray[np.float64]:
+        """Smoothing of the perpendicular length at each node, ``eps / w_i`` [m].
+
+        ``N_E eps`` (a float, computed as such) for the midpoint rule, as the note's eq. (9)
+        scaled to the whole segment: the element of length ``w_i L`` carries
+        ``sqrt((w_i l_perp)^2 + eps^2) = w_i sqrt(l_perp^2 + (eps / w_i)^2)``.
+        """
+        if self.name == "midpoint" and not self.per_state:
+            return self.n_elements * epsilon
+        return epsilon / self.weights
+
+    def take(self, index: Any) -> QuadratureRule:
+        """The rule for the states ``index`` (itself for a rule that is the same for all)."""
+        if not self.per_state:
+            return self
+        return QuadratureRule(self.name, self.n_elements, self.nodes[index], self.weights[index])
 
 
-def midpoint_rule(n_elements: int) -> QuadratureRule:
+def midpoint_rule(
+    n_elements: int, states: SegmentStates | None = None, environment: Any = None
+) -> QuadratureRule:
     """The note's 'multi': ``N_E`` equal elements, each evaluated at its midpoint (eqs. 1-10)."""
     if n_elements < 1:
         raise ValueError(f"the midpoint rule needs N_E >= 1, got {n_elements}")
@@ -56,5 +111,226 @@ def midpoint_rule(n_elements: int) -> QuadratureRule:
     return QuadratureRule("midpoint", n_elements, nodes, np.full(n_elements, 1.0 / n_elements))
 
 
-#: Quadrature rules by their case-file name (``[models] quadrature``): ``N -> QuadratureRule``.
-QUADRATURES: dict[str, Callable[[int], QuadratureRule]] = {"midpoint": midpoint_rule}
+def trapezoid_rule(
+    n_elements: int, states: SegmentStates | None = None, environment: Any = None
+) -> QuadratureRule:
+    """The trapezoid rule on ``N`` intervals: ``N + 1`` nodes ``i / N``, end weights ``1 / (2N)``.
+
+    MoorDyn's convention: the drag is evaluated at the nodes with each node's own velocity, and
+    each node carries half of each adjacent segment.
+
+    Examples
+    --------
+    >>> rule = trapezoid_rule(2)
+    >>> rule.nodes.tolist(), rule.weights.tolist(), rule.evaluations
+    ([0.0, 0.5, 1.0], [0.25, 0.5, 0.25], 3)
+    """
+    if n_elements < 1:
+        raise ValueError(f"the trapezoid rule needs N >= 1, got {n_elements}")
+    nodes = np.arange(n_elements + 1) / n_elements
+    weights = np.full(n_elements + 1, 1.0 / n_elements)
+    weights[[0, -1]] = 0.5 / n_elements
+    return QuadratureRule("trapezoid", n_elements, nodes, weights)
+
+
+def _legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gauss-Legendre nodes and weights on [0, 1]."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def gauss_rule(
+    n_elements: int, states: SegmentStates | None = None, environment: Any = None
+) -> QuadratureRule:
+    """Gauss-Legendre on ``[0, 1]`` with ``N`` nodes (exact for polynomials of degree ``2N - 1``).
+
+    Examples
+    --------
+    >>> rule = gauss_rule(2)
+    >>> (rule.nodes * 6.0 - 3.0).round(12).tolist()  # (1 -+ 1/sqrt(3)) / 2
+    [-1.732050807569, 1.732050807569]
+    """
+    if n_elements < 1:
+        raise ValueError(f"the Gauss rule needs N >= 1, got {n_elements}")
+    nodes, weights = _legendre(n_elements)
+    return QuadratureRule("gauss", n_elements, nodes, weights)
+
+
+def grading_exponent(alpha: float, at_rest: bool) -> float:
+    """Exponent ``k`` of the change of variable ``phi = s^k`` at a ground node in a power-law wind.
+
+    Near a point of the segment on the ground the wind is ``u ~ z^alpha``. Where that point is
+    at rest the drag density vanishes like ``phi^(2 alpha)`` (it is quadratic in ``u_a``), and
+    ``k = 2 / (1 + 2 alpha)`` turns ``f(phi) dphi`` into ``k s f(s^k) ds ~ s^1 ds``, a smooth
+    leading term. Where the point moves, ``f`` is a smooth function of ``u`` that does not
+    vanish, ``f ~ c0 + c1 phi^alpha + ...``; ``k = 2`` keeps ``c0`` smooth (``2 s c0``) and
+    pushes the first singular term to ``s^(1 + 2 alpha)``.
+
+    Examples
+    --------
+    >>> round(grading_exponent(0.15, True), 6), grading_exponent(0.15, False)
+    (1.538462, 2.0)
+    """
+    return 2.0 / (1.0 + 2.0 * alpha) if at_rest else 2.0
+
+
+def _singular_height(wind: Any) -> float | None:
+    """The height [m] towards which :func:`graded_rule` grades, or ``None`` (no grading)."""
+    if isinstance(wind, PowerWind):
+        return 0.0
+    if isinstance(wind, LogWind):
+        return float(wind.roughness)
+    return None
+
+
+def _panel_counts(lengths: NDArray[np.float64], n: int) -> NDArray[np.int64]:
+    """Nodes per panel (M, P): proportional to the panel's length, at least 1, summing to ``n``."""
+    m, p = lengths.shape
+    present = lengths > 0.0
+    count = np.where(present, 1, 0).astype(np.int64)
+    spare = n - count.sum(axis=1)
+    # hand out the spare nodes one at a time to the panel with the largest length per node
+    for _ in range(int(spare.max(initial=0))):
+        share = np.where(present, lengths / count.clip(1), -1.0)
+        pick = np.argmax(share, axis=1)
+        give = spare > 0
+        count[np.arange(m)[give], pick[give]] += 1
+        spare = spare - give
+    return count
+
+
+def graded_rule(
+    n_elements: int, states: SegmentStates | None = None, environment: Any = None
+) -> QuadratureRule:
+    """Gauss-Legendre split at the wind profile's kinks, graded towards a ground node [-].
+
+    Per state (nodes of shape (M, K), ``K = N``):
+
+    1. the segment is split into panels at the positions ``phi`` where it crosses a kink height
+       of the wind (``environment.wind.kink_heights``: the ground for a power law, ``z0`` for
+       the log law, the heights of a table), a kink that lies on a node included;
+    2. the ``N`` nodes are shared among the panels in proportion to their length, at least one
+       each (plain Gauss-Legendre, one panel, where the segment meets no kink, or where there
+       are more panels than nodes);
+    3. on a panel of a power-law wind that starts (or ends) on the ground and lies above it,
+       Gauss-Legendre runs in ``s`` with ``phi = a + (b - a) s^k`` graded towards the ground
+       end, ``k`` from :func:`grading_exponent` (``2 / (1 + 2 alpha)`` where the point on the
+       ground is at rest, 2 where it moves); on a panel of a log-law wind that starts at ``z0``
+       and lies above it, the same with ``k = LOG_GRADING`` (the profile is analytic above
+       ``z0`` but varies on the scale ``z0`` there). Below ``z0`` or the ground, and on the
+       panels of a table (linear between its heights), the density is smooth: plain Gauss.
+
+    Without states or environment the rule is plain Gauss-Legendre.
+
+    Examples
+    --------
+    A 100 m tether from the ground at rest, power-law wind: the nodes crowd towards ``phi = 0``:
+
+    >>> from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+    >>> env = Environment(PowerWind(10.0, 10.0, 0.15), UniformAir(1.2), ConstantDragCoefficient(1.0))
+    >>> s = SegmentStates.from_arrays([0, 0, 100], [0, 0, 0], [0, 0, 0], [0, 0, 0], 0.01)
+    >>> rule = graded_rule(4, s, env)
+    >>> rule.nodes.shape, float(rule.weights.sum()), bool(rule.nodes[0, 0] < gauss_rule(4).nodes[0])
+    ((1, 4), 1.0, True)
+    """
+    if n_elements < 1:
+        raise ValueError(f"the graded rule needs N >= 1, got {n_elements}")
+    if states is None or environment is None:
+        plain = gauss_rule(n_elements)
+        return QuadratureRule("graded", n_elements, plain.nodes, plain.weights)
+    wind = environment.wind
+    m, n = len(states), n_elements
+    zl = states.lower_position[:, 2]
+    dz = states.upper_position[:, 2] - zl
+    heights = np.asarray(getattr(wind, "kink_heights", ()), dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cuts = (heights[None, :] - zl[:, None]) / dz[:, None]  # (M, H)
+    inside = np.isfinite(cuts) & (cuts > 0.0) & (cuts < 1.0)
+    cuts = np.sort(np.where(inside, cuts, np.nan), axis=1)  # NaNs last
+    edges = np.concatenate([np.zeros((m, 1)), np.where(np.isnan(cuts), 1.0, cuts), np.ones((m, 1))], axis=1)
+    lengths = np.diff(edges, axis=1)  # (M, H + 1), zero for absent panels
+    panels = (lengths > 0.0).sum(axis=1)
+    lengths = np.where((panels > n)[:, None], np.eye(1, lengths.shape[1], 0, dtype=float) * 1.0, lengths)
+    edges = np.where(
+        (panels > n)[:, None], np.concatenate([[0.0], np.ones(lengths.shape[1])])[None, :], edges
+    )
+    counts = _panel_counts(lengths, n)
+    # grading towards the end of a panel that lies on the profile's singular height, above it
+    grade_low = np.ones_like(lengths)
+    grade_high = np.ones_like(lengths)
+    singular = _singular_height(wind)
+    if singular is not None:
+        z_edges = zl[:, None] + edges * dz[:, None]
+        dv = states.upper_velocity - states.lower_velocity
+        v_edges = states.lower_velocity[:, None, :] + edges[..., None] * dv[:, None, :]
+        rest = np.linalg.norm(v_edges, axis=-1) <= AT_REST_SPEED
+        if isinstance(wind, PowerWind):
+            k_edges = np.where(
+                rest, grading_exponent(wind.exponent, True), grading_exponent(wind.exponent, False)
+            )
+        else:
+            k_edges = np.full(rest.shape, LOG_GRADING)
+        scale = (np.abs(zl) + np.abs(dz) + abs(singular))[:, None]
+        on = np.abs(z_edges - singular) <= 1e-12 * scale
+        low = on[:, :-1] & (z_edges[:, 1:] > singular) & (lengths > 0.0)
+        high = on[:, 1:] & (z_edges[:, :-1] > singular) & (lengths > 0.0) & ~low
+        grade_low = np.where(low, k_edges[:, :-1], 1.0)
+        grade_high = np.where(high, k_edges[:, 1:], 1.0)
+    nodes = np.empty((m, n))
+    weights = np.empty((m, n))
+    patterns, which = np.unique(counts, axis=0, return_inverse=True)
+    which = np.asarray(which).reshape(-1)
+    for p, pattern in enumerate(patterns):
+        rows = np.flatnonzero(which == p)
+        col = 0
+        for j, c in enumerate(pattern):
+            if c == 0:
+                continue
+            s, ws = _legendre(int(c))
+            a = edges[rows, j][:, None]
+            width = lengths[rows, j][:, None]
+            kl = grade_low[rows, j][:, None]
+            kh = grade_high[rows, j][:, None]
+            # phi = a + width g(s): g = s^kl (graded at a), 1 - (1 - s)^kh (graded at b), else s
+            high = np.where(kh != 1.0, 1.0 - (1.0 - s[None, :]) ** kh, s[None, :])
+            g = np.where(kl != 1.0, s[None, :] ** kl, high)
+            d_high = np.where(kh != 1.0, kh * (1.0 - s[None, :]) ** (kh - 1.0), 1.0)
+            dg = np.where(kl != 1.0, kl * s[None, :] ** (kl - 1.0), d_high)
+            nodes[rows, col : col + c] = a + width * g
+            weights[rows, col : col + c] = width * dg * ws[None, :]
+            col += int(c)
+    return QuadratureRule("graded", n_elements, nodes, weights)
+
+
+#: Quadrature rules by their case-file name (``[models] quadrature``):
+#: ``(N, states=None, environment=None) -> QuadratureRule``; only ``graded`` uses the states.
+QUADRATURES: dict[str, Callable[..., QuadratureRule]] = {
+    "midpoint": midpoint_rule,
+    "trapezoid": trapezoid_rule,
+    "gauss": gauss_rule,
+    "graded": graded_rule,
+}
+#: The rules whose nodes depend on the state and the environment.
+STATE_DEPENDENT = frozenset({"graded"})
+DEFAULT_QUADRATURE = "midpoint"
+
+
+def quadrature_rule(
+    name: str, n_elements: int, states: SegmentStates | None = None, environment: Any = None
+) -> QuadratureRule:
+    """The rule ``name`` built for ``N = n_elements`` (and, for ``graded``, these states).
+
+    Examples
+    --------
+    >>> [quadrature_rule(q, 4).evaluations for q in ("midpoint", "trapezoid", "gauss")]
+    [4, 5, 4]
+    """
+    if name not in QUADRATURES:
+        raise ValueError(f"unknown quadrature {name!r}; known: {', '.join(QUADRATURES)}")
+    return QUADRATURES[name](n_elements, states, environment)
+
+
+def evaluations(name: str, n_elements: int) -> int:
+    """Drag evaluations per segment of the rule ``name`` built for ``N``: ``N + 1`` for the trapezoid."""
+    return n_elements + 1 if name == "trapezoid" else n_elements

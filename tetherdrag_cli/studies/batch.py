@@ -48,6 +48,7 @@ from ..io.hdf5io import (
 from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
 from ..physics.environment import Environment
 from ..physics.models import MODEL_NAMES, QUANTITIES, NodeForces, node_forces, normalised_errors
+from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES, evaluations, quadrature_rule
 from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import FRAME_TOLERANCE, SPLIT_RULES
@@ -99,6 +100,8 @@ class BatchOptions:
         Processes computing chunks (1: in this process).
     compression : str
         Compression of the output datasets (a key of ``hdf5io.COMPRESSION``).
+    quadrature : str
+        Quadrature rule of 'multi' (a key of ``QUADRATURES``), built for each chunk's states.
     """
 
     n_elements: int
@@ -110,12 +113,15 @@ class BatchOptions:
     chunk_size: int = DEFAULT_CHUNK_SIZE
     workers: int = 1
     compression: str = DEFAULT_COMPRESSION
+    quadrature: str = DEFAULT_QUADRATURE
 
     def __post_init__(self) -> None:
         if self.n_elements < 1:
             raise ValueError(f"n_elements must be >= 1, got {self.n_elements}")
         if self.rule not in SPLIT_RULES:
             raise ValueError(f"unknown split rule {self.rule!r}")
+        if self.quadrature not in QUADRATURES:
+            raise ValueError(f"unknown quadrature rule {self.quadrature!r}")
         if not self.models or any(m not in MODEL_NAMES for m in self.models):
             raise ValueError(f"models must be a non-empty subset of {MODEL_NAMES}, got {self.models}")
         if len(set(self.models)) != len(self.models):
@@ -156,6 +162,7 @@ def options_for(
     case: Case,
     elements: int | None = None,
     rule: str | None = None,
+    quadrature: str | None = None,
     **kwargs: Any,
 ) -> BatchOptions:
     """:class:`BatchOptions` from a template case, with command-line overrides."""
@@ -163,6 +170,7 @@ def options_for(
         n_elements=elements if elements is not None else case.n_elements,
         rule=rule if rule is not None else case.rule,
         epsilon=case.epsilon,
+        quadrature=quadrature if quadrature is not None else case.quadrature,
         **kwargs,
     )
 
@@ -192,8 +200,9 @@ def compute_chunk(
     """
     from ..physics.fast import model_forces, state_rows
 
+    quad = quadrature_rule(options.quadrature, options.n_elements, states, environment)
     forces = model_forces(
-        states, environment, options.n_elements, options.epsilon, options.rule, options.models
+        states, environment, options.n_elements, options.epsilon, options.rule, options.models, quad
     )
     out: dict[str, NDArray[Any]] = {}
     for name, f in forces.items():
@@ -237,6 +246,9 @@ def _specs(options: BatchOptions) -> tuple[list[DatasetSpec], dict[str, dict[str
         n = options.n_elements if name == "multi" else 1
         rule = "half" if name == "split" else options.rule
         groups[f"results/{name}"] = {"n_elements": n, "rule": rule}
+        if name == "multi":
+            groups[f"results/{name}"]["quadrature"] = options.quadrature
+            groups[f"results/{name}"]["evaluations"] = evaluations(options.quadrature, n)
     if options.reference:
         groups["results/reference"] = {
             "rule": options.rule,
@@ -285,6 +297,7 @@ def _file_attrs(
         "template_path": case.path,
         "template": text,
         "n_elements": options.n_elements,
+        "quadrature": options.quadrature,
         "rule": options.rule,
         "epsilon": options.epsilon,
         "models": list(options.models),

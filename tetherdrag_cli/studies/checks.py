@@ -65,8 +65,9 @@ from numpy.typing import NDArray
 
 from ..errors import FrameUndefinedError
 from ..io.case import Case
-from ..physics.elements import SegmentLoad, element_drag, element_midpoints
+from ..physics.elements import SegmentLoad, element_drag
 from ..physics.environment import Environment
+from ..physics.quadrature import DEFAULT_QUADRATURE, quadrature_rule
 from ..physics.segment import SegmentStates
 from ..physics.split import RULE_PROMISES, SPLIT_RULES
 
@@ -140,7 +141,11 @@ class DistributedLoad:
 
 
 def distributed_load(
-    states: SegmentStates, environment: Environment, n_elements: int, epsilon: float = 1e-6
+    states: SegmentStates,
+    environment: Environment,
+    n_elements: int,
+    epsilon: float = 1e-6,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> DistributedLoad:
     """Drag, moment and power of the ``N_E``-element model, element by element.
 
@@ -154,6 +159,9 @@ def distributed_load(
         Number of elements ``N_E`` >= 1.
     epsilon : float
         Smooth-norm parameter of eqs. (8) and (9) [m/s, m].
+    quadrature : str
+        Quadrature rule (a key of ``QUADRATURES``): the "elements" are then its nodes, each
+        carrying ``w_i f(phi_i)`` at ``phi_i``.
 
     Returns
     -------
@@ -162,17 +170,18 @@ def distributed_load(
         ``D_e . v_e``, not the identities ``t x (M1 - D/2)`` and ``D . dq_l + M1 . (dq_u - dq_l)``
         (which the tests compare them with).
     """
-    drag = element_drag(states, environment, n_elements, epsilon)
-    phi = element_midpoints(n_elements)
+    rule = quadrature_rule(quadrature, n_elements, states, environment)
+    drag = element_drag(states, environment, n_elements, epsilon, rule)
+    phi = np.broadcast_to(rule.nodes, drag.shape[:2])
     t = states.axis
-    arm = states.lower_position[:, None, :] + phi[None, :, None] * t[:, None, :]
+    arm = states.lower_position[:, None, :] + phi[..., None] * t[:, None, :]
     arm = arm - states.midpoint[:, None, :]
     dv = states.upper_velocity - states.lower_velocity
-    velocity = states.lower_velocity[:, None, :] + phi[None, :, None] * dv[:, None, :]
+    velocity = states.lower_velocity[:, None, :] + phi[..., None] * dv[:, None, :]
     total = drag.sum(axis=1)
     moment = np.cross(arm, drag).sum(axis=1)
     power = np.einsum("mnk,mnk->m", drag, velocity)
-    load = SegmentLoad(total=total, first_moment=np.einsum("n,mnk->mk", phi, drag))
+    load = SegmentLoad(total=total, first_moment=np.einsum("mn,mnk->mk", phi, drag))
     return DistributedLoad(n_elements, total, moment, power, load)
 
 
@@ -390,6 +399,7 @@ def check_states(
     epsilon: float = 1e-6,
     tolerances: Tolerances | None = None,
     rules: Sequence[str] = tuple(SPLIT_RULES),
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> CheckResult:
     """Check every split rule on the same ``N_E``-element drag of ``M`` states.
 
@@ -407,18 +417,25 @@ def check_states(
         Pass/fail tolerances [-]; default 1e-9 each.
     rules : sequence of str
         The rules to check (keys of ``SPLIT_RULES``); default all.
+    quadrature : str
+        Quadrature rule of the drag (a key of ``QUADRATURES``); default the midpoint rule.
 
     Returns
     -------
     CheckResult
     """
     tolerances = tolerances or Tolerances()
-    distributed = distributed_load(states, environment, n_elements, epsilon)
+    distributed = distributed_load(states, environment, n_elements, epsilon, quadrature)
     checks = {name: check_rule(name, states, distributed, tolerances) for name in rules}
     return CheckResult(states, epsilon, distributed, checks, tolerances)
 
 
-def check_case(case: Case, elements: int | None = None, tolerances: Tolerances | None = None) -> CheckResult:
+def check_case(
+    case: Case,
+    elements: int | None = None,
+    tolerances: Tolerances | None = None,
+    quadrature: str | None = None,
+) -> CheckResult:
     """Check every split rule on a case's segment.
 
     Parameters
@@ -429,6 +446,8 @@ def check_case(case: Case, elements: int | None = None, tolerances: Tolerances |
         ``N_E``; default the case's ``[models] elements``.
     tolerances : Tolerances, optional
         Pass/fail tolerances [-]; default 1e-9 each.
+    quadrature : str, optional
+        Quadrature rule; default the case's ``[models] quadrature``.
 
     Examples
     --------
@@ -440,4 +459,5 @@ def check_case(case: Case, elements: int | None = None, tolerances: Tolerances |
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment] to check")
     n = elements if elements is not None else case.n_elements
-    return check_states(case.states, case.environment, n, case.epsilon, tolerances)
+    quad = quadrature if quadrature is not None else case.quadrature
+    return check_states(case.states, case.environment, n, case.epsilon, tolerances, quadrature=quad)

@@ -36,9 +36,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..io.case import MAX_ELEMENTS, Case
-from ..physics.elements import element_load
+from ..physics.elements import SegmentLoad, element_load
 from ..physics.environment import Environment
 from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
+from ..physics.quadrature import DEFAULT_QUADRATURE, quadrature_rule
 from ..physics.reference import DEFAULT_RTOL, ReferenceResult, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
@@ -236,6 +237,8 @@ class Convergence:
         Smooth-norm parameter of the element models [m/s, m].
     length : float
         Segment length ``L`` [m].
+    quadrature : str
+        Quadrature rule of 'multi' (a key of ``QUADRATURES``); the rows' ``N_E`` is its ``N``.
     """
 
     sweep: Sweep
@@ -246,6 +249,7 @@ class Convergence:
     rule: str
     epsilon: float
     length: float
+    quadrature: str = DEFAULT_QUADRATURE
 
 
 def tolerance_key(tolerance: float) -> str:
@@ -408,6 +412,7 @@ def convergence_study(
     tolerances: Sequence[float] = DEFAULT_TOLERANCES,
     rtol: float = DEFAULT_RTOL,
     progress: Progress | None = None,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> Convergence:
     """Sweep ``N_E`` for 'multi' on one segment state and analyse the convergence.
 
@@ -431,6 +436,9 @@ def convergence_study(
         Initial relative tolerance of the reference [-]; tightened as needed (module docstring).
     progress : callable, optional
         Called as ``progress(done, total)`` after each ``N_E`` of the sweep.
+    quadrature : str
+        Quadrature rule of 'multi' (a key of ``QUADRATURES``), built for each ``N`` of the sweep;
+        default the midpoint rule, the note's elements.
 
     Returns
     -------
@@ -468,10 +476,10 @@ def convergence_study(
     forces: list[NodeForces] = []
     exact: list[NodeForces] = []
     for k, ne in enumerate(ns):
-        load = element_load(states, environment, ne, epsilon)
+        load = _rule_load(states, environment, ne, epsilon, quadrature)
         forces.append(node_forces(load, states, rule))
         if epsilon != 0.0:
-            exact.append(node_forces(element_load(states, environment, ne, 0.0), states, rule))
+            exact.append(node_forces(_rule_load(states, environment, ne, 0.0, quadrature), states, rule))
         if progress is not None:
             progress(k + 1, len(ns))
     values = {q: np.array([f.get(q)[0] for f in forces]) for q in QUANTITIES}
@@ -530,9 +538,19 @@ def convergence_study(
     )
     richardson = _richardson(sweep, fit, ref_forces, length)
     needed = tuple(
-        _elements_needed(t, sweep, fit, states, environment, epsilon, rule, ref, ref_forces) for t in tols
+        _elements_needed(t, sweep, fit, states, environment, epsilon, rule, ref, ref_forces, quadrature)
+        for t in tols
     )
-    return Convergence(sweep, fit, richardson, needed, reference, rule, epsilon, length)
+    return Convergence(sweep, fit, richardson, needed, reference, rule, epsilon, length, quadrature)
+
+
+def _rule_load(
+    states: SegmentStates, environment: Environment, n: int, epsilon: float, quadrature: str
+) -> SegmentLoad:
+    """D and M1 of the rule ``quadrature`` built for ``N = n`` (the note's elements for 'midpoint')."""
+    if quadrature == DEFAULT_QUADRATURE:
+        return element_load(states, environment, n, epsilon)
+    return element_load(states, environment, n, epsilon, quadrature_rule(quadrature, n, states, environment))
 
 
 def _smallest_resolvable(error: dict[str, NDArray[np.float64]]) -> float | None:
@@ -589,6 +607,7 @@ def _elements_needed(
     rule: str,
     ref: ReferenceResult,
     ref_forces: NodeForces,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> ElementsNeeded:
     n = sweep.n_elements
     err = np.stack([sweep.error[q] for q in QUANTITIES])  # (4, K)
@@ -645,8 +664,8 @@ def _elements_needed(
     # The smoothing bias at the extrapolated N_E, computed directly: if it alone exceeds the
     # tolerance, no N_E reaches it with this epsilon.
     if epsilon != 0.0:
-        with_eps = node_forces(element_load(states, environment, need, epsilon), states, rule)
-        without = node_forces(element_load(states, environment, need, 0.0), states, rule)
+        with_eps = node_forces(_rule_load(states, environment, need, epsilon, quadrature), states, rule)
+        without = node_forces(_rule_load(states, environment, need, 0.0, quadrature), states, rule)
         scale = float(np.linalg.norm(ref_forces.total[0]))
         bias = max(_normalised_difference(with_eps, without, scale, float(states.length[0])).values())
         if bias + estimate + ROUNDOFF >= tol:
@@ -666,8 +685,10 @@ def convergence_case(
     rule: str | None = None,
     tolerances: Sequence[float] = DEFAULT_TOLERANCES,
     progress: Progress | None = None,
+    quadrature: str | None = None,
 ) -> Convergence:
-    """:func:`convergence_study` on a case's segment, with its epsilon and (unless given) its rule.
+    """:func:`convergence_study` on a case's segment, with its epsilon and (unless given) its rule
+    and quadrature.
 
     Examples
     --------
@@ -686,6 +707,7 @@ def convergence_case(
         rule=rule if rule is not None else case.rule,
         tolerances=tolerances,
         progress=progress,
+        quadrature=quadrature if quadrature is not None else case.quadrature,
     )
 
 

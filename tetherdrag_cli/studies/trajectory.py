@@ -17,6 +17,7 @@ from ..io.awebox_csv import Segment, Trajectory
 from ..io.case import Case
 from ..physics.fast import model_forces
 from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states, normalised_errors
+from ..physics.quadrature import quadrature_rule
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 
@@ -185,7 +186,9 @@ def analyse_segment(
     states = trajectory.states(segment)
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
-    ev = evaluate_states(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+    ev = evaluate_states(
+        states, case.environment, n, case.epsilon, used_rule, rtol=rtol, quadrature=case.quadrature
+    )
     assert ev.reference_forces is not None
     time = trajectory.time
     errors = {name: _orbit_errors(res.error or {}, time) for name, res in ev.models.items()}
@@ -216,7 +219,8 @@ def analyse_segment(
 
         def worst(k: int) -> dict[str, float]:
             if k not in cache:
-                forces = model_forces(states, case.environment, k, case.epsilon, used_rule, ["multi"])[
+                quad = quadrature_rule(case.quadrature, k, states, case.environment)
+                forces = model_forces(states, case.environment, k, case.epsilon, used_rule, ["multi"], quad)[
                     "multi"
                 ]
                 err = normalised_errors(forces, reference_forces, states.length)

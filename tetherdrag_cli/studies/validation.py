@@ -31,6 +31,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -320,7 +321,9 @@ def _tolerance_test(ev: Evaluation, key: str, models: tuple[str, ...], bound: fl
     return TestResult(name, status, text, worst_value, bound)
 
 
-def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) -> CaseResult:
+def run_case(
+    path: str, stop: Callable[[TestResult], bool] = lambda t: False, quadrature: str | None = None
+) -> CaseResult:
     """Run every check of one case file.
 
     Parameters
@@ -330,6 +333,8 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     stop : callable
         Called with each result; when it returns True the remaining checks are not run
         (``--fail-fast``).
+    quadrature : str, optional
+        Quadrature rule of 'multi', overriding the case's ``[models] quadrature``.
 
     Returns
     -------
@@ -356,6 +361,8 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
         return done(Path(path).stem)
 
     t0 = time.perf_counter()
+    if quadrature is not None:
+        case = dataclasses.replace(case, quadrature=quadrature)
     checked = check_case(case, tolerances=Tolerances())
     seconds = time.perf_counter() - t0
     for rule in [DEFAULT_RULE] + ([case.rule] if case.rule != DEFAULT_RULE else []):
@@ -368,7 +375,13 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     assert case.states is not None
     try:
         ev = evaluate_states(
-            case.states, case.environment, case.n_elements, case.epsilon, case.rule, rtol=rtol
+            case.states,
+            case.environment,
+            case.n_elements,
+            case.epsilon,
+            case.rule,
+            rtol=rtol,
+            quadrature=case.quadrature,
         )
     except TetherDragError as exc:
         # e.g. [models] rule = "document" on a tether parallel to y: the models cannot be run.
@@ -401,6 +414,7 @@ def run_validation(
     paths: Iterable[str],
     fail_fast: bool = False,
     progress: Callable[[CaseResult], None] | None = None,
+    quadrature: str | None = None,
 ) -> ValidationReport:
     """Run every case under ``paths`` (files, or folders searched for ``*.toml``).
 
@@ -413,6 +427,8 @@ def run_validation(
         ``not_run``.
     progress : callable, optional
         Called with each case's result as soon as it is done.
+    quadrature : str, optional
+        Quadrature rule of 'multi' for every case, overriding ``[models] quadrature``.
 
     Examples
     --------
@@ -434,7 +450,7 @@ def run_validation(
             test = TestResult("load", ERROR, message, kind="InputError")
             result = CaseResult(path, p.name or path, [test], 0.0)
         else:
-            result = run_case(path, stop)
+            result = run_case(path, stop, quadrature)
         results.append(result)
         if progress is not None:
             progress(result)
