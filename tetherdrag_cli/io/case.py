@@ -39,7 +39,7 @@ from ..physics.environment import (
     UniformWind,
     WindProfile,
 )
-from ..physics.laws import DRAG_LAWS, CrossflowLaw, NoteLaw
+from ..physics.laws import DRAG_LAWS, CrossflowLaw, NormalLaw, NoteLaw
 from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
@@ -572,7 +572,7 @@ def _law(drag: _Table) -> DragLaw:
     if name == "crossflow":
         return CrossflowLaw(drag.number("ct", 0.0, _non_negative, ">= 0"))
     drag.reject("ct", "used only with law = 'crossflow'")
-    return NoteLaw()
+    return NormalLaw() if name == "normal" else NoteLaw()
 
 
 def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = True) -> Case:

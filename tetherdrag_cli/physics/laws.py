@@ -6,12 +6,15 @@ model (:mod:`tetherdrag_cli.physics.elements`) and the reference evaluate it. ``
 - ``note`` (:class:`NoteLaw`, the default): the note's eq. (10), the force along the full
   apparent velocity with the perpendicular length, ``|f| = C_D (rho/2) d L |u_a|^2 sin(theta)``;
 - ``crossflow`` (:class:`CrossflowLaw`): the independence (cross-flow) principle of
-  KiteModels.jl, MoorDyn and Makani, the force along the apparent velocity's component
+  KiteModels.jl KPS4 and KPS3, MoorDyn and Makani, the force along the apparent velocity's component
   perpendicular to the element, ``|f| = C_D (rho/2) d L |u_a|^2 sin^2(theta)``, plus MoorDyn's
-  optional tangential term on the axial component,
+  optional tangential term on the axial component;
+- ``normal`` (:class:`NormalLaw`): KiteModels.jl's SymbolicAWEModel, the note's magnitude
+  directed along the perpendicular component, ``f = C_D (rho/2) d L |u_a| u_perp``,
+  ``|f| = C_D (rho/2) d L |u_a|^2 sin(theta)``,
 
 with ``theta`` the angle between the tether and the apparent wind. ``docs/environment.md``
-compares the two.
+compares them.
 """
 
 from __future__ import annotations
@@ -91,7 +94,7 @@ class CrossflowLaw:
     ct : float
         Tangential (skin-friction) drag coefficient [-] on the axial component of the apparent
         velocity, referred to the surface area ``pi d L`` as MoorDyn's ``Cdt``/``CdAx``;
-        0 (the default) for KiteModels.jl's and Makani's law.
+        0 (the default) for KiteModels.jl KPS4's and Makani's law.
 
     Notes
     -----
@@ -140,5 +143,51 @@ class CrossflowLaw:
         return f
 
 
+@dataclass(frozen=True)
+class NormalLaw:
+    """KiteModels.jl SymbolicAWEModel's law: the note's magnitude along the perpendicular component.
+
+    Notes
+    -----
+    Per unit ``phi``,
+
+        f = C_D (rho/2) d L |u_a|_eps u_perp     [N],
+
+    with ``u_perp = t x (u_a x t) / L^2`` (the apparent velocity's component perpendicular to the
+    tether, without the cancellation of ``u_a - (u_a . e) e``). Exact norms:
+    ``|f| = C_D (rho/2) d L |u_a|^2 sin(theta)``, the note's magnitude (``l_perp |u_a| = L |u_perp|``),
+    along the cross-flow law's direction: ``f = f_cross / sin(theta)`` and ``|f| = |f_note|``. The
+    function is smooth in ``u_a`` wherever ``|u_a|_eps`` is; no length smoothing is needed.
+
+    References
+    ----------
+    KiteModels.jl, ``src/mtk_model.jl`` (``force_eqs!``): ``drag_force = 0.5 rho cd_tether
+    |va| (len d) app_perp_vel``, half to each point, with ``va`` at the segment's mean height
+    and velocity.
+    """
+
+    name: str = field(default="normal", init=False, repr=False)
+
+    def force_density(
+        self,
+        apparent: NDArray[np.float64],
+        speed_squared: NDArray[np.float64],
+        axis: NDArray[np.float64],
+        cd: NDArray[np.float64],
+        density: NDArray[np.float64],
+        diameter: NDArray[np.float64],
+        epsilon: float,
+        length_smoothing: float | NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Drag per unit ``phi`` [N], shape (M, P, 3); parameters as :meth:`NoteLaw.force_density`
+        (``length_smoothing`` is unused)."""
+        t = axis[:, None, :]
+        length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
+        normal = np.cross(apparent, t)  # u_a x t
+        perpendicular = np.cross(t, normal) / length_sq[..., None]  # u_perp
+        scale = cd * 0.5 * density * diameter * np.sqrt(length_sq) * np.sqrt(speed_squared)
+        return scale[..., None] * perpendicular
+
+
 #: Drag laws by their case-file name (``[drag] law``).
-DRAG_LAWS: dict[str, type] = {"note": NoteLaw, "crossflow": CrossflowLaw}
+DRAG_LAWS: dict[str, type] = {"note": NoteLaw, "crossflow": CrossflowLaw, "normal": NormalLaw}
