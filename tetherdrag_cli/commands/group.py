@@ -17,6 +17,7 @@ COMMANDS = {
     "check": "check:check",
     "validate": "validate:validate",
     "trajectory": "trajectory:trajectory",
+    "export": "export:export",
 }
 
 

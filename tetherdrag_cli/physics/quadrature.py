@@ -239,6 +239,77 @@ def graded_rule(
     if states is None or environment is None:
         plain = gauss_rule(n_elements)
         return QuadratureRule("graded", n_elements, plain.nodes, plain.weights)
+    layout = graded_layout(n_elements, states, environment)
+    m, n = len(states), n_elements
+    nodes = np.empty((m, n))
+    weights = np.empty((m, n))
+    patterns, which = np.unique(layout.counts, axis=0, return_inverse=True)
+    which = np.asarray(which).reshape(-1)
+    for p, pattern in enumerate(patterns):
+        rows = np.flatnonzero(which == p)
+        col = 0
+        for j, c in enumerate(pattern):
+            if c == 0:
+                continue
+            kl = layout.grade_low[rows, j][:, None]
+            kh = layout.grade_high[rows, j][:, None]
+            g, wg = panel_rule(int(c), kl, kh)
+            a = layout.edges[rows, j][:, None]
+            width = layout.lengths[rows, j][:, None]
+            nodes[rows, col : col + c] = a + width * g
+            weights[rows, col : col + c] = width * wg
+            col += int(c)
+    return QuadratureRule("graded", n_elements, nodes, weights)
+
+
+@dataclass(frozen=True)
+class GradedLayout:
+    """The panels of :func:`graded_rule` for ``M`` states, ``P`` panel slots each.
+
+    Parameters
+    ----------
+    edges : ndarray, shape (M, P + 1)
+        Panel ends in ``phi`` [-], increasing; absent panels have zero length at the end.
+    lengths : ndarray, shape (M, P)
+        Panel lengths [-].
+    counts : ndarray of int, shape (M, P)
+        Nodes per panel (0 for an absent panel), summing to ``N``.
+    grade_low, grade_high : ndarray, shape (M, P)
+        Grading exponent towards the panel's lower (upper) end, 1 for none.
+    cut_heights : ndarray, shape (M, P - 1)
+        The wind's kink height [m] at each interior edge, NaN where the edge is no kink.
+    """
+
+    edges: NDArray[np.float64]
+    lengths: NDArray[np.float64]
+    counts: NDArray[np.int64]
+    grade_low: NDArray[np.float64]
+    grade_high: NDArray[np.float64]
+    cut_heights: NDArray[np.float64]
+
+
+def panel_rule(
+    count: int, grade_low: Any = 1.0, grade_high: Any = 1.0
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Nodes ``g(s_i)`` and weights ``g'(s_i) w_i`` of a graded Gauss-Legendre rule on [0, 1].
+
+    ``g(s) = s^kl`` (graded towards 0) where ``grade_low = kl != 1``, else
+    ``g(s) = 1 - (1 - s)^kh`` (towards 1) where ``grade_high = kh != 1``, else ``g(s) = s``;
+    ``s_i``, ``w_i`` the ``count``-point Gauss-Legendre rule on [0, 1]. The exponents broadcast
+    against the nodes (shape (..., 1) for one exponent per row).
+    """
+    s, ws = _legendre(count)
+    kl = np.asarray(grade_low, dtype=float)
+    kh = np.asarray(grade_high, dtype=float)
+    high = np.where(kh != 1.0, 1.0 - (1.0 - s) ** kh, s)
+    g = np.where(kl != 1.0, s**kl, high)
+    d_high = np.where(kh != 1.0, kh * (1.0 - s) ** (kh - 1.0), 1.0)
+    dg = np.where(kl != 1.0, kl * s ** (kl - 1.0), d_high)
+    return g, dg * ws
+
+
+def graded_layout(n_elements: int, states: SegmentStates, environment: Any) -> GradedLayout:
+    """The panels, node counts and grading of :func:`graded_rule` for each state."""
     wind = environment.wind
     m, n = len(states), n_elements
     zl = states.lower_position[:, 2]
@@ -247,14 +318,19 @@ def graded_rule(
     with np.errstate(divide="ignore", invalid="ignore"):
         cuts = (heights[None, :] - zl[:, None]) / dz[:, None]  # (M, H)
     inside = np.isfinite(cuts) & (cuts > 0.0) & (cuts < 1.0)
-    cuts = np.sort(np.where(inside, cuts, np.nan), axis=1)  # NaNs last
+    cuts = np.where(inside, cuts, np.nan)
+    order = np.argsort(cuts, axis=1)  # NaNs last
+    cuts = np.take_along_axis(cuts, order, axis=1)
+    cut_heights = np.where(
+        np.isnan(cuts), np.nan, np.broadcast_to(heights, cuts.shape)[np.arange(m)[:, None], order]
+    )
     edges = np.concatenate([np.zeros((m, 1)), np.where(np.isnan(cuts), 1.0, cuts), np.ones((m, 1))], axis=1)
     lengths = np.diff(edges, axis=1)  # (M, H + 1), zero for absent panels
     panels = (lengths > 0.0).sum(axis=1)
-    lengths = np.where((panels > n)[:, None], np.eye(1, lengths.shape[1], 0, dtype=float) * 1.0, lengths)
-    edges = np.where(
-        (panels > n)[:, None], np.concatenate([[0.0], np.ones(lengths.shape[1])])[None, :], edges
-    )
+    crowded = (panels > n)[:, None]
+    lengths = np.where(crowded, np.eye(1, lengths.shape[1], 0, dtype=float), lengths)
+    edges = np.where(crowded, np.concatenate([[0.0], np.ones(lengths.shape[1])])[None, :], edges)
+    cut_heights = np.where(crowded, np.nan, cut_heights)
     counts = _panel_counts(lengths, n)
     # grading towards the end of a panel that lies on the profile's singular height, above it
     grade_low = np.ones_like(lengths)
@@ -277,30 +353,7 @@ def graded_rule(
         high = on[:, 1:] & (z_edges[:, :-1] > singular) & (lengths > 0.0) & ~low
         grade_low = np.where(low, k_edges[:, :-1], 1.0)
         grade_high = np.where(high, k_edges[:, 1:], 1.0)
-    nodes = np.empty((m, n))
-    weights = np.empty((m, n))
-    patterns, which = np.unique(counts, axis=0, return_inverse=True)
-    which = np.asarray(which).reshape(-1)
-    for p, pattern in enumerate(patterns):
-        rows = np.flatnonzero(which == p)
-        col = 0
-        for j, c in enumerate(pattern):
-            if c == 0:
-                continue
-            s, ws = _legendre(int(c))
-            a = edges[rows, j][:, None]
-            width = lengths[rows, j][:, None]
-            kl = grade_low[rows, j][:, None]
-            kh = grade_high[rows, j][:, None]
-            # phi = a + width g(s): g = s^kl (graded at a), 1 - (1 - s)^kh (graded at b), else s
-            high = np.where(kh != 1.0, 1.0 - (1.0 - s[None, :]) ** kh, s[None, :])
-            g = np.where(kl != 1.0, s[None, :] ** kl, high)
-            d_high = np.where(kh != 1.0, kh * (1.0 - s[None, :]) ** (kh - 1.0), 1.0)
-            dg = np.where(kl != 1.0, kl * s[None, :] ** (kl - 1.0), d_high)
-            nodes[rows, col : col + c] = a + width * g
-            weights[rows, col : col + c] = width * dg * ws[None, :]
-            col += int(c)
-    return QuadratureRule("graded", n_elements, nodes, weights)
+    return GradedLayout(edges, lengths, counts, grade_low, grade_high, cut_heights)
 
 
 #: Quadrature rules by their case-file name (``[models] quadrature``):
