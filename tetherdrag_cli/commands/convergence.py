@@ -417,6 +417,11 @@ def convergence(
         raise InputFailure(f"--plot-dir: {plot_dir}: exists and is not a directory")
 
     loaded = load_cases(list(cases))
+    if quadrature and len(quadrature) > 1:  # several rules: compare them by drag evaluations
+        from .quadrature_report import run_comparison
+
+        run_comparison(loaded, quadrature, ns if elements else None, rule, tols, as_json, plot_path)
+        return
     progress = _LazyProgress(len(ns) * len(loaded)) if (stderr_is_terminal() and not as_json) else None
     results: list[tuple[Case, Convergence]] = []
     try:

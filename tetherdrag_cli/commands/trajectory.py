@@ -263,6 +263,28 @@ def _write_results(path: str, traj: Any, case: Any, analyses: list[Any]) -> None
         raise
 
 
+def _orbit_quadratures(
+    traj: Any, case: Any, analyses: list[Any], quadratures: tuple[str, ...], ns: list[int], tols: list[float]
+) -> dict[str, Any]:
+    """Per segment: which of ``quadratures`` is the cheapest fixed rule for the whole orbit."""
+    from ..studies.quadratures import COMPARISON_ELEMENTS, orbit_quadratures
+
+    out = {}
+    for a in analyses:
+        ev = a.evaluation
+        out[a.segment.name] = orbit_quadratures(
+            traj.states(a.segment),
+            case.environment,
+            ev.reference_forces,
+            case.epsilon,
+            ev.rule,
+            quadratures,
+            ns or COMPARISON_ELEMENTS,
+            tols,
+        )
+    return out
+
+
 @click.command()
 @click.argument("export", type=click.Path(dir_okay=False))
 @click.option(
@@ -340,6 +362,11 @@ def trajectory(
     companion = _companion(export, awebox_outputs)
     traj = read_awebox_csv(export, companion)
     analyses = analyse_trajectory(traj, case, elements, rule, ns, tols)
+    orbits = (
+        _orbit_quadratures(traj, case, analyses, quadrature, ns, tols)
+        if quadrature and len(quadrature) > 1
+        else {}
+    )
     err = make_console(stderr=True)
     for a in analyses:
         ref = a.evaluation.reference
@@ -358,8 +385,18 @@ def trajectory(
         if not as_json:
             err.print(f"wrote {len(written)} figures to {plot_dir}")
     if as_json:
-        emit_json(trajectory_json(traj, case, analyses, companion))
+        payload = trajectory_json(traj, case, analyses, companion)
+        if orbits:
+            from .quadrature_report import orbit_json
+
+            payload["quadratures"] = {name: orbit_json(o) for name, o in orbits.items()}
+        emit_json(payload)
         return
     _tables(traj, analyses, make_console())
+    if orbits:
+        from .quadrature_report import orbit_table
+
+        for name, orbit in orbits.items():
+            make_console().print(orbit_table(name, orbit))
     if out:
         err.print(f"wrote {out}")

@@ -43,6 +43,12 @@ AT_REST_SPEED = 1e-9
 #: (``k = 1``), 1.5e-7 to 2.5e-6 with ``k = 2``, 8e-8 to 1.3e-6 with ``k = 3``; on
 #: ``int ln(z/z0)^2 dz`` over [z0, 1500 z0] with 7 nodes: 7e-4, 2.7e-5, 6.7e-7 (``k = 4``: 3.3e-6).
 LOG_GRADING = 3.0
+#: Fewest nodes for which :func:`graded_rule` splits the segment at a kink: every panel costs at
+#: least one node, and with few nodes that node is better spent on the whole segment. Measured
+#: on ``cases/crosswind-main-tether.toml`` (log wind, ground node at rest; largest error, split
+#: against plain Gauss): N = 2: 0.40 / 1.3e-3, 4: 8.7e-3 / 1.6e-4, 6: 8.3e-5 / 2.1e-5,
+#: 7: 1.5e-5 / 1.8e-5, 8: 4.6e-6 / 2.3e-5.
+MIN_SPLIT_NODES = 7
 
 
 @dataclass(frozen=True)
@@ -210,8 +216,8 @@ def graded_rule(
        of the wind (``environment.wind.kink_heights``: the ground for a power law, ``z0`` for
        the log law, the heights of a table), a kink that lies on a node included;
     2. the ``N`` nodes are shared among the panels in proportion to their length, at least one
-       each (plain Gauss-Legendre, one panel, where the segment meets no kink, or where there
-       are more panels than nodes);
+       each (plain Gauss-Legendre, one panel, where the segment meets no kink, where there are
+       more panels than nodes, or where ``N < MIN_SPLIT_NODES``);
     3. on a panel of a power-law wind that starts (or ends) on the ground and lies above it,
        Gauss-Legendre runs in ``s`` with ``phi = a + (b - a) s^k`` graded towards the ground
        end, ``k`` from :func:`grading_exponent` (``2 / (1 + 2 alpha)`` where the point on the
@@ -327,7 +333,7 @@ def graded_layout(n_elements: int, states: SegmentStates, environment: Any) -> G
     edges = np.concatenate([np.zeros((m, 1)), np.where(np.isnan(cuts), 1.0, cuts), np.ones((m, 1))], axis=1)
     lengths = np.diff(edges, axis=1)  # (M, H + 1), zero for absent panels
     panels = (lengths > 0.0).sum(axis=1)
-    crowded = (panels > n)[:, None]
+    crowded = ((panels > n) | ((panels > 1) & (n < MIN_SPLIT_NODES)))[:, None]
     lengths = np.where(crowded, np.eye(1, lengths.shape[1], 0, dtype=float), lengths)
     edges = np.where(crowded, np.concatenate([[0.0], np.ones(lengths.shape[1])])[None, :], edges)
     cut_heights = np.where(crowded, np.nan, cut_heights)
@@ -353,6 +359,12 @@ def graded_layout(n_elements: int, states: SegmentStates, environment: Any) -> G
         high = on[:, 1:] & (z_edges[:, :-1] > singular) & (lengths > 0.0) & ~low
         grade_low = np.where(low, k_edges[:, :-1], 1.0)
         grade_high = np.where(high, k_edges[:, 1:], 1.0)
+        if not isinstance(wind, PowerWind):
+            # the log law's grading resolves a boundary layer: with few nodes it only starves
+            # the rest of the panel, so it grows with the nodes, 1 + (c - 1)/2 up to LOG_GRADING
+            ramp = np.minimum(LOG_GRADING, 1.0 + (counts - 1) / 2.0)
+            grade_low = np.where(grade_low != 1.0, ramp, 1.0)
+            grade_high = np.where(grade_high != 1.0, ramp, 1.0)
     return GradedLayout(edges, lengths, counts, grade_low, grade_high, cut_heights)
 
 
