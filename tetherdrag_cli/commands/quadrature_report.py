@@ -30,7 +30,7 @@ def comparison_json(case: Case, comparison: QuadratureComparison) -> dict[str, A
             n = needed["n_elements"]
             needed["evaluations"] = None if n is None else int(comparison.evaluations_for(name, n))
         quadratures[name] = {k: v for k, v in entry.items() if k not in ("case", "path")}
-    cheapest = {}
+    cheapest: dict[str, dict[str, Any]] = {}
     for cheap in comparison.cheapest:
         key = tolerance_key(cheap.tolerance)
         cheapest[key] = {
