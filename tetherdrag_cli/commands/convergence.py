@@ -420,7 +420,9 @@ def convergence(
     if quadrature and len(quadrature) > 1:  # several rules: compare them by drag evaluations
         from .quadrature_report import run_comparison
 
-        run_comparison(loaded, quadrature, ns if elements else None, rule, tols, as_json, plot_path)
+        run_comparison(
+            loaded, quadrature, ns if elements else None, rule, tols, as_json, plot_path, convergence_json
+        )
         return
     progress = _LazyProgress(len(ns) * len(loaded)) if (stderr_is_terminal() and not as_json) else None
     results: list[tuple[Case, Convergence]] = []

@@ -6,7 +6,7 @@ given several quadrature rules.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from .options import emit_json
@@ -16,14 +16,19 @@ if TYPE_CHECKING:
     from ..studies.quadratures import OrbitQuadratures, QuadratureComparison
 
 
-def comparison_json(case: Case, comparison: QuadratureComparison) -> dict[str, Any]:
-    """``{case, path, quadratures: {name: convergence JSON + evaluations}, cheapest, midpoint}``."""
+StudyJson = Callable[[Any, Any], dict[str, Any]]
+
+
+def comparison_json(case: Case, comparison: QuadratureComparison, study_json: StudyJson) -> dict[str, Any]:
+    """``{case, path, quadratures: {name: convergence JSON + evaluations}, cheapest, midpoint}``.
+
+    ``study_json`` is ``convergence``'s JSON of one study (passed in: the command owns it).
+    """
     from ..studies.convergence import tolerance_key
-    from .convergence import convergence_json
 
     quadratures = {}
     for name, study in comparison.studies.items():
-        entry = convergence_json(case, study)
+        entry = study_json(case, study)
         for row, cost in zip(entry["rows"], comparison.evaluations(name), strict=True):
             row["evaluations"] = int(cost)
         for needed in entry["elements_needed"].values():
@@ -91,6 +96,7 @@ def run_comparison(
     tolerances: Sequence[float],
     as_json: bool,
     plot_path: str | None,
+    study_json: StudyJson,
 ) -> None:
     """Compare ``quadratures`` on every case: tables on stdout (or JSON), the figure to ``plot_path``."""
     from ..studies.quadratures import COMPARISON_ELEMENTS, compare_quadratures
@@ -119,7 +125,7 @@ def run_comparison(
 
         save_figure(quadrature_figure([(case.name, c) for case, c in results]), plot_path)
     if as_json:
-        payload = [comparison_json(case, c) for case, c in results]
+        payload = [comparison_json(case, c, study_json) for case, c in results]
         emit_json(payload[0] if len(payload) == 1 else payload)
         return
     out = make_console()
