@@ -46,6 +46,7 @@ figures: $(STAMP)
 	mkdir -p docs/figures
 	$(BIN)/tetherdrag convergence cases/crosswind-main-tether.toml --elements 1..65536 --plot docs/figures/convergence.png
 	$(BIN)/python docs/make_figures.py
+	$(BIN)/tetherdrag convergence cases/crosswind-main-tether.toml -q midpoint,trapezoid,gauss,graded -t 1e-3,1e-5,1e-7 --plot docs/figures/quadratures.png > /dev/null
 	$(BIN)/tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml --plot-dir out/trajectory > /dev/null
 	cp out/trajectory/segment-10-errors.png docs/figures/trajectory-errors.png
 

@@ -8,6 +8,8 @@ loop of ``tests/independent.py`` for the note's midpoint elements.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -229,3 +231,27 @@ def test_batch_kernel_takes_a_rule(rng) -> None:
             s, env, 6, 1e-6, models=["multi"], reference=False, estimates=(), quadrature=rule
         )
         np.testing.assert_allclose(got.upper, ev.models["multi"].forces.upper, rtol=1e-12, atol=1e-12)
+
+
+def test_graded_goal_on_varied_states() -> None:
+    # The goal of issue 15 on the 32 varied states of benchmarks/quadrature_states.py (main
+    # tethers from the ground in power, log and uniform winds, secondary tethers, a reeling
+    # ground node, near-parallel tethers): at 8 drag evaluations, graded's upper-node error
+    # against the adaptive reference (rtol 1e-14, pinned to mpmath in test_reference.py) has a
+    # median <= 1e-7 and is <= 1e-5 on >= 80 % of the states. Measured: 4.3e-8 and 94 %; the
+    # midpoint rule's median is 4.1e-3.
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from quadrature_states import SEED, varied_states
+
+    errors = {"midpoint": [], "graded": []}
+    for _, s, env in varied_states(np.random.default_rng(SEED)):
+        for name in errors:
+            ev = evaluate_states(s, env, 8, 1e-6, models=["multi"], rtol=1e-14, estimates=(), quadrature=name)
+            errors[name].append(float(ev.models["multi"].error["upper"][0]))
+    graded = np.array(errors["graded"])
+    assert len(graded) >= 29
+    assert np.median(graded) <= 1e-7
+    assert np.mean(graded <= 1e-5) >= 0.8
+    assert np.median(errors["midpoint"]) > 1e3 * np.median(graded)

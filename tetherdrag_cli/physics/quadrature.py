@@ -49,6 +49,12 @@ LOG_GRADING = 3.0
 #: against plain Gauss): N = 2: 0.40 / 1.3e-3, 4: 8.7e-3 / 1.6e-4, 6: 8.3e-5 / 2.1e-5,
 #: 7: 1.5e-5 / 1.8e-5, 8: 4.6e-6 / 2.3e-5.
 MIN_SPLIT_NODES = 7
+#: From this many nodes on, every panel of :func:`graded_rule` gets at least two. A short
+#: panel below a log wind's ``z0`` carries a drag density that is smooth there (quadratic in
+#: ``phi`` for a ground node at rest), which one node gets wrong by ~``cut^3`` and two nodes
+#: integrate exactly: on ``cases/crosswind-main-tether.toml`` the error stayed at 1.55e-9 from
+#: N = 32 to 512 with one node there (the same with ``epsilon = 0``), 1e-13 with two.
+TWO_NODE_PANELS = 16
 
 
 @dataclass(frozen=True)
@@ -190,10 +196,12 @@ def _singular_height(wind: Any) -> float | None:
 
 
 def _panel_counts(lengths: NDArray[np.float64], n: int) -> NDArray[np.int64]:
-    """Nodes per panel (M, P): proportional to the panel's length, at least 1, summing to ``n``."""
+    """Nodes per panel (M, P): proportional to the panel's length, summing to ``n``; at least 1,
+    or 2 from ``n >= TWO_NODE_PANELS`` on (where every panel can have 2)."""
     m, p = lengths.shape
     present = lengths > 0.0
-    count = np.where(present, 1, 0).astype(np.int64)
+    least = np.where((n >= TWO_NODE_PANELS) & (2 * present.sum(axis=1) <= n), 2, 1)[:, None]
+    count = np.where(present, least, 0).astype(np.int64)
     spare = n - count.sum(axis=1)
     # hand out the spare nodes one at a time to the panel with the largest length per node
     for _ in range(int(spare.max(initial=0))):
