@@ -71,7 +71,8 @@ class QuadratureRule:
         ``phi_i`` in [0, 1] [-], increasing; one row per state for a rule that depends on the
         state (``graded``).
     weights : ndarray, same shape as ``nodes``
-        ``w_i`` [-], summing to 1 (per state).
+        ``w_i`` [-], summing to 1 (per state; for ``graded`` with a non-integer grading
+        exponent, to the rule's accuracy: see :func:`graded_rule`).
 
     Examples
     --------
@@ -245,8 +246,16 @@ def graded_rule(
     >>> env = Environment(PowerWind(10.0, 10.0, 0.15), UniformAir(1.2), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 100], [0, 0, 0], [0, 0, 0], [0, 0, 0], 0.01)
     >>> rule = graded_rule(4, s, env)
-    >>> rule.nodes.shape, float(rule.weights.sum()), bool(rule.nodes[0, 0] < gauss_rule(4).nodes[0])
-    ((1, 4), 1.0, True)
+    >>> rule.nodes.shape, bool(rule.nodes[0, 0] < gauss_rule(4).nodes[0])
+    ((1, 4), True)
+
+    Its weights integrate ``k s^(k-1)``, not a polynomial for ``k = 2/(1 + 2 alpha)``: they sum
+    to 1 only to the rule's accuracy (here 1.0015), which is harmless where it is used, since
+    the drag density vanishes at a ground node at rest (``f ~ phi^(2 alpha)``, for which the
+    rule is exact).
+
+    >>> round(float(rule.weights.sum()), 4)
+    1.0015
     """
     if n_elements < 1:
         raise ValueError(f"the graded rule needs N >= 1, got {n_elements}")
