@@ -9,6 +9,7 @@ each input; truncation error O(h^2), so 1e-6 relative).
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,14 +80,21 @@ def _assert_same_layout(case, qu, ql, vu, vl) -> None:
 @pytest.mark.parametrize("rule", RULES)
 def test_exported_function_equals_evaluate(tmp_path, rng, quadrature: str, rule: str) -> None:
     casadi = pytest.importorskip("casadi")
+    normal = tmp_path / "normal-law.toml"  # the crosswind case with SymbolicAWEModel's law
+    normal.write_text(
+        (CASES / "crosswind-main-tether.toml").read_text().replace("[drag]\n", '[drag]\nlaw = "normal"\n')
+    )
     for name, states in (
+        (str(normal), _main_tether_states),
+        ("crossflow-near-parallel-tether.toml", _main_tether_states),  # crossflow law with ct
+        ("note-worked-example.toml", _main_tether_states),  # epsilon = 0
         ("crosswind-main-tether.toml", _main_tether_states),  # log wind, ground node at rest
         ("dual-kite-secondary-tether.toml", _airborne_states),
         ("table-wind-main-tether.toml", _main_tether_states),  # White's C_D(Re)
         ("cd-table-main-tether.toml", _main_tether_states),  # a C_D(Re) table
         ("isa-reynolds-main-tether.toml", _main_tether_states),
     ):
-        out = tmp_path / f"{name}.{quadrature}.{rule}.casadi"
+        out = tmp_path / f"{Path(name).name}.{quadrature}.{rule}.casadi"
         result = CliRunner().invoke(
             cli, ["export", str(CASES / name), "--out", str(out), "-q", quadrature, "-n", "7", "--rule", rule]
         )
