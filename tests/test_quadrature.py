@@ -255,3 +255,62 @@ def test_graded_goal_on_varied_states() -> None:
     assert np.median(graded) <= 1e-7
     assert np.mean(graded <= 1e-5) >= 0.8
     assert np.median(errors["midpoint"]) > 1e3 * np.median(graded)
+
+
+def test_batch_and_check_take_the_rule(tmp_path) -> None:
+    # batch --quadrature: the file says which rule, and its forces are evaluate_states' with it
+    import h5py
+
+    from tetherdrag_cli.io.case import load_case
+
+    states = tmp_path / "s.h5"
+    assert (
+        CliRunner().invoke(cli, ["batch", "--example", str(states), "--states", "200", "-q"]).exit_code == 0
+    )
+    out = tmp_path / "r.h5"
+    case = CASES / "crosswind-main-tether.toml"
+    args = [
+        "batch",
+        str(states),
+        "--case",
+        str(case),
+        "--out",
+        str(out),
+        "--quadrature",
+        "graded",
+        "-n",
+        "8",
+        "-q",
+    ]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 0, result.output
+    template = load_case(case)
+    with h5py.File(out) as f:
+        assert f.attrs["quadrature"] == "graded"
+        assert f["results/multi"].attrs["quadrature"] == "graded"
+        assert f["results/multi"].attrs["evaluations"] == 8
+        upper = f["results/multi/upper"][:]
+    with h5py.File(states) as f:
+        g = f["states"]
+        diameter = g["diameter"][:] if "diameter" in g else template.states.diameter[0]
+        s = SegmentStates.from_arrays(
+            g["q_upper"][:], g["q_lower"][:], g["dq_upper"][:], g["dq_lower"][:], diameter
+        )
+    ev = evaluate_states(
+        s,
+        template.environment,
+        8,
+        template.epsilon,
+        template.rule,
+        models=["multi"],
+        reference=False,
+        estimates=(),
+        quadrature="graded",
+    )
+    np.testing.assert_allclose(upper, ev.models["multi"].forces.upper, rtol=1e-13, atol=1e-12)
+    # check: graded's node forces against its distributed drag, from first principles
+    result = CliRunner().invoke(cli, ["check", str(case), "-q", "graded", "-n", "8", "--json"])
+    assert result.exit_code == 0, result.output
+    import json
+
+    assert json.loads(result.stdout)["quadrature"] == "graded"

@@ -72,6 +72,7 @@ def check_json(case: Case, result: CheckResult, i: int = 0) -> dict[str, Any]:
         "rule": case.rule,
         "passed": bool(result.rules[case.rule].passed[i]),
         "n_elements": result.n_elements,
+        "quadrature": result.distributed.quadrature,
         "epsilon": result.epsilon,
         "length": float(result.states.length[i]),
         "length_rate": float(_length_rate(result)[i]),

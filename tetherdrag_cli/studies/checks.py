@@ -131,6 +131,8 @@ class DistributedLoad:
         ``P = sum_e D_e . v_e``, the power of the element drags at the element midpoints [W].
     load : SegmentLoad
         ``D`` and ``M1 = sum_e phi_e D_e`` [N], what the split rules receive.
+    quadrature : str
+        The quadrature rule whose nodes are the "elements" (``midpoint``: the note's).
     """
 
     n_elements: int
@@ -138,6 +140,7 @@ class DistributedLoad:
     moment: NDArray[np.float64]
     power: NDArray[np.float64]
     load: SegmentLoad
+    quadrature: str = DEFAULT_QUADRATURE
 
 
 def distributed_load(
@@ -182,7 +185,7 @@ def distributed_load(
     moment = np.cross(arm, drag).sum(axis=1)
     power = np.einsum("mnk,mnk->m", drag, velocity)
     load = SegmentLoad(total=total, first_moment=np.einsum("mn,mnk->mk", phi, drag))
-    return DistributedLoad(n_elements, total, moment, power, load)
+    return DistributedLoad(n_elements, total, moment, power, load, quadrature)
 
 
 @dataclass(frozen=True)
