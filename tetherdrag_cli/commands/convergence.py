@@ -420,6 +420,11 @@ def convergence(
     if quadrature and len(quadrature) > 1:  # several rules: compare them by drag evaluations
         from .quadrature_report import run_comparison
 
+        if csv_path is not None or plot_dir is not None:
+            raise InputFailure(
+                "--csv and --plot-dir: not with several --quadrature rules (use --plot, --json)"
+            )
+
         run_comparison(
             loaded, quadrature, ns if elements else None, rule, tols, as_json, plot_path, convergence_json
         )

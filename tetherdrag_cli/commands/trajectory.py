@@ -305,8 +305,9 @@ def _orbit_quadratures(
 )
 @rule_option("Split rule of 'single' and 'multi' (default: the template's).")
 @quadrature_option(
-    "Quadrature rule of 'multi' (default: the template's); several: which fixed rule is the "
-    "cheapest for the whole orbit at each --tolerance.",
+    "Quadrature rule of 'multi' (default: the template's); several: the first is evaluated, and "
+    "a table names the fixed rule that is the cheapest for the whole orbit at each --tolerance "
+    "(over --sweep, default 1..16 and up to 1024).",
     many=True,
 )
 @click.option(
