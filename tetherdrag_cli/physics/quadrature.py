@@ -266,23 +266,39 @@ def graded_rule(
     m, n = len(states), n_elements
     nodes = np.empty((m, n))
     weights = np.empty((m, n))
-    patterns, which = np.unique(layout.counts, axis=0, return_inverse=True)
-    which = np.asarray(which).reshape(-1)
-    for p, pattern in enumerate(patterns):
-        rows = np.flatnonzero(which == p)
+    # states sharing the node counts and grading exponents of every panel share g(s) and g'(s) w
+    for rows in _groups(layout):
+        first = rows[0]
         col = 0
-        for j, c in enumerate(pattern):
+        for j, c in enumerate(layout.counts[first]):
             if c == 0:
                 continue
-            kl = layout.grade_low[rows, j][:, None]
-            kh = layout.grade_high[rows, j][:, None]
-            g, wg = panel_rule(int(c), kl, kh)
+            g, wg = panel_rule(int(c), float(layout.grade_low[first, j]), float(layout.grade_high[first, j]))
             a = layout.edges[rows, j][:, None]
             width = layout.lengths[rows, j][:, None]
-            nodes[rows, col : col + c] = a + width * g
-            weights[rows, col : col + c] = width * wg
+            nodes[rows, col : col + c] = a + width * g[None, :]
+            weights[rows, col : col + c] = width * wg[None, :]
             col += int(c)
     return QuadratureRule("graded", n_elements, nodes, weights)
+
+
+def _groups(layout: GradedLayout) -> list[NDArray[np.int64]]:
+    """Row indices of the states with the same counts and grading exponents in every panel."""
+    counts, low, high = layout.counts, layout.grade_low, layout.grade_high
+    values, code = np.unique(np.concatenate([low, high], axis=1), return_inverse=True)
+    code = np.asarray(code).reshape(low.shape[0], -1)
+    p = counts.shape[1]
+    base_c, base_g = int(counts.max(initial=0)) + 1, len(values)
+    if p * (np.log2(base_c) + 2 * np.log2(max(base_g, 2))) < 62:  # one integer key per row
+        key = np.zeros(counts.shape[0], dtype=np.int64)
+        for j in range(p):
+            key = ((key * base_c + counts[:, j]) * base_g + code[:, j]) * base_g + code[:, p + j]
+    else:  # many panels (a long wind table): rows as keys
+        _, key = np.unique(np.concatenate([counts, code], axis=1), axis=0, return_inverse=True)
+        key = np.asarray(key).reshape(-1)
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
+    return np.split(order, bounds)
 
 
 @dataclass(frozen=True)
