@@ -1,9 +1,9 @@
 """The tool configured like each peer reproduces that peer's own formula (tests/peers.py).
 
 Oracle: each peer's discretisation written from its public source, particle by particle, with
-the particle forces lumped to the two end nodes by linear interpolation. Tolerance 1e-13
-relative to |D| (the two sides sum the same terms in different orders; measured <= 3e-15),
-with the tool's smoothing epsilon = 0 (the peers use exact norms).
+the particle forces lumped to the two end nodes by linear interpolation. Tolerance 1e-14
+relative to |D| (the two sides sum the same terms in different orders; measured <= 2.7e-15 on
+20 states, N = 1, 3, 10), with the tool's smoothing epsilon = 0 (the peers use exact norms).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def _tool(qu, ql, vu, vl, d, n, law, quadrature, rule="lever"):
 
 
 def _close(got: np.ndarray, expected: list[float], scale: float) -> None:
-    assert np.linalg.norm(got - np.array(expected)) <= 1e-13 * scale
+    assert np.linalg.norm(got - np.array(expected)) <= 1e-14 * scale
 
 
 WIND = power_wind(U_REF, ALPHA, direction=DIRECTION)
