@@ -508,6 +508,7 @@ def test_elements_is_a_deprecated_alias_of_sweep() -> None:
     old = run("convergence", WORKED, "-n", "1..64", "--json")
     assert new.exit_code == old.exit_code == 0
     assert json.loads(new.stdout) == json.loads(old.stdout)
+
     # Besides the worked example's plausibility warnings (d = 1 m, rho = 2 kg/m^3), the old
     # spelling adds exactly the deprecation note.
     def notes(stderr: str) -> list[str]:

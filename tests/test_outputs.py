@@ -467,7 +467,16 @@ def test_an_interrupted_convergence_writes_nothing(tmp_path: Path) -> None:
     cases = sorted(str(p) for p in tmp_path.iterdir())
     work = tmp_path / "work"
     work.mkdir()
-    args: list[str | Path] = ["convergence", *cases, "--sweep", "1..1000000", "--csv", "c.csv", "--plot", "c.png"]
+    args: list[str | Path] = [
+        "convergence",
+        *cases,
+        "--sweep",
+        "1..1000000",
+        "--csv",
+        "c.csv",
+        "--plot",
+        "c.png",
+    ]
     returncode, stderr, _ = _interrupt(args, work, signal.SIGTERM)
     assert returncode == 143, stderr
     assert stderr.strip().splitlines()[-1] == "interrupted: nothing written to c.csv, c.png"

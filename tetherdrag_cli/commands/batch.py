@@ -18,6 +18,7 @@ from .options import (
     exit_if_strict,
     handle_input_errors,
     print_warnings,
+    quadrature_option,
     reference_tolerance_option,
     rule_option,
     strict_option,
@@ -126,6 +127,9 @@ def _progress_bar(console: Any) -> Any:
 @click.option("--out", type=click.Path(dir_okay=False), help="Result file to write (HDF5).")
 @elements_option("N_E of 'multi', overriding the template's [models] elements.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule.")
+@quadrature_option(
+    "Quadrature rule of 'multi', overriding [models] quadrature (-q is --quiet here).", short=False
+)
 @click.option(
     "--reference/--no-reference",
     default=False,
@@ -187,6 +191,7 @@ def batch(
     out: str | None,
     elements: int | None,
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     reference: bool,
     reference_tolerance: float,
     models: tuple[str, ...],
@@ -253,6 +258,7 @@ def batch(
         case,
         elements,
         rule,
+        quadrature=quadrature[0] if quadrature else None,
         models=models,
         reference=reference,
         rtol=reference_tolerance,

@@ -25,6 +25,7 @@ from .options import (
     plot_dir_option,
     plot_option,
     print_warnings,
+    quadrature_option,
     quantity_option,
     rule_option,
     strict_option,
@@ -138,6 +139,7 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
         "case": case.name,
         "path": case.path,
         "rule": c.rule,
+        "quadrature": c.quadrature,
         "epsilon": c.epsilon,
         "length": c.length,
         "rows": rows,
@@ -371,6 +373,11 @@ def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]
 )
 @quantity_option("The error the tolerances apply to; 'all' is the largest of the four.")
 @rule_option("Split rule of 'multi' and the reference (default: the case's).")
+@quadrature_option(
+    "Quadrature rule of 'multi' (default: the case's); several: sweep every rule and compare "
+    "them at each --tolerance by drag evaluations.",
+    many=True,
+)
 @json_option()
 @click.option("--csv", "csv_path", metavar="FILE", default=None, help="Write the sweep as CSV to FILE.")
 @plot_option()
@@ -400,6 +407,7 @@ def convergence(
     tolerances: tuple[str, ...],
     quantity: str,
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     as_json: bool,
     csv_path: str | None,
     plot_path: str | None,
@@ -461,12 +469,37 @@ def convergence(
     )
     if elements is not None:  # after every check: bad input stays one line
         click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)
+    if quadrature and len(quadrature) > 1:  # several rules: compare them by drag evaluations
+        from .quadrature_report import run_comparison
+
+        if csv_path is not None or plot_dir is not None:
+            raise InputFailure(
+                "--csv and --plot-dir: not with several --quadrature rules (use --plot, --json)"
+            )
+
+        run_comparison(
+            loaded,
+            quadrature,
+            ns if (sweep is not None or elements is not None) else None,
+            rule,
+            tols,
+            as_json,
+            plot_path,
+            convergence_json,
+        )
+        return
     progress = _LazyProgress(len(ns) * len(loaded)) if (stderr_is_terminal() and not as_json) else None
     results: list[tuple[Case, Convergence]] = []
     try:
         for case in loaded:
             step = progress.callback(case.name) if progress is not None else None
-            results.append((case, convergence_case(case, ns, rule, tols, progress=step, quantity=quantity)))
+            quad = quadrature[0] if quadrature else None
+            results.append(
+                (
+                    case,
+                    convergence_case(case, ns, rule, tols, progress=step, quantity=quantity, quadrature=quad),
+                )
+            )
     finally:
         if progress is not None:
             progress.close()

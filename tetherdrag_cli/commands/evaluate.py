@@ -13,6 +13,7 @@ from .options import (
     handle_input_errors,
     json_option,
     print_warnings,
+    quadrature_option,
     reference_tolerance_option,
     rule_option,
     strict_option,
@@ -23,6 +24,7 @@ from .options import (
 @click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @elements_option("N_E of 'multi', overriding [models] elements of every case.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule (default: equivalent).")
+@quadrature_option("Quadrature rule of 'multi', overriding [models] quadrature (default: midpoint).")
 @reference_tolerance_option()
 @json_option()
 @strict_option()
@@ -32,6 +34,7 @@ def evaluate(
     cases: tuple[str, ...],
     elements: int | None,
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     reference_tolerance: float,
     as_json: bool,
     strict: bool,
@@ -46,6 +49,7 @@ def evaluate(
     Example:
       tetherdrag evaluate cases/note-worked-example.toml
       tetherdrag evaluate cases/*.toml --elements 40 --json > results.json
+      tetherdrag evaluate cases/crosswind-main-tether.toml -q graded -n 8
     """
     from ..api import evaluate_case, evaluation_warnings
     from ..io.case import load_cases
@@ -53,7 +57,8 @@ def evaluate(
     from .report import evaluation_json, evaluation_table
 
     loaded = load_cases(list(cases))
-    results = [evaluate_case(c, elements, rule, reference_tolerance) for c in loaded]
+    quad = quadrature[0] if quadrature else None
+    results = [evaluate_case(c, elements, rule, reference_tolerance, quad) for c in loaded]
     err = make_console(stderr=True)
     n_warnings = 0
     for case, ev in zip(loaded, results, strict=True):

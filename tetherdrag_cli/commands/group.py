@@ -19,6 +19,7 @@ COMMANDS = {
     "check": "check:check",
     "validate": "validate:validate",
     "trajectory": "trajectory:trajectory",
+    "export": "export:export",
 }
 
 

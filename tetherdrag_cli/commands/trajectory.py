@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import IO, Any
@@ -20,6 +21,7 @@ from .options import (
     parse_tolerances,
     plot_dir_option,
     print_warnings,
+    quadrature_option,
     quantity_option,
     rule_option,
     strict_option,
@@ -382,6 +384,28 @@ def _write_results(handle: IO[bytes], traj: Any, case: Any, analyses: list[Any])
     handle.write(image.getbuffer())
 
 
+def _orbit_quadratures(
+    traj: Any, case: Any, analyses: list[Any], quadratures: tuple[str, ...], ns: list[int], tols: list[float]
+) -> dict[str, Any]:
+    """Per segment: which of ``quadratures`` is the cheapest fixed rule for the whole orbit."""
+    from ..studies.quadratures import COMPARISON_ELEMENTS, orbit_quadratures
+
+    out = {}
+    for a in analyses:
+        ev = a.evaluation
+        out[a.segment.name] = orbit_quadratures(
+            traj.states(a.segment),
+            case.environment,
+            ev.reference_forces,
+            case.epsilon,
+            ev.rule,
+            quadratures,
+            ns or COMPARISON_ELEMENTS,
+            tols,
+        )
+    return out
+
+
 @click.command()
 @click.argument("export", type=INPUT_FILE)
 @click.option(
@@ -398,6 +422,12 @@ def _write_results(handle: IO[bytes], traj: Any, case: Any, analyses: list[Any])
 )
 @quantity_option("The error the tolerances apply to; 'all' shows each quantity and the worst of the four.")
 @rule_option("Split rule of 'single' and 'multi' (default: the template's).")
+@quadrature_option(
+    "Quadrature rule of 'multi' (default: the template's); several: the first is evaluated, and "
+    "a table names the fixed rule that is the cheapest for the whole orbit at each --tolerance "
+    "(over --sweep, default 1..16 and up to 1024).",
+    many=True,
+)
 @click.option(
     "--awebox-outputs",
     default=None,
@@ -420,6 +450,7 @@ def trajectory(
     tolerances: tuple[str, ...],
     quantity: str,
     rule: str | None,
+    quadrature: tuple[str, ...] | None,
     awebox_outputs: str | None,
     out: str | None,
     plot_dir: str | None,
@@ -460,6 +491,8 @@ def trajectory(
     if plot_dir:
         check_directory(plot_dir, "--plot-dir")
     case = load_case(template, require_segment=False)
+    if quadrature:
+        case = dataclasses.replace(case, quadrature=quadrature[0])
     companion = _companion(export, awebox_outputs)
     traj = read_awebox_csv(export, companion)
     figures: list[tuple[str, Path]] = []
@@ -474,6 +507,11 @@ def trajectory(
         [("EXPORT", export), ("--case", template), ("--awebox-outputs", companion)],
     )
     analyses = analyse_trajectory(traj, case, elements, rule, ns, tols, quantities=quantities)
+    orbits = (
+        _orbit_quadratures(traj, case, analyses, quadrature, ns, tols)
+        if quadrature and len(quadrature) > 1
+        else {}
+    )
     err = make_console(stderr=True)
     for a in analyses:
         ref = a.evaluation.reference
@@ -507,10 +545,19 @@ def trajectory(
             for entry, models in zip(payload["segments"], awebox_audit_json(audit), strict=True):
                 entry["awebox"] = models
             payload["awebox_in_use"], payload["awebox_absent"] = audit.in_use, list(audit.absent)
+            if orbits:
+                from .quadrature_report import orbit_json
+
+                payload["quadratures"] = {name: orbit_json(o) for name, o in orbits.items()}
             emit_json({**payload, "warnings": warnings})
         else:
             _tables(traj, analyses, make_console())
             awebox_audit_tables(audit, make_console())
+            if orbits:
+                from .quadrature_report import orbit_table
+
+                for name, orbit in orbits.items():
+                    make_console().print(orbit_table(name, orbit))
     if out:
         err.print(f"wrote {out}", markup=False, highlight=False)
     if plot_dir:

@@ -12,6 +12,7 @@ from .options import (
     emit_json,
     json_option,
     print_warnings,
+    quadrature_option,
     strict_option,
 )
 
@@ -91,9 +92,17 @@ def _print_summary(report: ValidationReport) -> None:
 )
 @json_option("Print a JSON summary on stdout and nothing else.")
 @click.option("--fail-fast", is_flag=True, help="Stop at the first check that fails or errors.")
+@quadrature_option("Quadrature rule of 'multi' for every case, overriding [models] quadrature.")
 @strict_option()
 @interruptible
-def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast: bool, strict: bool) -> None:
+def validate(
+    paths: tuple[str, ...],
+    junit: str | None,
+    as_json: bool,
+    fail_fast: bool,
+    quadrature: tuple[str, ...] | None,
+    strict: bool,
+) -> None:
     """Run the checks and the [validate] tolerances of case files.
 
     PATH is a case file or a folder, searched recursively for *.toml. Every case gets the
@@ -130,7 +139,8 @@ def validate(paths: tuple[str, ...], junit: str | None, as_json: bool, fail_fast
             err.print(f"Error: {errors[0].message}", soft_wrap=True, markup=False, highlight=False)
         print_warnings(case.path, case.warnings)
 
-    report = run_validation(paths, fail_fast=fail_fast, progress=progress)
+    quad = quadrature[0] if quadrature else None
+    report = run_validation(paths, fail_fast=fail_fast, progress=progress, quadrature=quad)
     # The report goes to a temporary file first, renamed into place after the summary is
     # printed, so an interrupt or a failure leaves no report.
     try:

@@ -39,7 +39,8 @@ from ..physics.environment import (
     UniformWind,
     WindProfile,
 )
-from ..physics.laws import DRAG_LAWS, CrossflowLaw, NoteLaw
+from ..physics.laws import DRAG_LAWS, CrossflowLaw, NormalLaw, NoteLaw
+from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 from .inputs import MAX_CASE_BYTES, read_input_text
@@ -148,6 +149,9 @@ class Case:
     diameter : float or None
         ``[segment] diameter`` [m]; a batch template may give it without the nodes (then
         ``states`` is ``None``). ``None`` without ``[segment]``.
+    quadrature : str
+        Quadrature rule of 'multi' (``[models] quadrature``, a key of ``QUADRATURES``;
+        default the note's midpoint rule).
 
     Examples
     --------
@@ -166,6 +170,7 @@ class Case:
     rule: str = DEFAULT_RULE
     extra: dict[str, Any] = field(default_factory=dict)
     diameter: float | None = None
+    quadrature: str = DEFAULT_QUADRATURE
 
 
 class _Table:
@@ -720,7 +725,7 @@ def _law(drag: _Table) -> DragLaw:
     if name == "crossflow":
         return CrossflowLaw(drag.number("ct", 0.0, _non_negative, ">= 0"))
     drag.reject("ct", "used only with law = 'crossflow'")
-    return NoteLaw()
+    return NormalLaw() if name == "normal" else NoteLaw()
 
 
 #: The keys and tables of a case file's top level.
@@ -762,6 +767,7 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     models = top.table("models", required=False) or _Table(source, "models", {})
     n_elements = models.integer("elements", DEFAULT_ELEMENTS, 1, MAX_ELEMENTS)
     rule = models.string("rule", DEFAULT_RULE, choices=tuple(SPLIT_RULES))
+    quadrature = models.string("quadrature", DEFAULT_QUADRATURE, choices=tuple(QUADRATURES))
     models.finish()
     extra = {}
     if top.has("validate"):
@@ -778,7 +784,17 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
                 )
     environment = Environment(wind=wind, air=air, drag_coefficient=drag_coefficient, law=law)
     return Case(
-        name, description, source, states, environment, n_elements, epsilon, rule, extra, diameter=diameter
+        name,
+        description,
+        source,
+        states,
+        environment,
+        n_elements,
+        epsilon,
+        rule,
+        extra,
+        diameter=diameter,
+        quadrature=quadrature,
     )
 
 

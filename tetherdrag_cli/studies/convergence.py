@@ -28,6 +28,7 @@ down to ``MIN_RTOL``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ from ..physics.elements import SegmentLoad, element_load
 from ..physics.environment import Environment
 from ..physics.finite import require_finite
 from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
+from ..physics.quadrature import DEFAULT_QUADRATURE, quadrature_rule
 from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
@@ -318,6 +320,8 @@ class Convergence:
         larger than ``OSCILLATION``): 2 or more is an oscillating error.
     quantity : str
         The quantity of ``needed``.
+    quadrature : str
+        Quadrature rule of 'multi' (a key of ``QUADRATURES``); the rows' ``N_E`` is its ``N``.
     """
 
     sweep: Sweep
@@ -332,6 +336,7 @@ class Convergence:
     models: dict[str, ErrorModel]
     oscillating: dict[str, int]
     quantity: str = "all"
+    quadrature: str = DEFAULT_QUADRATURE
 
     @property
     def is_oscillating(self) -> bool:
@@ -500,6 +505,7 @@ def convergence_study(
     progress: Progress | None = None,
     quantity: str = "all",
     model: ElementModel = element_load,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> Convergence:
     """Sweep ``N_E`` for 'multi' on one segment state and analyse the convergence.
 
@@ -529,6 +535,9 @@ def convergence_study(
     model : callable
         The element model, ``(states, environment, N_E, epsilon) -> SegmentLoad``
         (:data:`ElementModel`); 'multi' by default.
+    quadrature : str
+        Quadrature rule of 'multi' (a key of ``QUADRATURES``), built for each ``N`` of the sweep;
+        default the midpoint rule, the note's elements.
 
     Returns
     -------
@@ -561,6 +570,8 @@ def convergence_study(
     tols = [float(t) for t in tolerances]
     if any(not (t > 0.0 and math.isfinite(t)) for t in tols):
         raise ValueError(f"tolerances must be finite and > 0, got {tols}")
+    if quadrature != DEFAULT_QUADRATURE:  # another rule on the same N: the model is that rule
+        model = functools.partial(_rule_load, quadrature=quadrature)
     n = np.array(ns, dtype=np.int64)
     length = float(states.length[0])
 
@@ -658,7 +669,17 @@ def convergence_study(
         models,
         oscillating,
         quantity,
+        quadrature,
     )
+
+
+def _rule_load(
+    states: SegmentStates, environment: Environment, n: int, epsilon: float, quadrature: str
+) -> SegmentLoad:
+    """D and M1 of the rule ``quadrature`` built for ``N = n`` (the note's elements for 'midpoint')."""
+    if quadrature == DEFAULT_QUADRATURE:
+        return element_load(states, environment, n, epsilon)
+    return element_load(states, environment, n, epsilon, quadrature_rule(quadrature, n, states, environment))
 
 
 def _smallest_resolvable(error: dict[str, NDArray[np.float64]]) -> float | None:
@@ -1276,8 +1297,10 @@ def convergence_case(
     progress: Progress | None = None,
     quantity: str = "all",
     model: ElementModel = element_load,
+    quadrature: str | None = None,
 ) -> Convergence:
-    """:func:`convergence_study` on a case's segment, with its epsilon and (unless given) its rule.
+    """:func:`convergence_study` on a case's segment, with its epsilon and (unless given) its rule
+    and quadrature.
 
     ``quantity`` and ``model`` as in :func:`convergence_study`.
 
@@ -1301,6 +1324,7 @@ def convergence_case(
             progress=progress,
             quantity=quantity,
             model=model,
+            quadrature=quadrature if quadrature is not None else case.quadrature,
         )
     except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
         raise FrameUndefinedError(f"{case.path}: {exc}") from None

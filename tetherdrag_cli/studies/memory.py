@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..physics.environment import Environment
 from ..physics.fast import model_forces, state_rows
 from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states
+from ..physics.quadrature import DEFAULT_QUADRATURE, QuadratureRule, quadrature_rule
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE
@@ -97,6 +98,36 @@ def _join(parts: list[Any]) -> Any:
     return first
 
 
+def _rule(
+    quadrature: str, n_elements: int, states: SegmentStates, environment: Environment
+) -> QuadratureRule | None:
+    """The rule for these states (``None``, the note's midpoint, for the default)."""
+    if quadrature == DEFAULT_QUADRATURE:
+        return None
+    return quadrature_rule(quadrature, n_elements, states, environment)
+
+
+def _chunk_forces(
+    states: SegmentStates,
+    environment: Environment,
+    n_elements: int,
+    epsilon: float,
+    rule: str,
+    models: Sequence[str],
+    quadrature: str,
+) -> dict[str, NodeForces]:
+    """:func:`~tetherdrag_cli.physics.fast.model_forces` on one run of states, its rule built for them."""
+    return model_forces(
+        states,
+        environment,
+        n_elements,
+        epsilon,
+        rule,
+        models,
+        _rule(quadrature, n_elements, states, environment),
+    )
+
+
 def model_forces_in_chunks(
     states: SegmentStates,
     environment: Environment,
@@ -105,6 +136,7 @@ def model_forces_in_chunks(
     rule: str = DEFAULT_RULE,
     models: Sequence[str] = MODEL_NAMES,
     per_call: int = ELEMENTS_PER_CALL,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> dict[str, NodeForces]:
     """:func:`~tetherdrag_cli.physics.fast.model_forces` in runs of states of about ``per_call``
     element evaluations each, so that a signal is handled between runs (the same numbers).
@@ -118,9 +150,25 @@ def model_forces_in_chunks(
     m = len(states)
     step = max(1, per_call // max(n_elements, 1))
     if step >= m:
-        return model_forces(states, environment, n_elements, epsilon, rule, models)
+        return model_forces(
+            states,
+            environment,
+            n_elements,
+            epsilon,
+            rule,
+            models,
+            _rule(quadrature, n_elements, states, environment),
+        )
     parts = [
-        model_forces(state_rows(states, start, start + step), environment, n_elements, epsilon, rule, models)
+        _chunk_forces(
+            state_rows(states, start, start + step),
+            environment,
+            n_elements,
+            epsilon,
+            rule,
+            models,
+            quadrature,
+        )
         for start in range(0, m, step)
     ]
     return {name: _join([p[name] for p in parts]) for name in models}
@@ -134,6 +182,7 @@ def evaluate_in_chunks(
     rule: str = DEFAULT_RULE,
     rtol: float = DEFAULT_RTOL,
     budget: int = CHUNK_BYTES,
+    quadrature: str = DEFAULT_QUADRATURE,
 ) -> Evaluation:
     """:func:`~tetherdrag_cli.physics.models.evaluate_states` in chunks of states that fit ``budget``.
 
@@ -151,10 +200,18 @@ def evaluate_in_chunks(
     m = len(states)
     step = chunk_states(n_elements, budget)
     if step >= m:
-        return evaluate_states(states, environment, n_elements, epsilon, rule, rtol=rtol)
+        return evaluate_states(
+            states, environment, n_elements, epsilon, rule, rtol=rtol, quadrature=quadrature
+        )
     parts = [
         evaluate_states(
-            state_rows(states, start, start + step), environment, n_elements, epsilon, rule, rtol=rtol
+            state_rows(states, start, start + step),
+            environment,
+            n_elements,
+            epsilon,
+            rule,
+            rtol=rtol,
+            quadrature=quadrature,
         )
         for start in range(0, m, step)
     ]

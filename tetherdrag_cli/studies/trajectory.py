@@ -217,9 +217,9 @@ def _sweep(
 
     def worst(k: int) -> dict[str, float]:
         if k not in cache:
-            forces = model_forces_in_chunks(states, case.environment, k, case.epsilon, rule, ["multi"])[
-                "multi"
-            ]
+            forces = model_forces_in_chunks(
+                states, case.environment, k, case.epsilon, rule, ["multi"], quadrature=case.quadrature
+            )["multi"]
             err = normalised_errors(forces, reference, states.length)
             out = {q: float(np.nanmax(err[q])) for q in QUANTITIES}
             out["all"] = float(np.nanmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
@@ -229,7 +229,9 @@ def _sweep(
     ns = sorted({int(k) for k in sweep})
     max_error = {q: [worst(k)[q] for k in ns] for q in NEEDED_QUANTITIES}
     # The order predicted at the worst instant of the finest point.
-    forces = model_forces_in_chunks(states, case.environment, ns[-1], case.epsilon, rule, ["multi"])["multi"]
+    forces = model_forces_in_chunks(
+        states, case.environment, ns[-1], case.epsilon, rule, ["multi"], quadrature=case.quadrature
+    )["multi"]
     err = normalised_errors(forces, reference, states.length)
     at = int(np.nanargmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
     predicted = predict_order(states.take([at]), case.environment, rule)
@@ -304,7 +306,9 @@ def analyse_segment(
     try:
         # In chunks of instants that fit the memory budget: N_E = 10^6 over 400 instants in one
         # call would need about 95 GiB of temporaries.
-        ev = evaluate_in_chunks(states, case.environment, n, case.epsilon, used_rule, rtol=rtol)
+        ev = evaluate_in_chunks(
+            states, case.environment, n, case.epsilon, used_rule, rtol=rtol, quadrature=case.quadrature
+        )
     except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
         raise FrameUndefinedError(f"{where}: {exc}") from None
     require_finite_evaluation(ev, where, unit="instant")

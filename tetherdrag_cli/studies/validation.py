@@ -32,6 +32,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 import xml.etree.ElementTree as ET
@@ -340,7 +341,9 @@ def _tolerance_test(ev: Evaluation, key: str, models: tuple[str, ...], bound: fl
     return TestResult(name, status, text, worst_value, bound)
 
 
-def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) -> CaseResult:
+def run_case(
+    path: str, stop: Callable[[TestResult], bool] = lambda t: False, quadrature: str | None = None
+) -> CaseResult:
     """Run every check of one case file.
 
     Parameters
@@ -350,6 +353,8 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     stop : callable
         Called with each result; when it returns True the remaining checks are not run
         (``--fail-fast``).
+    quadrature : str, optional
+        Quadrature rule of 'multi', overriding the case's ``[models] quadrature``.
 
     Returns
     -------
@@ -380,6 +385,8 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     has_table = "validate" in case.extra
 
     t0 = time.perf_counter()
+    if quadrature is not None:
+        case = dataclasses.replace(case, quadrature=quadrature)
     try:
         checked = check_case(case, tolerances=Tolerances())
     except InputError as exc:  # a non-finite drag: nothing can be checked
@@ -396,7 +403,13 @@ def run_case(path: str, stop: Callable[[TestResult], bool] = lambda t: False) ->
     assert case.states is not None
     try:
         ev = evaluate_states(
-            case.states, case.environment, case.n_elements, case.epsilon, case.rule, rtol=rtol
+            case.states,
+            case.environment,
+            case.n_elements,
+            case.epsilon,
+            case.rule,
+            rtol=rtol,
+            quadrature=case.quadrature,
         )
         require_finite_evaluation(ev, path)
     except TetherDragError as exc:
@@ -431,6 +444,7 @@ def run_validation(
     paths: Iterable[str],
     fail_fast: bool = False,
     progress: Callable[[CaseResult], None] | None = None,
+    quadrature: str | None = None,
 ) -> ValidationReport:
     """Run every case under ``paths`` (files, or folders searched for ``*.toml``).
 
@@ -443,6 +457,8 @@ def run_validation(
         ``not_run``.
     progress : callable, optional
         Called with each case's result as soon as it is done.
+    quadrature : str, optional
+        Quadrature rule of 'multi' for every case, overriding ``[models] quadrature``.
 
     Examples
     --------
@@ -464,7 +480,7 @@ def run_validation(
             test = TestResult("load", ERROR, message, kind="InputError")
             result = CaseResult(path, p.name or path, [test], 0.0)
         else:
-            result = run_case(path, stop)
+            result = run_case(path, stop, quadrature)
         results.append(result)
         if progress is not None:
             progress(result)
