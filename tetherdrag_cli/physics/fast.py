@@ -34,9 +34,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .drag_coefficient import ConstantDragCoefficient
-from .elements import SegmentLoad
+from .elements import SegmentLoad, drag_density
 from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
-from .models import MODEL_NAMES, NodeForces, evaluate_states
+from .models import MODEL_NAMES, NodeForces, evaluate_states, node_forces
+from .quadrature import QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
 
@@ -133,152 +134,6 @@ def numba_enabled() -> bool:
     return os.environ.get(NO_NUMBA_VARIABLE, "") in ("", "0")
 
 
-def _fused_loop(
-    qu: Any,
-    ql: Any,
-    vu: Any,
-    vl: Any,
-    diameter: Any,
-    wind_code: int,
-    wind: Any,
-    direction: Any,
-    density: float,
-    cd: float,
-    n_elements: int,
-    epsilon: float,
-    rule_code: int,
-    want: Any,
-    out: Any,
-    first: Any,
-) -> None:  # pragma: no cover - compiled by numba; tested through model_forces
-    """Loop body compiled by numba; see :func:`fused_model_forces` for the arguments."""
-    m = qu.shape[0]
-    eps2 = epsilon * epsilon
-    smooth_one = epsilon * epsilon  # (1 * eps)^2: length smoothing of one element
-    smooth_n = (n_elements * epsilon) * (n_elements * epsilon)
-    u_ref = wind[0]
-    z_ref = wind[1]
-    shape = wind[2]
-    log_ref = wind[3]
-    w0 = direction[0]
-    w1 = direction[1]
-    w2 = direction[2]
-    half_density = 0.5 * density
-    phis = np.empty(n_elements)  # (e + 1/2) / N_E, as elements.element_midpoints
-    for e in range(n_elements):
-        phis[e] = (e + 0.5) / n_elements
-    phi_one = 0.5
-    for i in range(m):
-        t0 = qu[i, 0] - ql[i, 0]
-        t1 = qu[i, 1] - ql[i, 1]
-        t2 = qu[i, 2] - ql[i, 2]
-        dv0 = vu[i, 0] - vl[i, 0]
-        dv1 = vu[i, 1] - vl[i, 1]
-        dv2 = vu[i, 2] - vl[i, 2]
-        length_sq = t0 * t0 + t1 * t1 + t2 * t2
-        for model in range(2):  # 0: the one element of 'split'/'single'; 1: the N_E of 'multi'
-            if model == 0 and want[0] == 0 and want[1] == 0:
-                continue
-            if model == 1 and want[2] == 0:
-                continue
-            n = 1 if model == 0 else n_elements
-            smooth = smooth_one if model == 0 else smooth_n
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            p0 = 0.0
-            p1 = 0.0
-            p2 = 0.0
-            for e in range(n):
-                phi = phi_one if model == 0 else phis[e]
-                z = ql[i, 2] + phi * t2
-                if wind_code == 0:
-                    u = u_ref
-                elif wind_code == 1:
-                    if z > 0.0:
-                        u = u_ref * (z / z_ref) ** shape
-                    else:
-                        u = 0.0
-                else:
-                    zc = z if z > shape else shape
-                    u = u_ref * np.log(zc / shape) / log_ref
-                a0 = u * w0 - (vl[i, 0] + phi * dv0)
-                a1 = u * w1 - (vl[i, 1] + phi * dv1)
-                a2 = u * w2 - (vl[i, 2] + phi * dv2)
-                speed = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2 + eps2)
-                speed_sq = speed * speed
-                c0 = a1 * t2 - a2 * t1
-                c1 = a2 * t0 - a0 * t2
-                c2 = a0 * t1 - a1 * t0
-                numerator = c0 * c0 + c1 * c1 + c2 * c2 + length_sq * eps2
-                if speed_sq > 0.0:
-                    perp_sq = numerator / speed_sq
-                else:
-                    perp_sq = length_sq
-                l_perp = np.sqrt(perp_sq + smooth)
-                scale = cd * (half_density * diameter[i]) * speed * l_perp
-                f0 = scale * a0 / n
-                f1 = scale * a1 / n
-                f2 = scale * a2 / n
-                s0 += f0
-                s1 += f1
-                s2 += f2
-                p0 += phi * f0
-                p1 += phi * f1
-                p2 += phi * f2
-            first[model, i, 0] = p0
-            first[model, i, 1] = p1
-            first[model, i, 2] = p2
-            # tau = t x (M1 - D/2), the physical moment about the midpoint
-            r0 = p0 - 0.5 * s0
-            r1 = p1 - 0.5 * s1
-            r2 = p2 - 0.5 * s2
-            m0 = t1 * r2 - t2 * r1
-            m1 = t2 * r0 - t0 * r2
-            m2 = t0 * r1 - t1 * r0
-            h0 = 0.5 * s0
-            h1 = 0.5 * s1
-            h2 = 0.5 * s2
-            for target in range(3):
-                if want[target] == 0 or (model == 0) != (target < 2):
-                    continue
-                out[target, 0, i, 0] = s0
-                out[target, 0, i, 1] = s1
-                out[target, 0, i, 2] = s2
-                out[target, 1, i, 0] = m0
-                out[target, 1, i, 1] = m1
-                out[target, 1, i, 2] = m2
-                code = 2 if target == 0 else rule_code
-                if code == 0:  # equivalent: D/2 +- (tau x e)/L
-                    length = np.sqrt(length_sq)
-                    e0 = t0 / length
-                    e1 = t1 / length
-                    e2 = t2 / length
-                    o0 = (m1 * e2 - m2 * e1) / length
-                    o1 = (m2 * e0 - m0 * e2) / length
-                    o2 = (m0 * e1 - m1 * e0) / length
-                    out[target, 2, i, 0] = h0 + o0
-                    out[target, 2, i, 1] = h1 + o1
-                    out[target, 2, i, 2] = h2 + o2
-                    out[target, 3, i, 0] = h0 - o0
-                    out[target, 3, i, 1] = h1 - o1
-                    out[target, 3, i, 2] = h2 - o2
-                elif code == 1:  # lever: M1 and D - M1
-                    out[target, 2, i, 0] = p0
-                    out[target, 2, i, 1] = p1
-                    out[target, 2, i, 2] = p2
-                    out[target, 3, i, 0] = s0 - p0
-                    out[target, 3, i, 1] = s1 - p1
-                    out[target, 3, i, 2] = s2 - p2
-                elif code == 2:  # half
-                    out[target, 2, i, 0] = h0
-                    out[target, 2, i, 1] = h1
-                    out[target, 2, i, 2] = h2
-                    out[target, 3, i, 0] = h0
-                    out[target, 3, i, 1] = h1
-                    out[target, 3, i, 2] = h2
-
-
 _COMPILED: dict[str, Callable[..., None]] = {}
 
 
@@ -292,10 +147,12 @@ def compiled_loop() -> Callable[..., None] | None:
         return None
     if "loop" not in _COMPILED:
         try:
-            import numba
+            import numba  # noqa: F401
         except ImportError:
             return None
-        _COMPILED["loop"] = numba.njit(cache=True, nogil=True)(_fused_loop)
+        from . import fast_kernel
+
+        _COMPILED["loop"] = fast_kernel.fused_loop
     return _COMPILED["loop"]
 
 
@@ -308,10 +165,30 @@ def kernel_name(environment: Environment) -> str:
     return "numba" if "loop" in _COMPILED or find_spec("numba") is not None else "numpy"
 
 
+def rule_arrays(quadrature: QuadratureRule) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The nodes and weights of ``quadrature`` as contiguous float64 arrays, checked.
+
+    Raises ``ValueError`` unless they are two 1-D arrays of the same length >= 1, the nodes in
+    [0, 1] and the weights positive and finite (node ``i``'s length smoothing is ``eps / w_i``).
+    """
+    nodes = np.ascontiguousarray(quadrature.nodes, dtype=np.float64)
+    weights = np.ascontiguousarray(quadrature.weights, dtype=np.float64)
+    if nodes.ndim != 1 or nodes.shape != weights.shape or nodes.size == 0:
+        raise ValueError(
+            f"quadrature {quadrature.name!r}: nodes and weights must be 1-D of one length, "
+            f"got {nodes.shape} and {weights.shape}"
+        )
+    if not (np.all(np.isfinite(nodes)) and np.all((nodes >= 0.0) & (nodes <= 1.0))):
+        raise ValueError(f"quadrature {quadrature.name!r}: nodes must lie in [0, 1]")
+    if not (np.all(np.isfinite(weights)) and np.all(weights > 0.0)):
+        raise ValueError(f"quadrature {quadrature.name!r}: weights must be positive and finite")
+    return nodes, weights
+
+
 def fused_model_forces(
     states: SegmentStates,
     params: KernelParameters,
-    n_elements: int,
+    quadrature: QuadratureRule,
     epsilon: float,
     rule: str,
     models: Sequence[str],
@@ -324,6 +201,7 @@ def fused_model_forces(
     m = len(states)
     want = np.array([name in models for name in MODEL_NAMES], dtype=np.int64)
     rule_code = FUSED_RULES.get(rule, -1)
+    nodes, weights = rule_arrays(quadrature)
     out = np.empty((len(MODEL_NAMES), 4, m, 3))
     first = np.empty((2, m, 3))
     arrays = [
@@ -343,7 +221,8 @@ def fused_model_forces(
         params.direction,
         params.density,
         params.cd,
-        int(n_elements),
+        nodes,
+        weights,
         float(epsilon),
         rule_code,
         want,
@@ -364,6 +243,32 @@ def fused_model_forces(
     return result
 
 
+def is_midpoint(quadrature: QuadratureRule) -> bool:
+    """Whether ``quadrature`` is exactly the note's midpoint rule of its ``n_elements``."""
+    reference = midpoint_rule(max(1, int(quadrature.n_elements)))
+    return bool(
+        np.shape(quadrature.nodes) == reference.nodes.shape
+        and np.shape(quadrature.weights) == reference.weights.shape
+        and np.array_equal(quadrature.nodes, reference.nodes)
+        and np.array_equal(quadrature.weights, reference.weights)
+    )
+
+
+def rule_load(
+    states: SegmentStates, environment: Environment, quadrature: QuadratureRule, epsilon: float
+) -> SegmentLoad:
+    """``D = sum_i w_i f(phi_i)`` and ``M1 = sum_i w_i phi_i f(phi_i)`` [N] of a rule (numpy).
+
+    ``f`` is :func:`~tetherdrag_cli.physics.elements.drag_density` with the node's length
+    smoothing ``eps / w_i``: for the midpoint rule, ``N_E eps`` as the element model.
+    """
+    nodes, weights = rule_arrays(quadrature)
+    f = drag_density(states, nodes, environment, epsilon, epsilon / weights)
+    return SegmentLoad(
+        total=np.einsum("n,mnk->mk", weights, f), first_moment=np.einsum("n,mnk->mk", weights * nodes, f)
+    )
+
+
 def numpy_model_forces(
     states: SegmentStates,
     environment: Environment,
@@ -371,23 +276,37 @@ def numpy_model_forces(
     epsilon: float,
     rule: str,
     models: Sequence[str],
+    quadrature: QuadratureRule | None = None,
 ) -> dict[str, NodeForces]:
     """The models' node forces by :func:`~tetherdrag_cli.physics.models.evaluate_states` (numpy).
 
     The states are taken in runs of about :data:`NUMPY_ELEMENT_BUDGET` element evaluations,
     which bounds the memory of its (M, N_E, 3) temporaries; every state's result is the same
-    as from a single call.
+    as from a single call. With a ``quadrature`` other than the midpoint rule, 'multi' is that
+    rule's load (:func:`rule_load`) through the split rule.
     """
     m = len(states)
-    step = max(1, NUMPY_ELEMENT_BUDGET // (n_elements + 1))
+    general = quadrature is not None and not is_midpoint(quadrature)
+    evaluations = quadrature.evaluations if quadrature is not None else n_elements
+    step = max(1, NUMPY_ELEMENT_BUDGET // (evaluations + 1))
     out = {name: [np.empty((m, 3)) for _ in range(4)] for name in models}
+    if quadrature is not None and not general:
+        n_elements = quadrature.n_elements
     for start in range(0, m, step):
         part = state_rows(states, start, start + step)
-        ev = evaluate_states(part, environment, n_elements, epsilon, rule, models, reference=False)
-        for name in models:
-            forces = ev.models[name].forces
+        stop = start + len(part)
+        plain = [name for name in models if not (general and name == "multi")]
+        if plain:
+            ev = evaluate_states(part, environment, n_elements, epsilon, rule, plain, reference=False)
+            for name in plain:
+                forces = ev.models[name].forces
+                for q, j in _QUANTITY_INDEX.items():
+                    out[name][j][start:stop] = forces.get(q)
+        if general and "multi" in models:
+            assert quadrature is not None
+            forces = node_forces(rule_load(part, environment, quadrature, epsilon), part, rule)
             for q, j in _QUANTITY_INDEX.items():
-                out[name][j][start : start + len(part)] = forces.get(q)
+                out["multi"][j][start:stop] = forces.get(q)
     return {name: NodeForces(*arrays) for name, arrays in out.items()}
 
 
@@ -398,6 +317,7 @@ def model_forces(
     epsilon: float = 1e-6,
     rule: str = DEFAULT_RULE,
     models: Sequence[str] = MODEL_NAMES,
+    quadrature: QuadratureRule | None = None,
 ) -> dict[str, NodeForces]:
     """Total drag, moment and node forces of the note's models on ``M`` states.
 
@@ -411,13 +331,17 @@ def model_forces(
     environment : Environment
         Wind, air and drag-coefficient models.
     n_elements : int
-        ``N_E`` of 'multi' (>= 1).
+        ``N_E`` of 'multi' (>= 1), used when ``quadrature`` is ``None``.
     epsilon : float
         Smooth-norm parameter ``eps`` of eqs. (8) and (9) [m/s, m].
     rule : str
         Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``); 'split' always halves.
     models : sequence of str
         Which of 'split', 'single', 'multi'.
+    quadrature : QuadratureRule, optional
+        The nodes ``phi_i`` and weights ``w_i`` of 'multi'; ``None`` is
+        ``midpoint_rule(n_elements)``, the note's N_E elements. Node ``i``'s perpendicular
+        length is smoothed by ``eps / w_i`` (``N_E eps`` for the midpoint rule).
 
     Returns
     -------
@@ -442,10 +366,15 @@ def model_forces(
     unknown = [name for name in models if name not in _MODEL_INDEX]
     if unknown:
         raise ValueError(f"unknown model {unknown[0]!r}; known: {', '.join(MODEL_NAMES)}")
-    if n_elements < 1:
-        raise ValueError(f"n_elements must be >= 1, got {n_elements}")
+    if quadrature is None:
+        if n_elements < 1:
+            raise ValueError(f"n_elements must be >= 1, got {n_elements}")
+        rule_of_multi = midpoint_rule(n_elements)
+    else:
+        rule_arrays(quadrature)
+        rule_of_multi = quadrature
     params = kernel_parameters(environment)
     loop = compiled_loop() if params is not None else None
     if params is None or loop is None:
-        return numpy_model_forces(states, environment, n_elements, epsilon, rule, models)
-    return fused_model_forces(states, params, n_elements, epsilon, rule, models, loop)
+        return numpy_model_forces(states, environment, n_elements, epsilon, rule, models, quadrature)
+    return fused_model_forces(states, params, rule_of_multi, epsilon, rule, models, loop)
