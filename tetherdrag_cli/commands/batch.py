@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import os
 import shlex
 import signal
 import sys
@@ -37,27 +39,49 @@ def _parse_models(ctx: click.Context, param: click.Parameter, value: str) -> tup
     return names
 
 
-@contextmanager
-def _signals_as_exit() -> Iterator[None]:
-    """Let SIGTERM and SIGHUP (a closed terminal) unwind like Ctrl-C does, so that the
-    temporary output file is removed."""
+class _Interrupts:
+    """SIGINT, SIGTERM and SIGHUP set a flag instead of raising wherever Python happens to be
+    (a KeyboardInterrupt raised inside numpy or h5py is often swallowed, "Exception ignored");
+    the batch looks at the flag every 50 ms and stops. SIGXFSZ (a file-size limit) is ignored so
+    that a write beyond the limit fails with an error, reported as a full disk, instead of
+    killing the process."""
 
-    def handler(signum: int, frame: Any) -> None:
-        raise SystemExit(128 + signum)
+    def __init__(self) -> None:
+        self.signal: int | None = None
 
-    names = [n for n in ("SIGTERM", "SIGHUP") if hasattr(signal, n)]
-    previous: dict[int, Any] = {}
-    try:
-        for name in names:
-            number = getattr(signal, name)
-            previous[number] = signal.signal(number, handler)
-    except ValueError:  # not the main thread: leave the handlers alone
-        pass
-    try:
-        yield
-    finally:
-        for number, old in previous.items():
-            signal.signal(number, old)
+    def stop(self) -> bool:
+        return self.signal is not None
+
+    @contextmanager
+    def installed(self) -> Iterator[_Interrupts]:
+        def handler(signum: int, frame: Any) -> None:
+            if self.signal is None:
+                self.signal = signum
+
+        names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
+        previous: dict[int, Any] = {}
+        try:
+            for name in names:
+                number = getattr(signal, name)
+                previous[number] = signal.signal(number, handler)
+            if hasattr(signal, "SIGXFSZ"):
+                previous[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        except ValueError:  # not the main thread: leave the handlers alone
+            pass
+        try:
+            yield self
+        finally:
+            for number, old in previous.items():
+                signal.signal(number, old)
+
+    def exit(self, target: str) -> None:
+        """Say that nothing was written and exit with 128 + the signal's number, at once: the
+        temporary file is already removed, and a compute thread still finishing its run of
+        the reference (or loading numba) is not waited for."""
+        sys.stderr.write(f"interrupted: nothing written to {target}\n")
+        sys.stderr.flush()
+        sys.stdout.flush()
+        os._exit(128 + (self.signal or signal.SIGINT))
 
 
 def _progress_bar(console: Any) -> Any:
@@ -194,17 +218,26 @@ def batch(
       tetherdrag batch states.h5 --case cases/crosswind-main-tether.toml --out results.h5 \\
           --models multi --elements 20 --reference --workers 2
     """
-    from .console import make_console, stderr_is_terminal
+    from .console import make_console
 
     command_line = shlex.join(["tetherdrag", *sys.argv[1:]])
     err = make_console(stderr=True)
     if example is not None:
         if states is not None or template is not None or out is not None:
             raise click.UsageError("--example writes a state file; give it without STATES, --case or --out")
-        from ..studies.batch import write_example
+        from ..studies.batch import BatchInterrupted, write_example
 
-        with _signals_as_exit():
-            write_example(example, n_states, compression=compression, command_line=command_line)
+        with _Interrupts().installed() as interrupts:
+            try:
+                write_example(
+                    example,
+                    n_states,
+                    compression=compression,
+                    command_line=command_line,
+                    stop=interrupts.stop,
+                )
+            except BatchInterrupted:
+                interrupts.exit(example)
         if not quiet:
             err.print(
                 f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
@@ -217,8 +250,46 @@ def batch(
         raise click.UsageError(f"missing {', '.join(missing)} (or use --example OUT.h5 --states M)")
     assert states is not None and template is not None and out is not None
 
+    with _Interrupts().installed() as interrupts:
+        _run(
+            states,
+            template,
+            out,
+            elements,
+            rule,
+            reference,
+            reference_tolerance,
+            models,
+            chunk_size,
+            workers,
+            compression,
+            quiet,
+            command_line,
+            err,
+            interrupts,
+        )
+
+
+def _run(
+    states: str,
+    template: str,
+    out: str,
+    elements: int | None,
+    rule: str | None,
+    reference: bool,
+    reference_tolerance: float,
+    models: tuple[str, ...],
+    chunk_size: int,
+    workers: int,
+    compression: str,
+    quiet: bool,
+    command_line: str,
+    err: Any,
+    interrupts: _Interrupts,
+) -> None:
     from ..io.case import load_case
-    from ..studies.batch import options_for, run_batch
+    from ..studies.batch import BatchInterrupted, WorkerDied, options_for, run_batch
+    from .console import stderr_is_terminal
 
     case = load_case(template, require_segment=False)
     options = options_for(
@@ -233,7 +304,10 @@ def batch(
         compression=compression,
     )
     show = stderr_is_terminal() and not quiet
-    with _signals_as_exit():
+    run = functools.partial(
+        run_batch, states, case, out, options, command_line, stop=interrupts.stop, quick_start=True
+    )
+    try:
         if show:
             with _progress_bar(err) as bar:
                 task = bar.add_task("batch", total=None)
@@ -241,9 +315,13 @@ def batch(
                 def progress(done: int, total: int) -> None:
                     bar.update(task, completed=done, total=total, refresh=True)
 
-                summary = run_batch(states, case, out, options, command_line, progress)
+                summary = run(progress=progress)
         else:
-            summary = run_batch(states, case, out, options, command_line)
+            summary = run()
+    except BatchInterrupted:
+        interrupts.exit(out)
+    except WorkerDied as exc:
+        raise click.ClickException(str(exc)) from None
     if summary.not_converged:
         err.print(
             f"warning: the reference missed its tolerance {options.rtol:g} on {summary.not_converged:,} "

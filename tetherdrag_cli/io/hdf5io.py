@@ -10,14 +10,22 @@ arrays between files and memory and checks them; it computes no physics.
 - :class:`AtomicWriter` writes a new file under a temporary name in the target's directory and
   renames it to the target only when :meth:`AtomicWriter.commit` is called; on any failure or
   interruption the temporary file is removed, so nothing half-written ever appears under the
-  requested name.
+  requested name. Datasets compressed with ``gzip`` (shuffle + deflate) or stored raw are
+  written chunk by chunk with ``write_direct_chunk``: each chunk is shuffled and deflated (by
+  ISA-L, the ``isal`` package, or by zlib without it) in a pool of threads, and the file is the
+  same standard HDF5 file h5py's own filter would write, readable by any HDF5 library.
+- A full disk (or a file-size limit) while writing is a :class:`NoSpaceError`, one line naming
+  the file, with the temporary file removed.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import secrets
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -43,13 +51,23 @@ STATE_DESCRIPTIONS = {
     "diameter": "tether diameter",
 }
 #: Compression of written datasets: name -> h5py keyword arguments. ``gzip`` (deflate) is read
-#: by every HDF5 library; ``lzf`` is faster but needs h5py, PyTables or the LZF filter plugin.
+#: by every HDF5 library; ``lzf`` needs h5py, PyTables or the LZF filter plugin. ``gzip`` and
+#: ``none`` are written as direct chunks (:data:`DIRECT_CODECS`), ``lzf`` through h5py's filter.
 COMPRESSION: dict[str, dict[str, Any]] = {
     "gzip": {"compression": "gzip", "compression_opts": 1, "shuffle": True},
     "lzf": {"compression": "lzf", "shuffle": True},
     "none": {},
 }
 DEFAULT_COMPRESSION = "gzip"
+#: Compressions written as direct chunks, by whether they shuffle and deflate.
+DIRECT_CODECS = {"gzip": True, "none": False}
+#: The deflate level recorded in the file's filter (any reader inflates any level) and ISA-L's
+#: level used to deflate (0 to 3; 2 measured fastest on batch results, about 2 % larger than
+#: zlib's level 1).
+DEFLATE_LEVEL = 1
+ISAL_LEVEL = 2
+#: Compressed chunks waiting to be stored, per compression thread (bounds the memory).
+PENDING_PER_THREAD = 8
 #: Rows per HDF5 chunk of written datasets (768 KiB for (rows, 3) float64); fewer when the
 #: file has fewer rows.
 CHUNK_ROWS = 32768
@@ -59,6 +77,171 @@ CHUNK_ROWS = 32768
 WRITE_CACHE_BYTES = 1 << 20
 #: Chunk cache per dataset [bytes] of state files being read (their chunking is the user's).
 READ_CACHE_BYTES = 4 << 20
+
+
+class NoSpaceError(InputError):
+    """The disk (or the process's file-size limit) filled up while writing ``path``."""
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__(str(path), "", "no space left on the device")
+        self.args = (f"no space left writing {path}",)
+
+
+#: errno values that mean "the file cannot grow": no space, quota, file-size limit.
+NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+#: The same as HDF5 reports them inside its messages.
+NO_SPACE_TEXTS = ("errno = 28", "errno = 122", "errno = 27", "No space left", "File too large", "quota")
+
+
+def is_no_space(exc: BaseException) -> bool:
+    """Whether ``exc`` (an ``OSError`` from Python or from HDF5 through h5py) means a full disk."""
+    if isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS:
+        return True
+    return isinstance(exc, OSError) and any(text in str(exc) for text in NO_SPACE_TEXTS)
+
+
+def compression_threads() -> int:
+    """Threads that compress chunks: the CPUs this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _deflate() -> Callable[[Any, int], bytes]:
+    try:
+        from isal import isal_zlib
+    except ImportError:  # pragma: no cover - isal is a dependency; zlib gives the same format
+        import zlib
+
+        return lambda data, _level: zlib.compress(data, DEFLATE_LEVEL)
+    return lambda data, level: isal_zlib.compress(data, level)
+
+
+def shuffle_bytes(block: NDArray[Any]) -> NDArray[np.uint8]:
+    """HDF5's shuffle filter: byte ``k`` of every element, then byte ``k + 1``, ... (a copy)."""
+    raw = np.ascontiguousarray(block).view(np.uint8).reshape(-1, block.dtype.itemsize)
+    return np.ascontiguousarray(raw.T)
+
+
+def unshuffle_bytes(data: bytes | NDArray[Any], dtype: np.dtype[Any]) -> NDArray[Any]:
+    """The inverse of :func:`shuffle_bytes`: a flat array of ``dtype``."""
+    raw = np.frombuffer(data, dtype=np.uint8).reshape(dtype.itemsize, -1)
+    return np.ascontiguousarray(raw.T).view(dtype).ravel()
+
+
+def encode_chunk(block: NDArray[Any], shuffle_deflate: bool) -> bytes:
+    """A full HDF5 chunk as stored: shuffled and deflated (zlib format), or raw bytes."""
+    if not shuffle_deflate:
+        return np.ascontiguousarray(block).tobytes()
+    data = shuffle_bytes(block) if block.dtype.itemsize > 1 else np.ascontiguousarray(block).view(np.uint8)
+    return _DEFLATE(data, ISAL_LEVEL)
+
+
+_DEFLATE = _deflate()
+
+
+def _inflate() -> Callable[[bytes, int], bytes]:
+    try:
+        from isal import isal_zlib
+    except ImportError:  # pragma: no cover - isal is a dependency
+        import zlib
+
+        return lambda data, size: zlib.decompress(data, bufsize=size)
+    return lambda data, size: isal_zlib.decompress(data, bufsize=size)
+
+
+_INFLATE = _inflate()
+#: HDF5's filter identifiers of the filters read directly.
+FILTER_DEFLATE = 1
+FILTER_SHUFFLE = 2
+
+
+class CorruptChunkError(Exception):
+    """A chunk that does not decode (bad deflate stream or wrong size)."""
+
+
+class _DirectRows:
+    """Rows of a chunked dataset read chunk by chunk, inflated without HDF5's filter pipeline.
+
+    Used where the dataset is chunked by whole rows and its filters are deflate, shuffle then
+    deflate, or none: then ``read_direct_chunk`` and ISA-L's inflate (in threads) give the
+    same bytes as h5py's filters, about three times faster. ``None`` from :meth:`open` means
+    "read it through h5py".
+    """
+
+    def __init__(self, dataset: Any, chunk_rows: int, shuffle: bool, deflate: bool) -> None:
+        self.dataset = dataset
+        self.chunk_rows = chunk_rows
+        self.shuffle = shuffle
+        self.deflate = deflate
+        self.n_rows = int(dataset.shape[0])
+        self.row_shape = tuple(dataset.shape[1:])
+        self.dtype = dataset.dtype
+        self._cached: tuple[int, NDArray[Any]] | None = None
+
+    @staticmethod
+    def open(dataset: Any) -> _DirectRows | None:
+        import h5py
+
+        try:
+            plist = dataset.id.get_create_plist()
+            if plist.get_layout() != h5py.h5d.CHUNKED or dataset.chunks is None:
+                return None
+            if tuple(dataset.chunks[1:]) != tuple(dataset.shape[1:]):
+                return None
+            filters = [plist.get_filter(i)[0] for i in range(plist.get_nfilters())]
+        except Exception:  # anything unusual: h5py's own path
+            return None
+        if filters not in ([], [FILTER_DEFLATE], [FILTER_SHUFFLE, FILTER_DEFLATE]):
+            return None
+        return _DirectRows(dataset, int(dataset.chunks[0]), FILTER_SHUFFLE in filters, bool(filters))
+
+    def chunk_bytes(self, index: int) -> bytes:
+        """The stored bytes of chunk ``index`` (the calling thread talks to HDF5)."""
+        offset = (index * self.chunk_rows, *([0] * len(self.row_shape)))
+        mask, data = self.dataset.id.read_direct_chunk(offset)
+        if mask != 0:  # a filter was skipped for this chunk: let HDF5 sort it out
+            return b""
+        return bytes(data)
+
+    def decode(self, index: int, data: bytes) -> NDArray[Any]:
+        """Chunk ``index`` as an array of rows (runs in any thread: no HDF5 call)."""
+        count = self.chunk_rows * int(np.prod(self.row_shape, dtype=np.int64))
+        size = count * self.dtype.itemsize
+        try:
+            raw = _INFLATE(data, size) if self.deflate else data
+        except Exception as exc:
+            raise CorruptChunkError(f"chunk {index} does not inflate ({exc})") from None
+        if len(raw) != size:
+            raise CorruptChunkError(f"chunk {index} has {len(raw)} bytes, expected {size}")
+        flat = unshuffle_bytes(raw, self.dtype) if self.shuffle else np.frombuffer(raw, dtype=self.dtype)
+        return flat.reshape(self.chunk_rows, *self.row_shape)
+
+    def read(self, start: int, stop: int, pool: ThreadPoolExecutor | None) -> NDArray[np.float64]:
+        """Rows ``start:stop`` as float64 (native byte order)."""
+        first, last = start // self.chunk_rows, (stop - 1) // self.chunk_rows
+        indices = list(range(first, last + 1))
+        blocks: dict[int, Any] = {}
+        if self._cached is not None and self._cached[0] in indices:
+            blocks[self._cached[0]] = self._cached[1]
+        todo = [i for i in indices if i not in blocks]
+        stored = {i: self.chunk_bytes(i) for i in todo}
+        if any(len(data) == 0 for data in stored.values()):
+            return np.asarray(self.dataset[start:stop], dtype=np.float64)
+        if pool is not None and len(todo) > 1:
+            futures = {i: pool.submit(self.decode, i, stored[i]) for i in todo}
+            for i, future in futures.items():
+                blocks[i] = future.result()
+        else:
+            for i in todo:
+                blocks[i] = self.decode(i, stored[i])
+        out = np.empty((stop - start, *self.row_shape), dtype=np.float64)
+        for i in indices:
+            lo, hi = max(start, i * self.chunk_rows), min(stop, (i + 1) * self.chunk_rows)
+            out[lo - start : hi - start] = blocks[i][lo - i * self.chunk_rows : hi - i * self.chunk_rows]
+        self._cached = (last, blocks[last])
+        return out
 
 
 def _name(dataset: str) -> str:
@@ -124,6 +307,10 @@ class StateReader:
             )
         self.default_diameter = default_diameter
         self.n_states = int(self._datasets[VECTOR_DATASETS[0]].shape[0])
+        self._direct = {name: _DirectRows.open(ds) for name, ds in self._datasets.items()}
+        self._pool: ThreadPoolExecutor | None = None
+        if any(self._direct.values()):
+            self._pool = ThreadPoolExecutor(compression_threads(), thread_name_prefix="tetherdrag-inflate")
 
     def _check_structure(self, h5py: Any) -> tuple[dict[str, Any], bool]:
         group = self._file.get(STATE_GROUP)
@@ -171,19 +358,37 @@ class StateReader:
 
     def close(self) -> None:
         """Close the file."""
+        if getattr(self, "_pool", None) is not None:
+            assert self._pool is not None
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
         self._file.close()
+
+    def _rows(self, name: str, start: int, stop: int) -> NDArray[np.float64]:
+        direct = self._direct.get(name)
+        try:
+            if direct is not None:
+                return direct.read(start, stop, self._pool)
+            return np.asarray(self._datasets[name][start:stop], dtype=np.float64)
+        except CorruptChunkError as exc:
+            raise InputError(
+                self.path, f"{_name(name)} rows {start} to {stop - 1}", f"corrupted: {exc}"
+            ) from None
+        except OSError as exc:  # HDF5 cannot read or inflate a chunk
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise InputError(
+                self.path, f"{_name(name)} rows {start} to {stop - 1}", f"cannot be read ({message})"
+            ) from None
 
     def read(self, start: int, stop: int) -> StateChunk:
         """Rows ``start:stop``, checked; raises :class:`InputError` at the first bad row."""
-        arrays = {
-            name: np.asarray(self._datasets[name][start:stop], dtype=np.float64) for name in VECTOR_DATASETS
-        }
+        arrays = {name: self._rows(name, start, stop) for name in VECTOR_DATASETS}
         if self.has_diameter:
-            diameter = np.asarray(self._datasets[DIAMETER_DATASET][start:stop], dtype=np.float64)
+            diameter = self._rows(DIAMETER_DATASET, start, stop)
         else:
             assert self.default_diameter is not None
             diameter = np.full(stop - start, float(self.default_diameter))
-        bad = first_bad_row(arrays, diameter, self.has_diameter)
+        bad = None if rows_look_good(arrays, diameter) else first_bad_row(arrays, diameter, self.has_diameter)
         if bad is not None:
             dataset, row, message = bad
             raise InputError(self.path, f"{_name(dataset)} row {start + row}", message)
@@ -191,6 +396,20 @@ class StateReader:
             arrays["q_upper"], arrays["q_lower"], arrays["dq_upper"], arrays["dq_lower"], diameter
         )
         return StateChunk(start, states)
+
+
+def rows_look_good(arrays: Mapping[str, NDArray[np.float64]], diameter: NDArray[np.float64]) -> bool:
+    """Whether every row passes the rules of :func:`first_bad_row`, by whole-array reductions
+    (fast); where it returns False, :func:`first_bad_row` finds the row."""
+    for name in VECTOR_DATASETS:
+        if not np.isfinite(arrays[name]).all():
+            return False
+    if not (np.isfinite(diameter).all() and (diameter > 0.0).all()):
+        return False
+    t = arrays["q_upper"] - arrays["q_lower"]
+    with np.errstate(over="ignore", invalid="ignore"):
+        length_sq = np.einsum("mk,mk->m", t, t)
+    return bool(np.isfinite(length_sq).all() and (length_sq > 0.0).all())
 
 
 def first_bad_row(
@@ -260,6 +479,22 @@ def _chunks(n_rows: int, row_shape: tuple[int, ...]) -> tuple[int, ...]:
     return (max(1, min(n_rows, CHUNK_ROWS)), *row_shape)
 
 
+class _Staged:
+    """Rows of one dataset waiting to fill an HDF5 chunk (direct-chunk writing)."""
+
+    def __init__(self, dataset: Any, chunk_rows: int) -> None:
+        self.dataset = dataset
+        self.chunk_rows = chunk_rows
+        self.n_rows = int(dataset.shape[0])
+        self.next_row = 0  # rows received so far
+        self.buffer: NDArray[Any] | None = None
+        self.filled = 0
+
+    def new_buffer(self) -> NDArray[Any]:
+        # Zeros beyond the last row: the dataset's fill value, never read inside its extent.
+        return np.zeros((self.chunk_rows, *self.dataset.shape[1:]), dtype=self.dataset.dtype)
+
+
 class AtomicWriter:
     """A new HDF5 file written under a temporary name and renamed to ``path`` on commit.
 
@@ -277,14 +512,22 @@ class AtomicWriter:
         Attributes of groups (created if the datasets did not create them).
     compression : str
         A key of :data:`COMPRESSION`.
+    threads : int, optional
+        Threads compressing chunks (default :func:`compression_threads`).
 
     Use as a context manager: leaving the block without :meth:`commit` (an exception, a
     KeyboardInterrupt, a SystemExit) closes and deletes the temporary file.
+
+    With ``gzip`` and ``none``, rows must be written in order (each dataset from row 0 up); a
+    chunk is encoded as soon as its rows are there and stored in order by the calling thread
+    (h5py is not called from the pool).
 
     Raises
     ------
     InputError
         If the directory of ``path`` does not exist or cannot be written.
+    NoSpaceError
+        If the disk fills up (then the temporary file is removed).
     """
 
     def __init__(
@@ -295,6 +538,7 @@ class AtomicWriter:
         attrs: Mapping[str, Any],
         groups: Mapping[str, Mapping[str, Any]] | None = None,
         compression: str = DEFAULT_COMPRESSION,
+        threads: int | None = None,
     ) -> None:
         import h5py
 
@@ -312,30 +556,44 @@ class AtomicWriter:
         self.temporary = tmp
         self._committed = False
         self._file: Any = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: deque[tuple[Any, tuple[int, ...], Future[bytes]]] = deque()
+        self._staged: dict[str, _Staged] = {}
+        self._direct = compression in DIRECT_CODECS
+        self._shuffle_deflate = DIRECT_CODECS.get(compression, False)
+        self._threads = threads or compression_threads()
         try:
             self._file = h5py.File(tmp, "w-", rdcc_nbytes=WRITE_CACHE_BYTES)
         except OSError as exc:
             raise InputError(str(path), "", f"cannot write ({exc})") from None
         try:
-            for key, value in attrs.items():
-                self._file.attrs[key] = value
-            options = COMPRESSION[compression]
-            self._datasets: dict[str, Any] = {}
-            for spec in datasets:
-                ds = self._file.create_dataset(
-                    spec.path,
-                    shape=(n_rows, *spec.row_shape),
-                    dtype=spec.dtype,
-                    chunks=_chunks(n_rows, spec.row_shape),
-                    **options,
-                )
-                for key, value in spec.attrs.items():
-                    ds.attrs[key] = value
-                self._datasets[spec.path.strip("/")] = ds
-            for name, group_attrs in (groups or {}).items():
-                group = self._file.require_group(name)
-                for key, value in group_attrs.items():
-                    group.attrs[key] = value
+            with self._space_errors():
+                for key, value in attrs.items():
+                    self._file.attrs[key] = value
+                options = COMPRESSION[compression]
+                if compression == "gzip":
+                    options = {**options, "compression_opts": DEFLATE_LEVEL}
+                self._datasets: dict[str, Any] = {}
+                for spec in datasets:
+                    chunks = _chunks(n_rows, spec.row_shape)
+                    ds = self._file.create_dataset(
+                        spec.path,
+                        shape=(n_rows, *spec.row_shape),
+                        dtype=spec.dtype,
+                        chunks=chunks,
+                        **options,
+                    )
+                    for key, value in spec.attrs.items():
+                        ds.attrs[key] = value
+                    self._datasets[spec.path.strip("/")] = ds
+                    if self._direct:
+                        self._staged[spec.path.strip("/")] = _Staged(ds, chunks[0])
+                for name, group_attrs in (groups or {}).items():
+                    group = self._file.require_group(name)
+                    for key, value in group_attrs.items():
+                        group.attrs[key] = value
+            if self._direct:
+                self._pool = ThreadPoolExecutor(self._threads, thread_name_prefix="tetherdrag-deflate")
         except BaseException:
             self._discard()
             raise
@@ -349,26 +607,118 @@ class AtomicWriter:
         if not self._committed:
             self._discard()
 
+    def _space_errors(self) -> Any:
+        """A context that turns a full disk into :class:`NoSpaceError` naming the target."""
+        writer = self
+
+        class _Guard:
+            def __enter__(self) -> None:
+                return None
+
+            def __exit__(self, kind: Any, value: Any, tb: Any) -> bool:
+                if value is not None and is_no_space(value):
+                    raise NoSpaceError(writer.path) from None
+                return False
+
+        return _Guard()
+
     def write(self, start: int, arrays: Mapping[str, NDArray[Any]]) -> None:
         """Write ``arrays`` (dataset path -> rows) at rows ``start:start + len(rows)``."""
-        for name, rows in arrays.items():
-            self._datasets[name.strip("/")][start : start + len(rows)] = rows
+        with self._space_errors():
+            if not self._direct:
+                for name, rows in arrays.items():
+                    self._datasets[name.strip("/")][start : start + len(rows)] = rows
+                return
+            for name, rows in arrays.items():
+                self._stage(self._staged[name.strip("/")], start, rows)
+            self._store(len(self._pending) > PENDING_PER_THREAD * self._threads)
+
+    def _stage(self, staged: _Staged, start: int, rows: NDArray[Any]) -> None:
+        if start != staged.next_row:
+            raise ValueError(
+                f"{staged.dataset.name}: rows must be written in order (got row {start}, "
+                f"expected {staged.next_row})"
+            )
+        n = len(rows)
+        if staged.next_row + n > staged.n_rows:
+            raise ValueError(f"{staged.dataset.name}: rows beyond {staged.n_rows}")
+        size = staged.chunk_rows
+        position = 0
+        while position < n:
+            row = staged.next_row + position  # row of the file that rows[position] is
+            if staged.filled == 0 and n - position >= size:
+                self._submit(staged, row, rows[position : position + size])
+                position += size
+                continue
+            if staged.buffer is None:
+                staged.buffer = staged.new_buffer()
+            take = min(size - staged.filled, n - position)
+            staged.buffer[staged.filled : staged.filled + take] = rows[position : position + take]
+            staged.filled += take
+            position += take
+            if staged.filled == size or row + take == staged.n_rows:
+                self._submit(staged, row + take - staged.filled, staged.buffer)
+                staged.buffer, staged.filled = None, 0
+        staged.next_row += n
+
+    def _submit(self, staged: _Staged, row: int, block: NDArray[Any]) -> None:
+        assert self._pool is not None
+        if len(block) < staged.chunk_rows:  # the file's last chunk, from the caller's rows
+            padded = staged.new_buffer()
+            padded[: len(block)] = block
+            block = padded
+        offset = (row, *([0] * (staged.dataset.ndim - 1)))
+        future = self._pool.submit(encode_chunk, block, self._shuffle_deflate)
+        self._pending.append((staged.dataset, offset, future))
+
+    def _store(self, wait: bool) -> None:
+        """Store encoded chunks in order: those done, and with ``wait`` until few are left."""
+        while self._pending:
+            dataset, offset, future = self._pending[0]
+            if not future.done() and not (wait and len(self._pending) > self._threads):
+                return
+            data = future.result()
+            self._pending.popleft()
+            dataset.id.write_direct_chunk(offset, data, filter_mask=0)
 
     def set_attrs(self, attrs: Mapping[str, Any]) -> None:
         """Set (or overwrite) attributes of the root group."""
-        for key, value in attrs.items():
-            self._file.attrs[key] = value
+        with self._space_errors():
+            for key, value in attrs.items():
+                self._file.attrs[key] = value
 
     def commit(self) -> None:
-        """Close the file and rename it to the requested path."""
-        self._file.close()
-        os.replace(self.temporary, self.path)
+        """Store the last chunks, close the file and rename it to the requested path."""
+        with self._space_errors():
+            for staged in self._staged.values():
+                if staged.next_row != staged.n_rows:
+                    raise ValueError(
+                        f"{staged.dataset.name}: {staged.next_row} of {staged.n_rows} rows written"
+                    )
+            while self._pending:
+                dataset, offset, future = self._pending.popleft()
+                dataset.id.write_direct_chunk(offset, future.result(), filter_mask=0)
+            self._shutdown_pool()
+            self._file.close()
+            os.replace(self.temporary, self.path)
         self._committed = True
+
+    def _shutdown_pool(self) -> None:
+        if self._pool is not None:
+            for _, _, future in self._pending:
+                future.cancel()
+            self._pending.clear()
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
     def _discard(self) -> None:
         try:
+            self._shutdown_pool()
             if self._file is not None:
-                self._file.close()
+                try:
+                    self._file.close()
+                except OSError:  # a full disk: the file is removed below either way
+                    pass
         finally:
             self.temporary.unlink(missing_ok=True)
 

@@ -25,8 +25,12 @@ note's printed ``document`` rule) are applied afterwards to ``D`` and ``M1`` by
 
 from __future__ import annotations
 
+import importlib.abc
 import os
-from collections.abc import Callable, Sequence
+import sys
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,6 +58,12 @@ NOTE_LAW = ("NoteLaw", "note")
 NUMPY_ELEMENT_BUDGET = 100_000
 #: Environment variable that disables numba.
 NO_NUMBA_VARIABLE = "TETHERDRAG_NO_NUMBA"
+
+#: Modules numba imports while it loads that the compiled loop does not need: ``coverage`` (to
+#: report compiled lines when coverage.py runs) and ``scipy.linalg`` (to find out whether
+#: ``np.dot`` and friends can be compiled), together about 0.2 s of a 1 s run. With
+#: ``quick_start`` (the command line) they are skipped unless already imported.
+SKIPPED_WHILE_LOADING = ("coverage", "scipy.linalg")
 
 _MODEL_INDEX = {name: i for i, name in enumerate(MODEL_NAMES)}
 _QUANTITY_INDEX = {"total": 0, "moment": 1, "upper": 2, "lower": 3}
@@ -135,25 +145,71 @@ def numba_enabled() -> bool:
 
 
 _COMPILED: dict[str, Callable[..., None]] = {}
+_LOADING = threading.Lock()
 
 
-def compiled_loop() -> Callable[..., None] | None:
+class _SkipImports(importlib.abc.MetaPathFinder):
+    """An import hook that makes :data:`SKIPPED_WHILE_LOADING` fail to import."""
+
+    def find_spec(self, name: str, path: Any, target: Any = None) -> None:
+        if name in SKIPPED_WHILE_LOADING:
+            raise ImportError(f"{name} is not imported while the compiled loop loads")
+        return None
+
+
+@contextmanager
+def _skipping_imports(active: bool) -> Iterator[None]:
+    hook = _SkipImports()
+    if active:
+        sys.meta_path.insert(0, hook)
+    try:
+        yield
+    finally:
+        if active:
+            sys.meta_path.remove(hook)
+
+
+def compiled_loop(quick_start: bool = False) -> Callable[..., None] | None:
     """The numba-compiled loop, or ``None`` when numba is missing or disabled.
 
     The first call in a process imports numba (about 0.3 s) and compiles the loop, or loads
-    it from numba's cache; compilation happens at the first evaluation, not here.
+    it from numba's cache; compilation happens at the first evaluation, not here (see
+    :func:`warm_up`). With ``quick_start``, numba is imported without
+    :data:`SKIPPED_WHILE_LOADING`.
     """
     if not numba_enabled():
         return None
-    if "loop" not in _COMPILED:
-        try:
-            import numba  # noqa: F401
-        except ImportError:
-            return None
-        from . import fast_kernel
+    with _LOADING:
+        if "loop" not in _COMPILED:
+            try:
+                with _skipping_imports(quick_start):
+                    import numba  # noqa: F401
+            except ImportError:
+                return None
+            from . import fast_kernel
 
-        _COMPILED["loop"] = fast_kernel.fused_loop
+            _COMPILED["loop"] = fast_kernel.fused_loop
     return _COMPILED["loop"]
+
+
+def warm_up(environment: Environment, quick_start: bool = False) -> str:
+    """Import numba and load (or compile) the compiled loop now, with one state; returns
+    :func:`kernel_name`. Meant for a thread that runs while the caller reads its input.
+
+    With ``quick_start`` (the command line's choice), numba loads without
+    :data:`SKIPPED_WHILE_LOADING`; numba's BLAS-backed functions then stay unavailable to
+    code numba compiles later in the same process (this tool's kernels use none).
+    """
+    params = kernel_parameters(environment)
+    if params is None or not numba_enabled():
+        return "numpy"
+    loop = compiled_loop(quick_start)
+    if loop is None:
+        return "numpy"
+    one = SegmentStates.from_arrays([0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1e-3)
+    with _LOADING, _skipping_imports(quick_start):
+        fused_model_forces(one, params, midpoint_rule(1), 1e-6, DEFAULT_RULE, MODEL_NAMES, loop)
+    return "numba"
 
 
 def kernel_name(environment: Environment) -> str:

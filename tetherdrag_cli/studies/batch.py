@@ -19,12 +19,15 @@ No printing and no click here: progress is reported through a callback.
 from __future__ import annotations
 
 import functools
+import os
 import signal
 import sys
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -34,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..errors import InputError
+from ..errors import InputError, TetherDragError
 from ..io.case import Case
 from ..io.hdf5io import (
     DEFAULT_COMPRESSION,
@@ -73,6 +76,23 @@ ERROR_DESCRIPTIONS = {
 }
 
 ProgressCallback = Callable[[int, int], None]
+StopCallback = Callable[[], bool]
+#: How often [s] the driver looks at its stop callback while it waits for a chunk.
+POLL_SECONDS = 0.05
+#: How often [s] a worker process checks that its parent is still alive.
+PARENT_POLL_SECONDS = 0.25
+
+
+class BatchInterrupted(Exception):
+    """The run was asked to stop (``stop()`` returned True); nothing was written."""
+
+
+class WorkerDied(TetherDragError):
+    """A worker process ended without returning its chunk (killed, or out of memory)."""
+
+
+def _never() -> bool:
+    return False
 
 
 @dataclass(frozen=True)
@@ -184,11 +204,16 @@ def result_paths(options: BatchOptions) -> list[str]:
 
 
 def compute_chunk(
-    states: SegmentStates, environment: Environment, options: BatchOptions
+    states: SegmentStates,
+    environment: Environment,
+    options: BatchOptions,
+    stop: StopCallback = _never,
 ) -> dict[str, NDArray[Any]]:
     """The results of ``M`` states: dataset path -> array with ``M`` rows (see :func:`result_paths`).
 
     Pure: the same states give bit-identical arrays whatever else is computed with them.
+    ``stop`` is asked between runs of the reference; when it returns True the computation
+    ends with :class:`BatchInterrupted`.
     """
     from ..physics.fast import model_forces, state_rows
 
@@ -207,6 +232,8 @@ def compute_chunk(
     converged = np.empty(m, dtype=bool)
     intervals = np.empty(m, dtype=np.int32)
     for start in range(0, m, REFERENCE_STATES_PER_CALL):
+        if stop():
+            raise BatchInterrupted()
         part = state_rows(states, start, start + REFERENCE_STATES_PER_CALL)
         stop = start + len(part)
         result = reference_load(part, environment, rtol=options.rtol)
@@ -301,23 +328,45 @@ def _file_attrs(
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(environment: Environment, options: BatchOptions) -> None:
+def _watch_parent(parent: int) -> None:
+    """End this worker as soon as its parent is gone (killed with SIGKILL, say): the worker
+    would otherwise compute on, holding the caller's terminal and pipes."""
+    while True:
+        time.sleep(PARENT_POLL_SECONDS)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _init_worker(environment: Environment, options: BatchOptions, parent: int, quick_start: bool) -> None:
     # Ctrl-C (and a closed terminal's SIGHUP) go to the whole process group: the parent
-    # handles them, removes its temporary file and stops the workers. A worker ignores Ctrl-C
-    # and ends quietly on SIGTERM or SIGHUP (not through the parent's handlers it inherited).
+    # handles them, removes its temporary file and ends the workers. A worker ignores Ctrl-C
+    # and ends at once on SIGTERM or SIGHUP (not through the parent's handlers it inherited).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     for name in ("SIGTERM", "SIGHUP"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), signal.SIG_DFL)
+    if sys.platform.startswith("linux"):  # the kernel sends SIGTERM when the parent dies
+        try:
+            import ctypes
+
+            ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the watcher suffices
+            pass
+    if os.getppid() != parent:  # the parent died before the hook was set
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
     _WORKER["environment"] = environment
     _WORKER["options"] = options
+    from ..physics.fast import warm_up
+
+    warm_up(environment, quick_start)
 
 
 def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
     return compute_chunk(states, _WORKER["environment"], _WORKER["options"])
 
 
-def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecutor:
+def _pool(environment: Environment, options: BatchOptions, quick_start: bool) -> ProcessPoolExecutor:
     import multiprocessing
 
     # fork: workers start with this process's imports (numpy, h5py); spawn elsewhere.
@@ -326,8 +375,21 @@ def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecuto
         max_workers=options.workers,
         mp_context=multiprocessing.get_context(method),
         initializer=_init_worker,
-        initargs=(environment, options),
+        initargs=(environment, options, os.getpid(), quick_start),
     )
+
+
+def _end_workers(pool: Executor) -> None:
+    """Stop a pool at once: cancel what is queued and terminate worker processes."""
+    processes = getattr(pool, "_processes", None) or {}
+    for process in list(processes.values()):
+        try:
+            process.terminate()
+        except (OSError, AttributeError):  # pragma: no cover - already gone
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in list(processes.values()):
+        process.join(timeout=1.0)
 
 
 def _chunks(reader: StateReader, size: int, rule: str) -> Iterator[tuple[int, SegmentStates]]:
@@ -361,6 +423,8 @@ def run_batch(
     options: BatchOptions,
     command_line: str = "",
     progress: ProgressCallback | None = None,
+    stop: StopCallback | None = None,
+    quick_start: bool = False,
 ) -> BatchSummary:
     """Evaluate the models (and the reference) on every state of a file and write the results.
 
@@ -380,6 +444,12 @@ def run_batch(
         Recorded in the result file.
     progress : callable, optional
         Called as ``progress(states_done, n_states)`` after each chunk is written.
+    stop : callable, optional
+        Asked every :data:`POLL_SECONDS` while the run waits, and between chunks; when it
+        returns True the run ends with :class:`BatchInterrupted` (workers terminated, the
+        temporary file removed) within about that time plus one run of the reference.
+    quick_start : bool
+        Load numba without the modules it does not need here (``fast.warm_up``).
 
     Returns
     -------
@@ -387,6 +457,12 @@ def run_batch(
 
     Raises
     ------
+    BatchInterrupted
+        ``stop()`` returned True.
+    WorkerDied
+        A worker process ended without returning its chunk.
+    NoSpaceError
+        The disk filled up (an ``InputError``: one line, exit 2).
     InputError
         A bad state file (naming the dataset and the first bad row), a missing diameter, an
         output that would overwrite the input, or an output directory that cannot be written.
@@ -403,68 +479,93 @@ def run_batch(
     1000
     """
     began = time.perf_counter()
+    stop = stop or _never
     if same_file(states_path, out_path):
         raise InputError(str(out_path), "", "the output file would overwrite the state file")
-    from ..physics.fast import kernel_name
+    from ..physics.fast import kernel_name, warm_up
 
     environment = case.environment
-    with StateReader(states_path, template_diameter(case)) as reader:
-        m = reader.n_states
-        specs, groups = _specs(options)
-        source = "states" if reader.has_diameter else "template"
-        attrs = _file_attrs(case, str(states_path), options, m, source, command_line)
-        kernel = kernel_name(environment)
-        attrs["kernel"] = kernel
-        with AtomicWriter(out_path, m, specs, attrs, groups, options.compression) as writer:
-            not_converged = 0
-            worst = 0.0
-            if progress is not None:
-                progress(0, m)
+    # One worker: a thread computes chunks while this one reads and writes (the compiled loop
+    # releases the GIL); it first imports numba and loads the compiled loop, while this thread
+    # opens and reads the input. More: processes, which do the same in parallel. Either way
+    # at most 2 W chunks are in flight, written in order.
+    pool: Executor
+    if options.workers == 1:
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tetherdrag-compute")
+        pool.submit(warm_up, environment, quick_start)
+        task: Callable[[SegmentStates], dict[str, NDArray[Any]]] = functools.partial(
+            compute_chunk, environment=environment, options=options, stop=stop
+        )
+    else:
+        pool = _pool(environment, options, quick_start)
+        task = _worker_chunk
+    finished = False
 
-            def store(start: int, result: dict[str, NDArray[Any]]) -> None:
-                nonlocal not_converged, worst
-                writer.write(start, result)
-                if options.reference:
-                    not_converged += int(np.count_nonzero(~result["results/reference/converged"]))
-                    worst = max(worst, float(np.max(result["results/reference/error_estimate"])))
-                if progress is not None:
-                    rows = len(result[f"results/{options.models[0]}/total"])
-                    progress(start + rows, m)
+    def check() -> None:
+        if stop():
+            raise BatchInterrupted()
 
-            # One worker: a thread computes the next chunk while this one reads and writes
-            # (the compiled loop releases the GIL). More: processes, which import numba and
-            # load the compiled loop themselves, in parallel, while this one reads the first
-            # chunks. Either way at most 2 W chunks are in flight, written in order.
-            pool: Executor
-            if options.workers == 1:
-                pool = ThreadPoolExecutor(max_workers=1)
-                task: Callable[[SegmentStates], dict[str, NDArray[Any]]] = functools.partial(
-                    compute_chunk, environment=environment, options=options
-                )
-            else:
-                pool = _pool(environment, options)
-                task = _worker_chunk
-
-            def submit(states: SegmentStates) -> Future[dict[str, NDArray[Any]]]:
-                return pool.submit(task, states)
-
-            pending: deque[tuple[int, Future[dict[str, NDArray[Any]]]]] = deque()
+    def result(future: Future[dict[str, NDArray[Any]]]) -> dict[str, NDArray[Any]]:
+        while True:
             try:
+                return future.result(timeout=POLL_SECONDS)
+            except TimeoutError:
+                check()
+
+    try:
+        check()
+        with StateReader(states_path, template_diameter(case)) as reader:
+            m = reader.n_states
+            specs, groups = _specs(options)
+            source = "states" if reader.has_diameter else "template"
+            attrs = _file_attrs(case, str(states_path), options, m, source, command_line)
+            kernel = kernel_name(environment)
+            attrs["kernel"] = kernel
+            with AtomicWriter(out_path, m, specs, attrs, groups, options.compression) as writer:
+                not_converged = 0
+                worst = 0.0
+                if progress is not None:
+                    progress(0, m)
+
+                def store(start: int, chunk: dict[str, NDArray[Any]]) -> None:
+                    nonlocal not_converged, worst
+                    writer.write(start, chunk)
+                    if options.reference:
+                        not_converged += int(np.count_nonzero(~chunk["results/reference/converged"]))
+                        worst = max(worst, float(np.max(chunk["results/reference/error_estimate"])))
+                    if progress is not None:
+                        rows = len(chunk[f"results/{options.models[0]}/total"])
+                        progress(start + rows, m)
+
+                pending: deque[tuple[int, Future[dict[str, NDArray[Any]]]]] = deque()
                 for start, states in _chunks(reader, options.chunk_size, options.rule):
-                    pending.append((start, submit(states)))
+                    check()
+                    pending.append((start, pool.submit(task, states)))
                     while len(pending) >= 2 * options.workers:
                         first, future = pending.popleft()
-                        store(first, future.result())
+                        store(first, result(future))
                 while pending:
                     first, future = pending.popleft()
-                    store(first, future.result())
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
-            if options.reference:
-                writer.set_attrs(
-                    {"reference_not_converged": not_converged, "reference_worst_estimate": worst}
-                )
-            writer.commit()
+                    store(first, result(future))
+                check()
+                if options.reference:
+                    writer.set_attrs(
+                        {"reference_not_converged": not_converged, "reference_worst_estimate": worst}
+                    )
+                writer.commit()
+        finished = True
+    except BrokenProcessPool:
+        raise WorkerDied(
+            f"a worker process ended without returning its chunk (killed, or out of memory); "
+            f"nothing written to {out_path}"
+        ) from None
+    finally:
+        if finished:
+            pool.shutdown(wait=True)
+        elif options.workers == 1:  # the thread ends after its current run (it asks stop())
+            pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            _end_workers(pool)
     return BatchSummary(
         Path(out_path),
         m,
@@ -482,12 +583,15 @@ def write_example(
     chunk_size: int = DEFAULT_CHUNK_SIZE,
     compression: str = DEFAULT_COMPRESSION,
     command_line: str = "",
+    stop: StopCallback | None = None,
 ) -> Path:
     """Write a synthetic state file: ``n_states`` instants of a crosswind orbit (:mod:`.synthetic`).
 
     The file has ``/states/*`` (with ``/states/diameter``) and ``/time`` (M,) [s], written in
     chunks (memory independent of ``n_states``) to a temporary name renamed at the end.
+    ``stop`` as in :func:`run_batch`.
     """
+    stop = stop or _never
     if n_states < 1:
         raise ValueError(f"n_states must be >= 1, got {n_states}")
     orbit = orbit or CrosswindOrbit()
@@ -504,10 +608,14 @@ def write_example(
     }
     with AtomicWriter(out_path, n_states, specs, attrs, compression=compression) as writer:
         for start in range(0, n_states, chunk_size):
-            stop = min(start + chunk_size, n_states)
-            t = sample_times(orbit, n_states, start, stop)
+            if stop():
+                raise BatchInterrupted()
+            end = min(start + chunk_size, n_states)
+            t = sample_times(orbit, n_states, start, end)
             arrays: dict[str, NDArray[Any]] = dict(state_arrays(orbit_states(orbit, t)))
             arrays["time"] = t
             writer.write(start, arrays)
+        if stop():
+            raise BatchInterrupted()
         writer.commit()
     return Path(out_path)
