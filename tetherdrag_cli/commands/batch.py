@@ -84,6 +84,13 @@ class _Interrupts:
         os._exit(128 + (self.signal or signal.SIGINT))
 
 
+def _no_space(exc: Exception) -> None:
+    """One line, exit 2, and no exit handlers: HDF5 would flush the abandoned file again."""
+    sys.stderr.write(f"Error: {exc}\n")
+    sys.stderr.flush()
+    os._exit(2)
+
+
 def _progress_bar(console: Any) -> Any:
     from rich.progress import (
         BarColumn,
@@ -225,6 +232,7 @@ def batch(
     if example is not None:
         if states is not None or template is not None or out is not None:
             raise click.UsageError("--example writes a state file; give it without STATES, --case or --out")
+        from ..io.hdf5io import NoSpaceError
         from ..studies.batch import BatchInterrupted, write_example
 
         with _Interrupts().installed() as interrupts:
@@ -238,6 +246,8 @@ def batch(
                 )
             except BatchInterrupted:
                 interrupts.exit(example)
+            except NoSpaceError as exc:
+                _no_space(exc)
         if not quiet:
             err.print(
                 f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
@@ -288,6 +298,7 @@ def _run(
     interrupts: _Interrupts,
 ) -> None:
     from ..io.case import load_case
+    from ..io.hdf5io import NoSpaceError
     from ..studies.batch import BatchInterrupted, WorkerDied, options_for, run_batch
     from .console import stderr_is_terminal
 
@@ -322,6 +333,8 @@ def _run(
         interrupts.exit(out)
     except WorkerDied as exc:
         raise click.ClickException(str(exc)) from None
+    except NoSpaceError as exc:
+        _no_space(exc)
     if summary.not_converged:
         err.print(
             f"warning: the reference missed its tolerance {options.rtol:g} on {summary.not_converged:,} "

@@ -94,10 +94,18 @@ NO_SPACE_TEXTS = ("errno = 28", "errno = 122", "errno = 27", "No space left", "F
 
 
 def is_no_space(exc: BaseException) -> bool:
-    """Whether ``exc`` (an ``OSError`` from Python or from HDF5 through h5py) means a full disk."""
+    """Whether ``exc`` (an ``OSError`` from Python, or an ``OSError`` or ``RuntimeError`` from
+    HDF5 through h5py) means a full disk."""
     if isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS:
         return True
-    return isinstance(exc, OSError) and any(text in str(exc) for text in NO_SPACE_TEXTS)
+    return isinstance(exc, (OSError, RuntimeError)) and any(text in str(exc) for text in NO_SPACE_TEXTS)
+
+
+#: HDF5 files whose writes failed for lack of space, kept referenced for the life of the process:
+#: closing them (or letting them be collected, which closes them) makes HDF5 flush again, which
+#: fails again and has been seen to crash the process (SIGBUS, SIGSEGV). Their temporary file is
+#: removed; a command that reports the error ends the process without HDF5's exit handlers.
+ABANDONED_FILES: list[Any] = []
 
 
 def compression_threads() -> int:
@@ -559,6 +567,7 @@ class AtomicWriter:
         self._pool: ThreadPoolExecutor | None = None
         self._pending: deque[tuple[Any, tuple[int, ...], Future[bytes]]] = deque()
         self._staged: dict[str, _Staged] = {}
+        self._broken = False
         self._direct = compression in DIRECT_CODECS
         self._shuffle_deflate = DIRECT_CODECS.get(compression, False)
         self._threads = threads or compression_threads()
@@ -617,6 +626,7 @@ class AtomicWriter:
 
             def __exit__(self, kind: Any, value: Any, tb: Any) -> bool:
                 if value is not None and is_no_space(value):
+                    writer._broken = True
                     raise NoSpaceError(writer.path) from None
                 return False
 
@@ -714,11 +724,15 @@ class AtomicWriter:
     def _discard(self) -> None:
         try:
             self._shutdown_pool()
-            if self._file is not None:
+            if self._file is not None and self._broken:
+                ABANDONED_FILES.append((self._file, self._datasets if hasattr(self, "_datasets") else {}))
+            elif self._file is not None:
                 try:
                     self._file.close()
-                except OSError:  # a full disk: the file is removed below either way
-                    pass
+                except (OSError, RuntimeError) as exc:  # the file is removed below either way
+                    if not is_no_space(exc):
+                        raise
+                    ABANDONED_FILES.append((self._file, getattr(self, "_datasets", {})))
         finally:
             self.temporary.unlink(missing_ok=True)
 

@@ -381,14 +381,19 @@ def _pool(environment: Environment, options: BatchOptions, quick_start: bool) ->
 
 def _end_workers(pool: Executor) -> None:
     """Stop a pool at once: cancel what is queued and terminate worker processes."""
-    processes = getattr(pool, "_processes", None) or {}
-    for process in list(processes.values()):
+    processes = dict(getattr(pool, "_processes", None) or {})
+    # The queue's feeder thread may be blocked on a pipe no worker will read again: do not
+    # wait for it, at shutdown or at exit (ProcessPoolExecutor's internals, looked up softly).
+    call_queue = getattr(pool, "_call_queue", None)
+    if call_queue is not None:
+        call_queue.cancel_join_thread()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes.values():
         try:
             process.terminate()
         except (OSError, AttributeError):  # pragma: no cover - already gone
             pass
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in list(processes.values()):
+    for process in processes.values():
         process.join(timeout=1.0)
 
 
