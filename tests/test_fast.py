@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 from conftest import WINDS, make_env, random_states
-from numpy.testing import assert_array_equal
+from numpy.testing import assert_allclose, assert_array_equal
 
 from tetherdrag_cli.physics import fast
 from tetherdrag_cli.physics.environment import UniformWind
@@ -169,3 +169,113 @@ def test_bad_arguments() -> None:
         fast.model_forces(states, env, 3, models=("multi", "double"))
     with pytest.raises(ValueError, match="n_elements"):
         fast.model_forces(states, env, 0)
+
+
+# ---- quadrature rules: the kernel takes nodes and weights ------------------------------------
+
+
+def _gauss_rule(k: int):
+    """Gauss-Legendre on [0, 1] (numpy's leggauss mapped): non-uniform nodes and weights."""
+    from tetherdrag_cli.physics.quadrature import QuadratureRule
+
+    x, w = np.polynomial.legendre.leggauss(k)
+    return QuadratureRule("gauss", k, (x + 1.0) / 2.0, w / 2.0)
+
+
+def _graded_rule():
+    """An uneven rule (nodes crowded towards the lower node, weights not symmetric)."""
+    from tetherdrag_cli.physics.quadrature import QuadratureRule
+
+    nodes = np.array([0.01, 0.05, 0.2, 0.5, 0.9])
+    weights = np.array([0.03, 0.07, 0.25, 0.4, 0.25])
+    return QuadratureRule("graded", 5, nodes, weights)
+
+
+@needs_numba
+@pytest.mark.parametrize("wind", sorted(WINDS))
+@pytest.mark.parametrize("rule", sorted(SPLIT_RULES))
+@pytest.mark.parametrize("shape", ["midpoint", "gauss", "graded"])
+def test_compiled_and_numpy_paths_agree_for_every_rule_shape(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch, wind: str, rule: str, shape: str
+) -> None:
+    from tetherdrag_cli.physics.quadrature import midpoint_rule
+
+    quadrature = {"midpoint": midpoint_rule(7), "gauss": _gauss_rule(6), "graded": _graded_rule()}[shape]
+    states = random_states(rng, 130, above_ground=False)  # 130: two full blocks and a partial one
+    env = make_env(WINDS[wind], density=1.1, cd=1.2)
+    for eps in (1e-6, 1e-3):
+        monkeypatch.delenv(fast.NO_NUMBA_VARIABLE, raising=False)
+        got = fast.model_forces(states, env, 7, eps, rule, quadrature=quadrature)
+        monkeypatch.setenv(fast.NO_NUMBA_VARIABLE, "1")
+        expected = fast.model_forces(states, env, 7, eps, rule, quadrature=quadrature)
+        worst = 0.0
+        for name in MODEL_NAMES:
+            scale = np.linalg.norm(expected[name].total, axis=-1)[:, None]
+            for q in QUANTITIES:
+                s = scale * states.length[:, None] if q == "moment" else scale
+                worst = max(worst, float(np.max(np.abs(got[name].get(q) - expected[name].get(q)) / s)))
+        # round-off, as RTOL above (measured <= 1.2e-15)
+        assert worst <= RTOL, (shape, eps, worst)
+
+
+def test_midpoint_quadrature_is_the_n_elements_path(rng: np.random.Generator) -> None:
+    # quadrature=None means midpoint_rule(n_elements): the same arrays, bit for bit, on either path.
+    from tetherdrag_cli.physics.quadrature import midpoint_rule
+
+    states = random_states(rng, 70)
+    env = make_env(WINDS["power"])
+    a = fast.model_forces(states, env, 9)
+    b = fast.model_forces(states, env, 9, quadrature=midpoint_rule(9))
+    for name in MODEL_NAMES:
+        for q in QUANTITIES:
+            assert_array_equal(a[name].get(q), b[name].get(q))
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_length_smoothing_is_eps_over_weight(monkeypatch: pytest.MonkeyPatch, kernel: str) -> None:
+    # A vertical tether at rest in a vertical uniform wind: t parallel to u_a, so t x u_a = 0 and
+    # node i's |u_a|_eps l_perp,i = sqrt(L^2 eps^2 + (eps / w_i)^2 (u^2 + eps^2)) (eqs. 8-9, its
+    # length smoothed by eps / w_i). Closed form: D = C_D (rho/2) d u sum_i w_i sqrt(...).
+    if kernel == "numpy":
+        monkeypatch.setenv(fast.NO_NUMBA_VARIABLE, "1")
+    else:
+        pytest.importorskip("numba")
+        monkeypatch.delenv(fast.NO_NUMBA_VARIABLE, raising=False)
+    rule = _graded_rule()
+    u, length, d, rho, cd, eps = 7.0, 40.0, 0.01, 1.2, 1.1, 0.05
+    env = make_env(UniformWind(u, (0.0, 0.0, 1.0)), density=rho, cd=cd)
+    states = SegmentStates.from_arrays([0, 0, 10 + length], [0, 0, 10], [0, 0, 0], [0, 0, 0], d)
+    got = fast.model_forces(states, env, 5, eps, "equivalent", ("multi",), quadrature=rule)["multi"]
+    w = rule.weights
+    expected = cd * rho / 2 * d * u * np.sum(w * np.sqrt(length**2 * eps**2 + (eps / w) ** 2 * (u**2 + eps**2)))
+    assert_allclose(got.total[0], [0.0, 0.0, expected], rtol=1e-14, atol=1e-14 * expected)
+
+
+def test_bad_quadrature_rules() -> None:
+    from tetherdrag_cli.physics.quadrature import QuadratureRule
+
+    states = SegmentStates.from_arrays([0, 0, 50], [0, 0, 0], [0, 0, 0], [0, 0, 0], 0.01)
+    env = make_env()
+    bad = {
+        "weights must be positive": QuadratureRule("z", 2, np.array([0.2, 0.8]), np.array([1.0, 0.0])),
+        "nodes must lie in": QuadratureRule("o", 2, np.array([0.2, 1.5]), np.array([0.5, 0.5])),
+        "one length": QuadratureRule("l", 2, np.array([0.2, 0.8]), np.array([1.0])),
+    }
+    for message, rule in bad.items():
+        with pytest.raises(ValueError, match=message):
+            fast.model_forces(states, env, 2, quadrature=rule)
+
+
+def test_vectorised_log_and_exp_match_numpy() -> None:
+    # The kernel's own log and exp (written so that they vectorise) against numpy's, over the
+    # range of the wind profiles' arguments and beyond: within 2 ulp (measured 1 ulp).
+    kernel = pytest.importorskip("tetherdrag_cli.physics.fast_kernel")
+    rng = np.random.default_rng(3)
+    x = np.concatenate([10.0 ** rng.uniform(-300, 300, 5000), rng.uniform(0.5, 2.0, 5000), [1.0, 2.0, 0.5]])
+    out, a, b = np.empty_like(x), np.empty_like(x), np.empty_like(x)
+    kernel._log_block(x, out, a, b)
+    assert np.max(np.abs(out - np.log(x)) / np.maximum(np.abs(np.log(x)), 1e-300)) <= 4.5e-16
+    assert out[-3] == 0.0
+    y = rng.uniform(-700, 700, 10000)
+    kernel._exp_block(y, out[: y.size], a[: y.size])
+    assert np.max(np.abs(out[: y.size] / np.exp(y) - 1.0)) <= 4.5e-16

@@ -292,6 +292,8 @@ class StateReader:
         self.path = str(path)
         p = Path(path)
         if not p.exists():
+            if p.is_symlink():
+                raise InputError(self.path, "", f"a dangling symbolic link (to {os.readlink(p)!r})")
             raise InputError(self.path, "", "file not found")
         if p.is_dir():
             raise InputError(self.path, "", "is a directory, not an HDF5 state file")
@@ -337,7 +339,14 @@ class StateReader:
                 if name == DIAMETER_DATASET:
                     continue
                 raise InputError(self.path, _name(name), "missing (a required dataset)")
-            ds = group[name]
+            try:
+                ds = group[name]
+            except (KeyError, OSError):  # a soft or external link to nothing
+                link = group.get(name, getlink=True)
+                target = str(getattr(link, "path", "?"))
+                if getattr(link, "filename", None):
+                    target = f"{link.filename}:{target}"
+                raise InputError(self.path, _name(name), f"a dangling link (to {target!r})") from None
             if not isinstance(ds, h5py.Dataset):
                 raise InputError(self.path, _name(name), "must be a dataset, got a group")
             if ds.dtype.kind != "f" or ds.dtype.itemsize != 8:
