@@ -247,7 +247,9 @@ def test_length_smoothing_is_eps_over_weight(monkeypatch: pytest.MonkeyPatch, ke
     states = SegmentStates.from_arrays([0, 0, 10 + length], [0, 0, 10], [0, 0, 0], [0, 0, 0], d)
     got = fast.model_forces(states, env, 5, eps, "equivalent", ("multi",), quadrature=rule)["multi"]
     w = rule.weights
-    expected = cd * rho / 2 * d * u * np.sum(w * np.sqrt(length**2 * eps**2 + (eps / w) ** 2 * (u**2 + eps**2)))
+    expected = (
+        cd * rho / 2 * d * u * np.sum(w * np.sqrt(length**2 * eps**2 + (eps / w) ** 2 * (u**2 + eps**2)))
+    )
     assert_allclose(got.total[0], [0.0, 0.0, expected], rtol=1e-14, atol=1e-14 * expected)
 
 

@@ -1,0 +1,398 @@
+"""``tetherdrag batch`` at speed: direct-chunk writing and reading, and the failures around it.
+
+The oracle of the file tests is h5py's own filter pipeline (and h5dump where installed): a file
+written by direct chunks must read back, through plain h5py, exactly as the arrays written and
+as a file h5py wrote with the same filters. The failure tests run the CLI in a subprocess,
+where signals, exit codes and files on disk are the point (issue 12's cases for batch).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import resource
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import CASES, random_states
+from test_batch import read_results, sample_states, write_states
+
+from tetherdrag_cli.errors import InputError
+from tetherdrag_cli.io import hdf5io
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.io.hdf5io import AtomicWriter, DatasetSpec, NoSpaceError, StateReader
+from tetherdrag_cli.studies.batch import options_for, run_batch, write_example
+
+CROSSWIND = CASES / "crosswind-main-tether.toml"
+SPECS = [
+    DatasetSpec("results/a/total", (3,), "f8", {"unit": "N"}),
+    DatasetSpec("results/a/scalar", (), "f8", {}),
+    DatasetSpec("results/a/flag", (), "bool", {}),
+    DatasetSpec("results/a/count", (), "i4", {}),
+]
+
+
+def _arrays(rng: np.random.Generator, m: int) -> dict[str, np.ndarray]:
+    return {
+        "results/a/total": rng.normal(size=(m, 3)) * 10.0 ** rng.integers(-5, 5, (m, 1)),
+        "results/a/scalar": np.where(rng.random(m) < 0.1, np.nan, rng.normal(size=m)),
+        "results/a/flag": rng.random(m) < 0.5,
+        "results/a/count": rng.integers(-(2**31), 2**31 - 1, m).astype(np.int32),
+    }
+
+
+def _write_direct(path: Path, arrays: dict[str, np.ndarray], compression: str, pieces: list[int]) -> None:
+    m = len(arrays["results/a/total"])
+    with AtomicWriter(path, m, SPECS, {"tool": "test"}, compression=compression, threads=3) as writer:
+        start = 0
+        for size in pieces:
+            stop = min(m, start + size)
+            writer.write(start, {k: v[start:stop] for k, v in arrays.items()})
+            start = stop
+        assert start == m
+        writer.commit()
+
+
+@pytest.mark.parametrize("compression", ["gzip", "none"])
+def test_direct_chunks_read_back_as_h5py_filters_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, compression: str
+) -> None:
+    # Small HDF5 chunks (37 rows) and writes of uneven sizes: chunks filled from several writes,
+    # whole chunks straight from one write, and the file's last, partial chunk.
+    monkeypatch.setattr(hdf5io, "CHUNK_ROWS", 37)
+    rng = np.random.default_rng(16)
+    m = 1000
+    arrays = _arrays(rng, m)
+    direct = tmp_path / "direct.h5"
+    _write_direct(direct, arrays, compression, [5, 80, 37, 37, 1, 200, 640])
+    # The previous writer: h5py's filter pipeline with the same options.
+    filtered = tmp_path / "filtered.h5"
+    options = hdf5io.COMPRESSION[compression]
+    with h5py.File(filtered, "w") as f:
+        for spec in SPECS:
+            f.create_dataset(spec.path, data=arrays[spec.path], chunks=(37, *spec.row_shape), **options)
+    with h5py.File(direct, "r") as a, h5py.File(filtered, "r") as b:
+        for spec in SPECS:
+            x, y = a[spec.path], b[spec.path]
+            assert (x.compression, x.compression_opts, x.shuffle) == (
+                y.compression,
+                y.compression_opts,
+                y.shuffle,
+            )
+            assert x.chunks == y.chunks and x.dtype == y.dtype
+            # identical decompressed data, NaN included, and equal to what was written
+            assert x[()].tobytes() == y[()].tobytes() == arrays[spec.path].tobytes()
+    if compression == "gzip":  # stored deflated: a chunk of the 0/1 flags shrinks
+        with h5py.File(direct, "r") as a:
+            assert a["results/a/flag"].id.get_chunk_info(0).size < 37
+
+
+@pytest.mark.skipif(shutil.which("h5dump") is None, reason="h5dump (hdf5-tools) not installed")
+def test_h5dump_reads_a_direct_chunk_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The HDF5 library's own tool, without h5py: the file is standard shuffle + deflate.
+    monkeypatch.setattr(hdf5io, "CHUNK_ROWS", 64)
+    rng = np.random.default_rng(5)
+    arrays = _arrays(rng, 300)
+    path = tmp_path / "r.h5"
+    _write_direct(path, arrays, "gzip", [100, 200])
+    out = subprocess.run(
+        ["h5dump", "-p", "-m", "%.17g", "-d", "/results/a/total", str(path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "SHUFFLE" in out and "DEFLATE" in out
+    body = out.split("DATA {", 1)[1].split("}", 1)[0]
+    rows = [line.split(":", 1)[1] for line in body.splitlines() if re.match(r"\s*\(\d+,\d+\):", line)]
+    numbers = [float(v) for line in rows for v in line.split(",") if v.strip()]
+    assert np.array_equal(np.array(numbers).reshape(-1, 3), arrays["results/a/total"])
+
+
+def test_rows_must_come_in_order(tmp_path: Path) -> None:
+    with AtomicWriter(tmp_path / "r.h5", 10, SPECS[:1], {}) as writer:
+        writer.write(0, {"results/a/total": np.zeros((4, 3))})
+        with pytest.raises(ValueError, match="in order"):
+            writer.write(6, {"results/a/total": np.zeros((4, 3))})
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_results_bit_identical_across_chunk_sizes_and_workers_over_many_hdf5_chunks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kernel: str
+) -> None:
+    # HDF5 chunks of 101 rows, so that every run below stages rows across chunk boundaries in
+    # its own way; the kernel's blocks of 64 states fall differently in every chunk size.
+    from tetherdrag_cli.physics import fast
+
+    if kernel == "numpy":
+        monkeypatch.setenv(fast.NO_NUMBA_VARIABLE, "1")
+    else:
+        pytest.importorskip("numba")
+        monkeypatch.delenv(fast.NO_NUMBA_VARIABLE, raising=False)
+    monkeypatch.setattr(hdf5io, "CHUNK_ROWS", 101)
+    rng = np.random.default_rng(12)
+    path = write_states(tmp_path / "s.h5", sample_states(rng, 2000))
+    case = load_case(CROSSWIND, require_segment=False)
+    runs = {}
+    for chunk, workers in ((2000, 1), (333, 1), (64, 2), (999, 2), (1, 1)):
+        out = tmp_path / f"r-{chunk}-{workers}.h5"
+        run_batch(path, case, out, options_for(case, chunk_size=chunk, workers=workers))
+        runs[(chunk, workers)] = read_results(out)
+    first = runs[(2000, 1)]
+    for key, got in runs.items():
+        assert set(got) == set(first)
+        for name, value in got.items():
+            assert value.tobytes() == first[name].tobytes(), (key, name)
+
+
+# ---- reading state files directly ---------------------------------------------------------
+
+LAYOUTS = {
+    "gzip+shuffle": {"chunks": (1000, 3), "compression": "gzip", "shuffle": True},
+    "gzip": {"chunks": (777, 3), "compression": "gzip", "compression_opts": 6},
+    "chunked raw": {"chunks": (500, 3)},
+    "contiguous": {},
+    "lzf (through h5py)": {"chunks": (1000, 3), "compression": "lzf"},
+    "fletcher32 (through h5py)": {"chunks": (1000, 3), "fletcher32": True},
+    "partial rows (through h5py)": {"chunks": (1000, 1), "compression": "gzip"},
+}
+
+
+@pytest.mark.parametrize("layout", sorted(LAYOUTS))
+@pytest.mark.parametrize("byteorder", ["<f8", ">f8"])
+def test_state_reader_reads_every_layout_as_h5py(tmp_path: Path, layout: str, byteorder: str) -> None:
+    rng = np.random.default_rng(7)
+    states = random_states(rng, 4321)
+    data = {
+        "q_upper": states.upper_position,
+        "q_lower": states.lower_position,
+        "dq_upper": states.upper_velocity,
+        "dq_lower": states.lower_velocity,
+    }
+    path = tmp_path / "s.h5"
+    options = LAYOUTS[layout]
+    with h5py.File(path, "w") as f:
+        for name, value in data.items():
+            f.create_dataset(f"states/{name}", data=value.astype(byteorder), **options)
+        diameter_options = {k: (v[0],) if k == "chunks" else v for k, v in options.items()}
+        f.create_dataset("states/diameter", data=states.diameter.astype(byteorder), **diameter_options)
+    direct_expected = "through" not in layout and layout != "contiguous"
+    with StateReader(path) as reader:
+        assert (reader._direct["q_upper"] is not None) == direct_expected
+        for start, stop in ((0, 4321), (999, 2001), (4000, 4321), (10, 11), (0, 1000)):
+            chunk = reader.read(start, stop).states
+            assert np.array_equal(chunk.upper_position, data["q_upper"][start:stop])
+            assert np.array_equal(chunk.lower_velocity, data["dq_lower"][start:stop])
+            assert np.array_equal(chunk.diameter, states.diameter[start:stop])
+            assert chunk.upper_position.dtype == np.float64 and chunk.upper_position.dtype.isnative
+
+
+def _corrupt_chunk(path: Path, dataset: str, index: int) -> None:
+    with h5py.File(path, "r") as f:
+        info = f[dataset].id.get_chunk_info(index)
+    with open(path, "r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 3)
+        fh.write(b"\xa5" * 64)
+
+
+@pytest.mark.parametrize("filters", ["gzip", "fletcher32"])
+def test_corrupted_chunk_is_one_line(tmp_path: Path, filters: str) -> None:
+    # gzip: read directly, deflate's own checksum fails; fletcher32 (with lzf): read by HDF5,
+    # whose checksum filter fails. (A filter without a checksum, lzf alone, cannot tell.)
+    options = {"compression": "gzip"} if filters == "gzip" else {"compression": "lzf", "fletcher32": True}
+    rng = np.random.default_rng(8)
+    states = random_states(rng, 5000)
+    path = tmp_path / "s.h5"
+    with h5py.File(path, "w") as f:
+        for name, value in (
+            ("q_upper", states.upper_position),
+            ("q_lower", states.lower_position),
+            ("dq_upper", states.upper_velocity),
+            ("dq_lower", states.lower_velocity),
+        ):
+            f.create_dataset(f"states/{name}", data=value, chunks=(1000, 3), **options)
+    _corrupt_chunk(path, "states/dq_upper", 3)
+    out = tmp_path / "r.h5"
+    result = _cli(path, out)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "/states/dq_upper rows" in lines[0], lines
+    assert "corrupted" in lines[0] or "cannot be read" in lines[0]
+    assert not out.exists() and list(tmp_path.glob(".*.part")) == []
+
+
+def test_dangling_links_are_one_line(tmp_path: Path) -> None:
+    rng = np.random.default_rng(9)
+    states = random_states(rng, 100)
+    soft = write_states(tmp_path / "soft.h5", states, with_diameter=False)
+    with h5py.File(soft, "a") as f:
+        f["states/diameter"] = h5py.SoftLink("/nowhere")
+    external = write_states(tmp_path / "external.h5", states, with_diameter=False)
+    with h5py.File(external, "a") as f:
+        del f["states/q_lower"]
+        f["states/q_lower"] = h5py.ExternalLink("missing.h5", "/q")
+    with pytest.raises(InputError, match=r"/states/diameter: a dangling link \(to '/nowhere'\)"):
+        StateReader(soft)
+    with pytest.raises(InputError, match=r"/states/q_lower: a dangling link \(to 'missing.h5:/q'\)"):
+        StateReader(external)
+    link = tmp_path / "link.h5"
+    link.symlink_to(tmp_path / "gone.h5")
+    result = _cli(link, tmp_path / "r.h5")
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"Error: {link}: a dangling symbolic link (to '{tmp_path / 'gone.h5'}')"
+
+
+# ---- signals, kills and a full disk, through the CLI ------------------------------------------
+
+
+def _command(states: Path, out: Path, *extra: str) -> list[str]:
+    command = [sys.executable, "-m", "tetherdrag_cli", "batch", str(states), "--case", str(CROSSWIND)]
+    return [*command, "--out", str(out), "--quiet", *extra]
+
+
+def _cli(states: Path, out: Path, *extra: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        _command(states, out, *extra), capture_output=True, text=True, timeout=120, **kwargs
+    )
+
+
+@pytest.fixture(scope="module")
+def orbit_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("orbit") / "s.h5"
+    write_example(path, 100_000, compression="none")
+    return path
+
+
+def _wait_for_children(pid: int, count: int, timeout: float = 60.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+        except OSError:
+            return []
+        kids = [int(k) for k in text.split()]
+        if len(kids) >= count:
+            return kids
+        time.sleep(0.05)
+    return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc and prctl")
+
+
+@linux_only
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_stops_within_a_second(
+    tmp_path: Path, orbit_file: Path, workers: int, sig: int, code: int
+) -> None:
+    # With the reference on, 100,000 orbit states take tens of seconds: the signal comes while
+    # chunks are being computed (workers started, the temporary file open).
+    out = tmp_path / "r.h5"
+    command = _command(orbit_file, out, "--reference", "--chunk-size", "2048", "--workers", str(workers))
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".r.h5.*.part")) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert list(tmp_path.glob(".r.h5.*.part")), "the run did not start writing"
+    if workers > 1:
+        assert len(_wait_for_children(process.pid, workers)) >= workers
+    time.sleep(0.5)
+    sent = time.monotonic()
+    process.send_signal(sig)
+    _, stderr = process.communicate(timeout=30)
+    elapsed = time.monotonic() - sent
+    assert process.returncode == code, stderr
+    assert stderr.strip() == f"interrupted: nothing written to {out}"
+    assert elapsed < 1.0, elapsed
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+@linux_only
+def test_workers_end_when_the_parent_is_killed(tmp_path: Path, orbit_file: Path) -> None:
+    # kill -9 of the parent: the workers notice (the kernel's parent-death signal, and their own
+    # watch of the parent) and end, releasing the caller's stdout.
+    command = _command(orbit_file, tmp_path / "r.h5", "--reference", "--chunk-size", "2048", "--workers", "2")
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    workers = _wait_for_children(process.pid, 2)
+    assert len(workers) == 2
+    time.sleep(0.5)
+    process.kill()
+    process.wait()
+    deadline = time.monotonic() + 5
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers)
+    assert process.stdout is not None and process.stdout.read() == b""  # EOF: nobody holds it
+    for part in tmp_path.glob(".*.part"):  # SIGKILL cannot clean up (docs/hdf5-format.md)
+        part.unlink()
+
+
+@linux_only
+def test_a_killed_worker_is_one_line(tmp_path: Path, orbit_file: Path) -> None:
+    out = tmp_path / "r.h5"
+    command = _command(orbit_file, out, "--reference", "--chunk-size", "2048", "--workers", "2")
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    workers = _wait_for_children(process.pid, 2)
+    assert len(workers) == 2
+    time.sleep(0.5)
+    os.kill(workers[-1], signal.SIGKILL)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 1
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: a worker process ended"), stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def _limit_file_size(limit: int):
+    def apply() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return apply
+
+
+@pytest.mark.parametrize(
+    ("limit", "extra"),
+    [(4_000_000, ()), (3_000, ()), (4_000_000, ("--compression", "lzf")), (4_000_000, ("--workers", "2"))],
+    ids=["gzip", "at-once", "lzf", "workers"],
+)
+def test_full_disk_is_one_line(tmp_path: Path, orbit_file: Path, limit: int, extra: tuple[str, ...]) -> None:
+    # A file-size limit stands in for a full disk: the results (about 20 MB) do not fit in 4 MB
+    # (nor in 3 kB: the file's first metadata). The destination keeps its old content.
+    out = tmp_path / "r.h5"
+    out.write_bytes(b"previous results")
+    result = _cli(orbit_file, out, *extra, preexec_fn=_limit_file_size(limit))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr == f"Error: no space left writing {out}\n"
+    assert out.read_bytes() == b"previous results"
+    assert list(tmp_path.glob(".*.part")) == []
+
+
+def test_no_space_error_in_the_library(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # What the command relies on: an ENOSPC on the way to the disk becomes NoSpaceError naming
+    # the target, and the temporary file is gone.
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(hdf5io, "encode_chunk", full)
+    with pytest.raises(NoSpaceError) as info:
+        with AtomicWriter(tmp_path / "r.h5", 10, SPECS[:1], {}) as writer:
+            writer.write(0, {"results/a/total": np.zeros((10, 3))})
+            writer.commit()
+    assert str(info.value) == f"no space left writing {tmp_path / 'r.h5'}"
+    assert list(tmp_path.iterdir()) == []
