@@ -237,6 +237,53 @@ def machine() -> None:
     print(f"load average (1, 5, 15 min) at start: {load} (other processes share the {os.cpu_count()} cores)")
 
 
+#: Floating-point operations of one element evaluation of the compiled loop (power-law wind),
+#: counted in physics/fast_kernel.py: the height 2, log 35, exp 37, the wind 3, the element's
+#: drag and sums 49; besides them one division (in log) and one square root.
+FLOPS_PER_EVALUATION = 126
+
+
+def roofline() -> float:
+    """Element evaluations per second this core could do at best: FLOPS_PER_EVALUATION at the
+    measured peak of vector fused multiply-adds, plus one division and one square root at their
+    measured vector throughput (they share the divider, so their times add)."""
+    import numba
+
+    @numba.njit(fastmath={"contract"}, error_model="numpy")
+    def fma_loop(x, a, b, repeat):  # 64 independent chains of v = a v + b, 16 flops a load
+        for _ in range(repeat):
+            for j in range(x.shape[0]):
+                v = x[j]
+                v = a * v + b
+                v = a * v + b
+                v = a * v + b
+                v = a * v + b
+                v = a * v + b
+                v = a * v + b
+                v = a * v + b
+                v = a * v + b
+                x[j] = v
+        return x
+
+    @numba.njit(error_model="numpy")
+    def div_sqrt_loop(x, repeat):  # one division and one square root per element
+        for _ in range(repeat):
+            for j in range(x.shape[0]):
+                x[j] = np.sqrt(1.0 + 1.0 / x[j])
+        return x
+
+    x = np.full(64, 1.5)
+    fma_loop(x, 0.999, 0.001, 10)
+    div_sqrt_loop(x, 10)
+    repeat = 200_000
+    t = median_time(lambda: fma_loop(x, 0.999, 0.001, repeat // 4), 5)
+    flops = 16 * 64 * (repeat // 4) / t
+    t = median_time(lambda: div_sqrt_loop(x, repeat // 10), 5)
+    div_sqrt = 64 * (repeat // 10) / t
+    print(f"  (roofline probes: {flops:.3g} flop/s in FMAs, {div_sqrt:.3g} division + sqrt pairs/s)")
+    return 1.0 / (FLOPS_PER_EVALUATION / flops + 1.0 / div_sqrt)
+
+
 def bench_kernel(repeat: int) -> dict[str, float]:
     print("\n1. kernel throughput: N_E = 10, power-law wind, drag + moment + split, one core")
     m = 200_000
@@ -270,12 +317,19 @@ def bench_kernel(repeat: int) -> dict[str, float]:
         xm = packed(many).T
         t = median_time(lambda: fm(xm), repeat)
         rates["casadi, also mapped over states"] = 20_000 * N_E / t
-    goal = "goal >= 2e7/s"
+    goal = "goal >= 1e8/s"
     row(
         "fused loop (numba), 'multi'",
         fmt_rate(rates["numba"]),
         "",
-        f"{goal}: {'met' if rates['numba'] >= 2e7 else 'NOT met'}",
+        f"{goal}: {'met' if rates['numba'] >= 1e8 else 'NOT met'}",
+    )
+    roof = roofline()
+    rates["roofline"] = roof
+    row(
+        "  roofline of one element evaluation, this core",
+        fmt_rate(roof),
+        f"kernel at {rates['numba'] / roof:.0%} of it",
     )
     row("fused loop (numba), split + single + multi", fmt_rate(rates["numba, all three models"]))
     for name in ("numpy", "naive", "casadi", "casadi, also mapped over states"):
@@ -302,31 +356,49 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
         [str(BIN / "tetherdrag"), "batch", "--example", str(states_file), "--states", str(m), "--quiet"],
         check=True,
     )
-    runs = {}
-    for compression in ("gzip", "lzf", "none"):
-        for workers in (1, 2):
-            out = directory / f"r-{compression}-{workers}.h5"
-            command = [str(BIN / "tetherdrag"), "batch", str(states_file), "--case", str(TEMPLATE)]
-            command += ["--out", str(out), "--elements", str(N_E), "--quiet"]
-            command += ["--compression", compression, "--workers", str(workers)]
-            runs[(compression, workers)] = subprocess_time(command, max(1, repeat // 2 + 1))
-            out.unlink()
-    casadi_all = None
+    # Rounds, each one CasADi sample and one run of every configuration, so that the ratios
+    # compare figures measured under the same load of the shared machine.
+    configs = [(c, w) for c in ("gzip", "lzf", "none") for w in (1, 2)]
+    samples: dict[tuple[str, int], list[float]] = {key: [] for key in configs}
+    casadi_samples: list[float] = []
+    casadi = None
     if have_casadi():
         # CasADi on the same states, all three models as the batch computes them: timed on a
         # sample of the file's states and scaled to M.
         from tetherdrag_cli.io.hdf5io import StateReader
 
         with StateReader(states_file) as reader:
-            sample = reader.read(0, min(m, 20_000)).states
+            sample = reader.read(0, min(m, 10_000)).states
         f = casadi_segment(N_E, "all")
         x = packed(sample)
-        per_state = median_time(lambda: [f(x[i]) for i in range(len(x))], max(1, repeat // 2)) / len(x)
-        casadi_all = per_state * m
+        [f(x[i]) for i in range(100)]  # warm-up
+        casadi = (f, x)
+    for _ in range(max(3, repeat // 2 + 1)):
+        if casadi is not None:
+            f, x = casadi
+            t = time.perf_counter()
+            [f(x[i]) for i in range(len(x))]
+            casadi_samples.append((time.perf_counter() - t) / len(x) * m)
+        for compression, workers in configs:
+            out = directory / f"r-{compression}-{workers}.h5"
+            command = [str(BIN / "tetherdrag"), "batch", str(states_file), "--case", str(TEMPLATE)]
+            command += ["--out", str(out), "--elements", str(N_E), "--quiet"]
+            command += ["--compression", compression, "--workers", str(workers)]
+            samples[(compression, workers)].append(subprocess_time(command, 1))
+            out.unlink()
+    runs = {key: statistics.median(v) for key, v in samples.items()}
+    casadi_all = statistics.median(casadi_samples) if casadi_samples else None
+    if casadi_all is not None:
         row(
             "  baseline: CasADi evaluation of the same states",
             f"{casadi_all:.1f} s",
-            "(per-state calls, scaled to M)",
+            f"(per-state calls, scaled to M; rounds {', '.join(f'{c:.1f}' for c in casadi_samples)})",
+        )
+        per_round = [c / r for c, r in zip(casadi_samples, samples[("gzip", 1)], strict=True)]
+        row(
+            "  default run vs CasADi, round by round",
+            ", ".join(f"{r:.1f} x" for r in per_round),
+            f"median {statistics.median(per_round):.1f} x",
         )
     command = [str(BIN / "tetherdrag"), "batch", str(states_file), "--case", str(TEMPLATE), "--quiet"]
     command += ["--out", str(directory / "r-numpy.h5"), "--elements", str(N_E), "--compression", "none"]
@@ -344,6 +416,71 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
         row(f"batch, --compression {compression}, --workers {workers}", f"{seconds:.2f} s", versus, goal)
     versus = f"numba kernel (same options) is {numpy_run / runs[('none', 1)]:.1f} x faster"
     row("batch, numpy path (TETHERDRAG_NO_NUMBA=1), --compression none", f"{numpy_run:.2f} s", versus)
+    bench_breakdown(states_file, directory, repeat)
+
+
+BREAKDOWN = """
+import sys, time
+t0 = time.perf_counter()
+import numpy, h5py, click, rich
+from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.io.hdf5io import AtomicWriter, StateReader
+from tetherdrag_cli.physics import fast
+from tetherdrag_cli.studies import batch
+t1 = time.perf_counter()
+case = load_case(sys.argv[2], require_segment=False)
+fast.warm_up(case.environment, quick_start=True)
+t2 = time.perf_counter()
+options = batch.options_for(case, 10)
+size = batch.DEFAULT_CHUNK_SIZE
+with StateReader(sys.argv[1]) as reader:
+    m = reader.n_states
+    chunks = [reader.read(a, min(a + size, m)) for a in range(0, m, size)]
+t3 = time.perf_counter()
+results = [batch.compute_chunk(c.states, case.environment, options) for c in chunks]
+t4 = time.perf_counter()
+specs, groups = batch._specs(options)
+times = []
+for compression in ("gzip", "lzf", "none"):
+    t = time.perf_counter()
+    with AtomicWriter(sys.argv[3], m, specs, {}, groups, compression) as writer:
+        for c, r in zip(chunks, results):
+            writer.write(c.start, r)
+        writer.commit()
+    times.append(time.perf_counter() - t)
+print(t1 - t0, t2 - t1, t3 - t2, t4 - t3, *times)
+"""
+
+
+def bench_breakdown(states_file: Path, directory: Path, repeat: int) -> None:
+    """Where a whole run's time goes: each part on its own, in a fresh process, medians."""
+    script = directory / "breakdown.py"
+    script.write_text(BREAKDOWN)
+    out = directory / "breakdown.h5"
+    runs = []
+    for _ in range(max(3, repeat // 2 + 1)):
+        done = subprocess.run(
+            [sys.executable, str(script), str(states_file), str(TEMPLATE), str(out)],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        runs.append([float(v) for v in done.stdout.split()])
+    start = subprocess_time([sys.executable, "-c", "pass"], 5)
+    parts = [statistics.median(r[k] for r in runs) for k in range(7)]
+    print("  breakdown of a run, each part alone in one fresh process (medians):")
+    labels = [
+        "interpreter start",
+        "imports (numpy, h5py, click, rich, tetherdrag)",
+        "import numba, load the compiled loop (quick start)",
+        "read and check the states",
+        "compute the three models, one thread",
+        "write the results: gzip (direct chunks, threads)",
+        "write the results: lzf (h5py filter)",
+        "write the results: none (direct chunks)",
+    ]
+    for label, value in zip(labels, [start, *parts], strict=True):
+        row(f"    {label}", f"{value:.3f} s")
 
 
 def bench_workers(repeat: int, directory: Path) -> None:
