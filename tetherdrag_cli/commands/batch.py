@@ -171,8 +171,9 @@ def _progress_bar(console: Any) -> Any:
     type=click.Choice(COMPRESSION_CHOICES),
     default="gzip",
     show_default=True,
-    help="Compression of the datasets written: gzip is read everywhere; lzf (h5py, PyTables) "
-    "and none are faster.",
+    help="Compression of the datasets written: gzip (shuffle + deflate, read by every HDF5 "
+    "reader; compressed in parallel threads), lzf (needs h5py, PyTables or the LZF plugin to "
+    "read), none (about 1.7 times the bytes of gzip on the example orbit).",
 )
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary line.")
 @click.option(
