@@ -396,3 +396,26 @@ def test_no_space_error_in_the_library(tmp_path: Path, monkeypatch: pytest.Monke
             writer.commit()
     assert str(info.value) == f"no space left writing {tmp_path / 'r.h5'}"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_reference_in_several_runs_and_its_stop(rng: np.random.Generator) -> None:
+    # More states than one run of the reference holds: the runs' results join up as one call's
+    # (bit for bit, each state is refined on its own), and a stop request ends the chunk.
+    from tetherdrag_cli.physics.reference import reference_load
+    from tetherdrag_cli.studies.batch import REFERENCE_STATES_PER_CALL, BatchInterrupted, compute_chunk
+
+    case = load_case(CROSSWIND, require_segment=False)
+    states = random_states(rng, REFERENCE_STATES_PER_CALL + 37)
+    options = options_for(case, reference=True)
+    out = compute_chunk(states, case.environment, options)
+    whole = reference_load(states, case.environment, rtol=options.rtol)
+    assert np.array_equal(out["results/reference/n_intervals"], whole.n_intervals)
+    calls = []
+
+    def stop_on_second() -> bool:
+        calls.append(1)
+        return len(calls) > 1
+
+    with pytest.raises(BatchInterrupted):
+        compute_chunk(states, case.environment, options, should_stop=stop_on_second)
+    assert len(calls) == 2

@@ -207,13 +207,13 @@ def compute_chunk(
     states: SegmentStates,
     environment: Environment,
     options: BatchOptions,
-    stop: StopCallback = _never,
+    should_stop: StopCallback = _never,
 ) -> dict[str, NDArray[Any]]:
     """The results of ``M`` states: dataset path -> array with ``M`` rows (see :func:`result_paths`).
 
     Pure: the same states give bit-identical arrays whatever else is computed with them.
-    ``stop`` is asked between runs of the reference; when it returns True the computation
-    ends with :class:`BatchInterrupted`.
+    ``should_stop`` is asked between runs of the reference; when it returns True the
+    computation ends with :class:`BatchInterrupted`.
     """
     from ..physics.fast import model_forces, state_rows
 
@@ -232,7 +232,7 @@ def compute_chunk(
     converged = np.empty(m, dtype=bool)
     intervals = np.empty(m, dtype=np.int32)
     for start in range(0, m, REFERENCE_STATES_PER_CALL):
-        if stop():
+        if should_stop():
             raise BatchInterrupted()
         part = state_rows(states, start, start + REFERENCE_STATES_PER_CALL)
         stop = start + len(part)
@@ -499,7 +499,7 @@ def run_batch(
         pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tetherdrag-compute")
         pool.submit(warm_up, environment, quick_start)
         task: Callable[[SegmentStates], dict[str, NDArray[Any]]] = functools.partial(
-            compute_chunk, environment=environment, options=options, stop=stop
+            compute_chunk, environment=environment, options=options, should_stop=stop
         )
     else:
         pool = _pool(environment, options, quick_start)
