@@ -126,16 +126,48 @@ def _deflate() -> Callable[[Any, int], bytes]:
     return lambda data, level: isal_zlib.compress(data, level)
 
 
+_COMPILED_SHUFFLE: dict[str, Any] = {}
+
+
+def use_compiled_shuffle() -> bool:
+    """Load the compiled byte shuffle (:mod:`.shuffle_kernel`) if numba is allowed and
+    installed; afterwards :func:`shuffle_bytes` uses it. Returns whether it is in use."""
+    if "module" not in _COMPILED_SHUFFLE:
+        module: Any = None
+        if os.environ.get("TETHERDRAG_NO_NUMBA", "") in ("", "0"):
+            try:
+                import importlib
+
+                module = importlib.import_module(".shuffle_kernel", __package__)
+            except ImportError:  # pragma: no cover - numba is a dependency
+                module = None
+            if module is not None:
+                module.warm_up()
+        _COMPILED_SHUFFLE["module"] = module
+    return _COMPILED_SHUFFLE["module"] is not None
+
+
 def shuffle_bytes(block: NDArray[Any]) -> NDArray[np.uint8]:
     """HDF5's shuffle filter: byte ``k`` of every element, then byte ``k + 1``, ... (a copy)."""
-    raw = np.ascontiguousarray(block).view(np.uint8).reshape(-1, block.dtype.itemsize)
-    return np.ascontiguousarray(raw.T)
+    raw = np.ascontiguousarray(block).view(np.uint8).reshape(-1)
+    itemsize = block.dtype.itemsize
+    module = _COMPILED_SHUFFLE.get("module")
+    if module is not None:
+        out = np.empty_like(raw)
+        module.shuffle_into(raw, out, itemsize)
+        return out
+    return np.ascontiguousarray(raw.reshape(-1, itemsize).T).reshape(-1)
 
 
 def unshuffle_bytes(data: bytes | NDArray[Any], dtype: np.dtype[Any]) -> NDArray[Any]:
     """The inverse of :func:`shuffle_bytes`: a flat array of ``dtype``."""
-    raw = np.frombuffer(data, dtype=np.uint8).reshape(dtype.itemsize, -1)
-    return np.ascontiguousarray(raw.T).view(dtype).ravel()
+    raw = np.frombuffer(data, dtype=np.uint8)
+    module = _COMPILED_SHUFFLE.get("module")
+    if module is not None:
+        out = np.empty_like(raw)
+        module.unshuffle_into(raw, out, dtype.itemsize)
+        return out.view(dtype)
+    return np.ascontiguousarray(raw.reshape(dtype.itemsize, -1).T).view(dtype).ravel()
 
 
 def encode_chunk(block: NDArray[Any], shuffle_deflate: bool) -> bytes:
@@ -633,11 +665,10 @@ class AtomicWriter:
             def __enter__(self) -> None:
                 return None
 
-            def __exit__(self, kind: Any, value: Any, tb: Any) -> bool:
+            def __exit__(self, kind: Any, value: Any, tb: Any) -> None:
                 if value is not None and is_no_space(value):
                     writer._broken = True
                     raise NoSpaceError(writer.path) from None
-                return False
 
         return _Guard()
 

@@ -319,7 +319,8 @@ def rule_load(
     smoothing ``eps / w_i``: for the midpoint rule, ``N_E eps`` as the element model.
     """
     nodes, weights = rule_arrays(quadrature)
-    f = drag_density(states, nodes, environment, epsilon, epsilon / weights)
+    smoothing: Any = epsilon / weights  # per node: broadcast against the (M, K) of each node
+    f = drag_density(states, nodes, environment, epsilon, smoothing)
     return SegmentLoad(
         total=np.einsum("n,mnk->mk", weights, f), first_moment=np.einsum("n,mnk->mk", weights * nodes, f)
     )

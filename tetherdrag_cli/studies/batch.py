@@ -47,6 +47,7 @@ from ..io.hdf5io import (
     same_file,
     state_arrays,
     state_specs,
+    use_compiled_shuffle,
 )
 from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
 from ..physics.environment import Environment
@@ -498,12 +499,14 @@ def run_batch(
     if options.workers == 1:
         pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tetherdrag-compute")
         pool.submit(warm_up, environment, quick_start)
+        pool.submit(use_compiled_shuffle)
         task: Callable[[SegmentStates], dict[str, NDArray[Any]]] = functools.partial(
             compute_chunk, environment=environment, options=options, should_stop=stop
         )
     else:
         pool = _pool(environment, options, quick_start)
         task = _worker_chunk
+        threading.Thread(target=use_compiled_shuffle, daemon=True).start()
     finished = False
 
     def check() -> None:
