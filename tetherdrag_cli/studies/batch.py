@@ -506,7 +506,8 @@ def run_batch(
     else:
         pool = _pool(environment, options, quick_start)
         task = _worker_chunk
-        threading.Thread(target=use_compiled_shuffle, daemon=True).start()
+        # No thread may import anything while workers are forked (a child would inherit a
+        # held import lock): this process shuffles with numpy then.
     finished = False
 
     def check() -> None:
