@@ -15,6 +15,8 @@ from typing import Any
 import click
 
 from .options import (
+    INPUT_FILE,
+    InputFailure,
     SuggestingChoice,
     elements_option,
     exit_if_strict,
@@ -100,6 +102,19 @@ def _no_space(exc: Exception) -> None:
     os._exit(2)
 
 
+def _require_regular(path: str) -> None:
+    """A FIFO or a device as the state file would block or never end: refuse it in one line
+    (a missing file, a directory or a dangling link are the reader's to report)."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return
+    if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+        raise InputFailure(f"{path}: not a regular file (a FIFO, socket or device); give an HDF5 state file")
+
+
 def _prepare_output(target: Path) -> None:
     """Create the missing parent directories of an output, as every command does
     (docs/outputs.md); the HDF5 writer itself requires the directory to exist."""
@@ -148,14 +163,14 @@ def _progress_bar(console: Any) -> Any:
 
 
 @click.command()
-@click.argument("states", required=False, type=click.Path(dir_okay=False))
+@click.argument("states", required=False, type=INPUT_FILE)
 @click.option(
     "--case",
     "template",
-    type=click.Path(dir_okay=False),
+    type=INPUT_FILE,
     help="TOML template: wind, air, drag, [models]; its [segment] may be omitted.",
 )
-@click.option("--out", type=click.Path(dir_okay=False), help="Result file to write (HDF5).")
+@click.option("--out", metavar="FILE", type=click.Path(), help="Result file to write (HDF5).")
 @elements_option("N_E of 'multi', overriding the template's [models] elements.")
 @rule_option("Split rule of 'single' and 'multi', overriding [models] rule.")
 @quadrature_option(
@@ -203,7 +218,8 @@ def _progress_bar(console: Any) -> Any:
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar and no summary line.")
 @click.option(
     "--example",
-    type=click.Path(dir_okay=False),
+    metavar="FILE",
+    type=click.Path(),
     default=None,
     help="Instead: write a synthetic state file (a crosswind orbit sampled in time) to this path.",
 )
@@ -338,6 +354,7 @@ def _run(
     from ..studies.batch import BatchInterrupted, WorkerDied, options_for, run_batch
     from .console import stderr_is_terminal
 
+    _require_regular(states)
     refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
     target = check_output(out, "--out")
     case = load_case(template, require_segment=False)

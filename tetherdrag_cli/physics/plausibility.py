@@ -135,9 +135,11 @@ def find_implausible(states: SegmentStates, environment: Environment) -> list[Im
     if len(states) == 0:
         return []
     heights = np.stack([states.upper_position[:, 2], states.lower_position[:, 2]], axis=1)
-    speeds = np.stack(
-        [np.linalg.norm(states.upper_velocity, axis=1), np.linalg.norm(states.lower_velocity, axis=1)], axis=1
-    )
+    with np.errstate(over="ignore"):  # a speed beyond 1e154 m/s is inf here: implausible all the same
+        speeds = np.stack(
+            [np.linalg.norm(states.upper_velocity, axis=1), np.linalg.norm(states.lower_velocity, axis=1)],
+            axis=1,
+        )
     density = np.asarray(environment.air.density(heights), dtype=float)
     cd = _given_drag_coefficients(environment, len(states))
     found = [

@@ -52,6 +52,7 @@ from ..io.hdf5io import (
 from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
 from ..physics.elements import element_midpoints, reynolds_numbers
 from ..physics.environment import Environment
+from ..physics.finite import require_finite
 from ..physics.models import (
     MODEL_NAMES,
     QUANTITIES,
@@ -219,7 +220,12 @@ class InputTally:
         self.reynolds: dict[str, list[float]] = {n: [0, 0, np.inf, -np.inf] for n in self.positions}
 
     def add(self, states: SegmentStates) -> None:
-        """Tally one chunk."""
+        """Tally one chunk (states beyond what a double holds warn nothing here: the result check
+        of :func:`run_batch` reports them)."""
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            self._add(states)
+
+    def _add(self, states: SegmentStates) -> None:
         self.n_states += len(states)
         self.findings = merge_findings(self.findings, find_implausible(states, self.environment))
         for name, phi in self.positions.items():
@@ -293,6 +299,13 @@ def result_paths(options: BatchOptions) -> list[str]:
     return paths
 
 
+def _forces_of(chunk: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
+    """The forces and moments of a chunk's results (not the normalised errors), by dataset path."""
+    return {
+        path: a for path, a in chunk.items() if path.rsplit("/", 1)[-1] in UNITS and "/error/" not in path
+    }
+
+
 def compute_chunk(
     states: SegmentStates,
     environment: Environment,
@@ -308,9 +321,12 @@ def compute_chunk(
     from ..physics.fast import model_forces, state_rows
 
     quad = quadrature_rule(options.quadrature, options.n_elements, states, environment)
-    forces = model_forces(
-        states, environment, options.n_elements, options.epsilon, options.rule, options.models, quad
-    )
+    # A state beyond what a double holds (a speed of 1e160 m/s squared) gives inf or NaN: no
+    # numpy warnings, the result check of run_batch names the row instead.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        forces = model_forces(
+            states, environment, options.n_elements, options.epsilon, options.rule, options.models, quad
+        )
     out: dict[str, NDArray[Any]] = {}
     for name, f in forces.items():
         for q in UNITS:
@@ -633,6 +649,9 @@ def run_batch(
 
                 def store(start: int, chunk: dict[str, NDArray[Any]]) -> None:
                     nonlocal not_converged, worst
+                    # No result leaves non-finite: the first bad row is an error naming it (the
+                    # errors may be NaN where |D_ref| = 0, documented, and are not checked).
+                    require_finite(str(states_path), _forces_of(chunk), row_offset=start, unit="row")
                     writer.write(start, chunk)
                     if options.reference:
                         not_converged += int(np.count_nonzero(~chunk["results/reference/converged"]))
