@@ -124,6 +124,7 @@ def run_comparison(
         from ..figures.quadratures import quadrature_figure
 
         save_figure(quadrature_figure([(case.name, c) for case, c in results]), plot_path)
+        make_console(stderr=True).print(f"wrote {plot_path}", markup=False, highlight=False)
     if as_json:
         payload = [comparison_json(case, c, study_json) for case, c in results]
         emit_json(payload[0] if len(payload) == 1 else payload)
