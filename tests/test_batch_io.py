@@ -60,6 +60,23 @@ def _write_direct(path: Path, arrays: dict[str, np.ndarray], compression: str, p
         writer.commit()
 
 
+@pytest.mark.parametrize("dtype", ["<f8", ">f8", "<i4", "<i8", "|b1"])
+@pytest.mark.parametrize("n", [1, 7, 4096, 98_304])
+def test_compiled_shuffle_is_numpys_transpose(dtype: str, n: int) -> None:
+    # Oracle: HDF5's shuffle filter is the transpose of the (elements, bytes) matrix, written
+    # here in numpy; the compiled loops (8-byte elements through uint64 shifts, others byte by
+    # byte) must give the same bytes and invert each other.
+    assert hdf5io.use_compiled_shuffle()
+    rng = np.random.default_rng(n)
+    block = rng.integers(0, 256, n * np.dtype(dtype).itemsize, dtype=np.uint8).view(dtype)
+    raw = block.view(np.uint8)
+    expected = np.ascontiguousarray(raw.reshape(-1, block.dtype.itemsize).T).reshape(-1)
+    shuffled = hdf5io.shuffle_bytes(block)
+    assert shuffled.tobytes() == expected.tobytes()
+    back = hdf5io.unshuffle_bytes(expected.tobytes(), block.dtype)
+    assert back.dtype == block.dtype and back.tobytes() == raw.tobytes()
+
+
 @pytest.mark.parametrize("compression", ["gzip", "none"])
 def test_direct_chunks_read_back_as_h5py_filters_write(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, compression: str

@@ -23,6 +23,7 @@ from __future__ import annotations
 import errno
 import os
 import secrets
+import sys
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -154,7 +155,10 @@ def shuffle_bytes(block: NDArray[Any]) -> NDArray[np.uint8]:
     module = _COMPILED_SHUFFLE.get("module")
     if module is not None:
         out = np.empty_like(raw)
-        module.shuffle_into(raw, out, itemsize)
+        if itemsize == 8 and sys.byteorder == "little":
+            module.shuffle8_into(raw.view(np.uint64), out)
+        else:
+            module.shuffle_into(raw, out, itemsize)
         return out
     return np.ascontiguousarray(raw.reshape(-1, itemsize).T).reshape(-1)
 
@@ -164,6 +168,10 @@ def unshuffle_bytes(data: bytes | NDArray[Any], dtype: np.dtype[Any]) -> NDArray
     raw = np.frombuffer(data, dtype=np.uint8)
     module = _COMPILED_SHUFFLE.get("module")
     if module is not None:
+        if dtype.itemsize == 8 and sys.byteorder == "little" and raw.size % 8 == 0:
+            words = np.empty(raw.size // 8, dtype=np.uint64)
+            module.unshuffle8_into(raw, words)
+            return words.view(dtype)
         out = np.empty_like(raw)
         module.unshuffle_into(raw, out, dtype.itemsize)
         return out.view(dtype)
