@@ -614,7 +614,9 @@ class AtomicWriter:
         self._committed = False
         self._file: Any = None
         self._pool: ThreadPoolExecutor | None = None
-        self._pending: deque[tuple[Any, tuple[int, ...], Future[bytes]]] = deque()
+        self._storer: ThreadPoolExecutor | None = None
+        # per chunk: its encoding, and storing it (in order, by the one storing thread)
+        self._pending: deque[tuple[Future[bytes], Future[None]]] = deque()
         self._staged: dict[str, _Staged] = {}
         self._broken = False
         self._direct = compression in DIRECT_CODECS
@@ -652,6 +654,7 @@ class AtomicWriter:
                         group.attrs[key] = value
             if self._direct:
                 self._pool = ThreadPoolExecutor(self._threads, thread_name_prefix="tetherdrag-deflate")
+                self._storer = ThreadPoolExecutor(1, thread_name_prefix="tetherdrag-store")
         except BaseException:
             self._discard()
             raise
@@ -720,24 +723,24 @@ class AtomicWriter:
         staged.next_row += n
 
     def _submit(self, staged: _Staged, row: int, block: NDArray[Any]) -> None:
-        assert self._pool is not None
+        assert self._pool is not None and self._storer is not None
         if len(block) < staged.chunk_rows:  # the file's last chunk, from the caller's rows
             padded = staged.new_buffer()
             padded[: len(block)] = block
             block = padded
         offset = (row, *([0] * (staged.dataset.ndim - 1)))
-        future = self._pool.submit(encode_chunk, block, self._shuffle_deflate)
-        self._pending.append((staged.dataset, offset, future))
+        encoded = self._pool.submit(encode_chunk, block, self._shuffle_deflate)
+        stored = self._storer.submit(_store_chunk, staged.dataset, offset, encoded)
+        self._pending.append((encoded, stored))
 
     def _store(self, wait: bool) -> None:
-        """Store encoded chunks in order: those done, and with ``wait`` until few are left."""
+        """Raise the error of any chunk stored so far; with ``wait``, wait until few are left."""
         while self._pending:
-            dataset, offset, future = self._pending[0]
-            if not future.done() and not (wait and len(self._pending) > self._threads):
+            stored = self._pending[0][1]
+            if not stored.done() and not (wait and len(self._pending) > self._threads):
                 return
-            data = future.result()
+            stored.result()
             self._pending.popleft()
-            dataset.id.write_direct_chunk(offset, data, filter_mask=0)
 
     def set_attrs(self, attrs: Mapping[str, Any]) -> None:
         """Set (or overwrite) attributes of the root group."""
@@ -754,8 +757,8 @@ class AtomicWriter:
                         f"{staged.dataset.name}: {staged.next_row} of {staged.n_rows} rows written"
                     )
             while self._pending:
-                dataset, offset, future = self._pending.popleft()
-                dataset.id.write_direct_chunk(offset, future.result(), filter_mask=0)
+                self._pending[0][1].result()
+                self._pending.popleft()
             self._shutdown_pool()
             self._file.close()
             os.replace(self.temporary, self.path)
@@ -763,11 +766,15 @@ class AtomicWriter:
 
     def _shutdown_pool(self) -> None:
         if self._pool is not None:
-            for _, _, future in self._pending:
-                future.cancel()
+            for encoded, stored in self._pending:
+                stored.cancel()
+                encoded.cancel()
             self._pending.clear()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        if self._storer is not None:
+            self._storer.shutdown(wait=True, cancel_futures=True)
+            self._storer = None
 
     def _discard(self) -> None:
         try:
@@ -783,6 +790,11 @@ class AtomicWriter:
                     ABANDONED_FILES.append((self._file, getattr(self, "_datasets", {})))
         finally:
             self.temporary.unlink(missing_ok=True)
+
+
+def _store_chunk(dataset: Any, offset: tuple[int, ...], encoded: Future[bytes]) -> None:
+    """Write one encoded chunk where it belongs (in the storing thread, chunk after chunk)."""
+    dataset.id.write_direct_chunk(offset, encoded.result(), filter_mask=0)
 
 
 def state_specs(with_diameter: bool = True) -> list[DatasetSpec]:
