@@ -12,8 +12,8 @@ arrays between files and memory and checks them; it computes no physics.
   interruption the temporary file is removed, so nothing half-written ever appears under the
   requested name. Datasets compressed with ``gzip`` (shuffle + deflate) or stored raw are
   written chunk by chunk with ``write_direct_chunk``: each chunk is shuffled and deflated (by
-  ISA-L, the ``isal`` package, or by zlib without it) in a pool of threads, and the file is the
-  same standard HDF5 file h5py's own filter would write, readable by any HDF5 library.
+  ISA-L, the ``isal`` package, or by zlib without it) in a pool of threads, stored in order by
+  one more thread, and the file is the same standard HDF5 file h5py's own filter would write, readable by any HDF5 library.
 - A full disk (or a file-size limit) while writing is a :class:`NoSpaceError`, one line naming
   the file, with the temporary file removed.
 """
