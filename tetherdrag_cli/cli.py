@@ -31,8 +31,11 @@ def main() -> None:
         code = done.code
         if "coverage" in sys.modules or not (code is None or isinstance(code, int)):
             raise
-        sys.stdout.flush()
-        sys.stderr.flush()
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError):  # a closed pipe: exit as the interpreter's own exit would
+            os._exit(code or 120)
         os._exit(code or 0)
 
 
