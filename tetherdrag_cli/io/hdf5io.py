@@ -21,6 +21,7 @@ arrays between files and memory and checks them; it computes no physics.
 from __future__ import annotations
 
 import errno
+import functools
 import os
 import secrets
 import sys
@@ -268,6 +269,13 @@ class _DirectRows:
 
     def read(self, start: int, stop: int, pool: ThreadPoolExecutor | None) -> NDArray[np.float64]:
         """Rows ``start:stop`` as float64 (native byte order)."""
+        return self.begin(start, stop, pool)()
+
+    def begin(
+        self, start: int, stop: int, pool: ThreadPoolExecutor | None
+    ) -> Callable[[], NDArray[np.float64]]:
+        """Start reading rows ``start:stop`` (the chunks inflate in ``pool`` meanwhile); the
+        function returned gives them, as :meth:`read` does."""
         first, last = start // self.chunk_rows, (stop - 1) // self.chunk_rows
         indices = list(range(first, last + 1))
         blocks: dict[int, Any] = {}
@@ -276,14 +284,27 @@ class _DirectRows:
         todo = [i for i in indices if i not in blocks]
         stored = {i: self.chunk_bytes(i) for i in todo}
         if any(len(data) == 0 for data in stored.values()):
-            return np.asarray(self.dataset[start:stop], dtype=np.float64)
-        if pool is not None and len(todo) > 1:
+            rows = np.asarray(self.dataset[start:stop], dtype=np.float64)
+            return lambda: rows
+        futures: dict[int, Future[NDArray[Any]]] = {}
+        if pool is not None:
             futures = {i: pool.submit(self.decode, i, stored[i]) for i in todo}
-            for i, future in futures.items():
-                blocks[i] = future.result()
         else:
             for i in todo:
                 blocks[i] = self.decode(i, stored[i])
+        return functools.partial(self._finish, start, stop, indices, blocks, futures)
+
+    def _finish(
+        self,
+        start: int,
+        stop: int,
+        indices: list[int],
+        blocks: dict[int, Any],
+        futures: dict[int, Future[NDArray[Any]]],
+    ) -> NDArray[np.float64]:
+        last = indices[-1]
+        for i, future in futures.items():
+            blocks[i] = future.result()
         out = np.empty((stop - start, *self.row_shape), dtype=np.float64)
         for i in indices:
             lo, hi = max(start, i * self.chunk_rows), min(stop, (i + 1) * self.chunk_rows)
@@ -421,11 +442,15 @@ class StateReader:
             self._pool = None
         self._file.close()
 
-    def _rows(self, name: str, start: int, stop: int) -> NDArray[np.float64]:
+    def _rows(self, name: str, start: int, stop: int, started: Any = None) -> Any:
+        """Without ``started``: begin reading rows ``start:stop`` of a dataset (what to pass
+        as ``started``); with it: the rows, as float64. Errors name the dataset and rows."""
         direct = self._direct.get(name)
         try:
+            if started is not None:
+                return started() if direct is not None else started
             if direct is not None:
-                return direct.read(start, stop, self._pool)
+                return direct.begin(start, stop, self._pool)
             return np.asarray(self._datasets[name][start:stop], dtype=np.float64)
         except CorruptChunkError as exc:
             raise InputError(
@@ -439,9 +464,13 @@ class StateReader:
 
     def read(self, start: int, stop: int) -> StateChunk:
         """Rows ``start:stop``, checked; raises :class:`InputError` at the first bad row."""
-        arrays = {name: self._rows(name, start, stop) for name in VECTOR_DATASETS}
+        # Chunks read directly inflate in the pool for every dataset at once.
+        names = [*VECTOR_DATASETS, *([DIAMETER_DATASET] if self.has_diameter else [])]
+        started = {name: self._rows(name, start, stop) for name in names}
+        rows = {name: self._rows(name, start, stop, started[name]) for name in names}
+        arrays = {name: rows[name] for name in VECTOR_DATASETS}
         if self.has_diameter:
-            diameter = self._rows(DIAMETER_DATASET, start, stop)
+            diameter = rows[DIAMETER_DATASET]
         else:
             assert self.default_diameter is not None
             diameter = np.full(stop - start, float(self.default_diameter))
