@@ -12,8 +12,8 @@ arrays between files and memory and checks them; it computes no physics.
   interruption the temporary file is removed, so nothing half-written ever appears under the
   requested name. Datasets compressed with ``gzip`` (shuffle + deflate) or stored raw are
   written chunk by chunk with ``write_direct_chunk``: each chunk is shuffled and deflated (by
-  ISA-L, the ``isal`` package, or by zlib without it) in a pool of threads, and the file is the
-  same standard HDF5 file h5py's own filter would write, readable by any HDF5 library.
+  ISA-L, the ``isal`` package, or by zlib without it) in a pool of threads, stored in order by
+  one more thread, and the file is the same standard HDF5 file h5py's own filter would write, readable by any HDF5 library.
 - A full disk (or a file-size limit) while writing is a :class:`NoSpaceError`, one line naming
   the file, with the temporary file removed.
 """
@@ -21,8 +21,10 @@ arrays between files and memory and checks them; it computes no physics.
 from __future__ import annotations
 
 import errno
+import functools
 import os
 import secrets
+import sys
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -154,7 +156,10 @@ def shuffle_bytes(block: NDArray[Any]) -> NDArray[np.uint8]:
     module = _COMPILED_SHUFFLE.get("module")
     if module is not None:
         out = np.empty_like(raw)
-        module.shuffle_into(raw, out, itemsize)
+        if itemsize == 8 and sys.byteorder == "little":
+            module.shuffle8_into(raw.view(np.uint64), out)
+        else:
+            module.shuffle_into(raw, out, itemsize)
         return out
     return np.ascontiguousarray(raw.reshape(-1, itemsize).T).reshape(-1)
 
@@ -164,6 +169,10 @@ def unshuffle_bytes(data: bytes | NDArray[Any], dtype: np.dtype[Any]) -> NDArray
     raw = np.frombuffer(data, dtype=np.uint8)
     module = _COMPILED_SHUFFLE.get("module")
     if module is not None:
+        if dtype.itemsize == 8 and sys.byteorder == "little" and raw.size % 8 == 0:
+            words = np.empty(raw.size // 8, dtype=np.uint64)
+            module.unshuffle8_into(raw, words)
+            return words.view(dtype)
         out = np.empty_like(raw)
         module.unshuffle_into(raw, out, dtype.itemsize)
         return out.view(dtype)
@@ -260,6 +269,13 @@ class _DirectRows:
 
     def read(self, start: int, stop: int, pool: ThreadPoolExecutor | None) -> NDArray[np.float64]:
         """Rows ``start:stop`` as float64 (native byte order)."""
+        return self.begin(start, stop, pool)()
+
+    def begin(
+        self, start: int, stop: int, pool: ThreadPoolExecutor | None
+    ) -> Callable[[], NDArray[np.float64]]:
+        """Start reading rows ``start:stop`` (the chunks inflate in ``pool`` meanwhile); the
+        function returned gives them, as :meth:`read` does."""
         first, last = start // self.chunk_rows, (stop - 1) // self.chunk_rows
         indices = list(range(first, last + 1))
         blocks: dict[int, Any] = {}
@@ -268,14 +284,27 @@ class _DirectRows:
         todo = [i for i in indices if i not in blocks]
         stored = {i: self.chunk_bytes(i) for i in todo}
         if any(len(data) == 0 for data in stored.values()):
-            return np.asarray(self.dataset[start:stop], dtype=np.float64)
-        if pool is not None and len(todo) > 1:
+            rows = np.asarray(self.dataset[start:stop], dtype=np.float64)
+            return lambda: rows
+        futures: dict[int, Future[NDArray[Any]]] = {}
+        if pool is not None:
             futures = {i: pool.submit(self.decode, i, stored[i]) for i in todo}
-            for i, future in futures.items():
-                blocks[i] = future.result()
         else:
             for i in todo:
                 blocks[i] = self.decode(i, stored[i])
+        return functools.partial(self._finish, start, stop, indices, blocks, futures)
+
+    def _finish(
+        self,
+        start: int,
+        stop: int,
+        indices: list[int],
+        blocks: dict[int, Any],
+        futures: dict[int, Future[NDArray[Any]]],
+    ) -> NDArray[np.float64]:
+        last = indices[-1]
+        for i, future in futures.items():
+            blocks[i] = future.result()
         out = np.empty((stop - start, *self.row_shape), dtype=np.float64)
         for i in indices:
             lo, hi = max(start, i * self.chunk_rows), min(stop, (i + 1) * self.chunk_rows)
@@ -413,11 +442,15 @@ class StateReader:
             self._pool = None
         self._file.close()
 
-    def _rows(self, name: str, start: int, stop: int) -> NDArray[np.float64]:
+    def _rows(self, name: str, start: int, stop: int, started: Any = None) -> Any:
+        """Without ``started``: begin reading rows ``start:stop`` of a dataset (what to pass
+        as ``started``); with it: the rows, as float64. Errors name the dataset and rows."""
         direct = self._direct.get(name)
         try:
+            if started is not None:
+                return started() if direct is not None else started
             if direct is not None:
-                return direct.read(start, stop, self._pool)
+                return direct.begin(start, stop, self._pool)
             return np.asarray(self._datasets[name][start:stop], dtype=np.float64)
         except CorruptChunkError as exc:
             raise InputError(
@@ -431,9 +464,13 @@ class StateReader:
 
     def read(self, start: int, stop: int) -> StateChunk:
         """Rows ``start:stop``, checked; raises :class:`InputError` at the first bad row."""
-        arrays = {name: self._rows(name, start, stop) for name in VECTOR_DATASETS}
+        # Chunks read directly inflate in the pool for every dataset at once.
+        names = [*VECTOR_DATASETS, *([DIAMETER_DATASET] if self.has_diameter else [])]
+        started = {name: self._rows(name, start, stop) for name in names}
+        rows = {name: self._rows(name, start, stop, started[name]) for name in names}
+        arrays = {name: rows[name] for name in VECTOR_DATASETS}
         if self.has_diameter:
-            diameter = self._rows(DIAMETER_DATASET, start, stop)
+            diameter = rows[DIAMETER_DATASET]
         else:
             assert self.default_diameter is not None
             diameter = np.full(stop - start, float(self.default_diameter))
@@ -606,7 +643,9 @@ class AtomicWriter:
         self._committed = False
         self._file: Any = None
         self._pool: ThreadPoolExecutor | None = None
-        self._pending: deque[tuple[Any, tuple[int, ...], Future[bytes]]] = deque()
+        self._storer: ThreadPoolExecutor | None = None
+        # per chunk: its encoding, and storing it (in order, by the one storing thread)
+        self._pending: deque[tuple[Future[bytes], Future[None]]] = deque()
         self._staged: dict[str, _Staged] = {}
         self._broken = False
         self._direct = compression in DIRECT_CODECS
@@ -644,6 +683,7 @@ class AtomicWriter:
                         group.attrs[key] = value
             if self._direct:
                 self._pool = ThreadPoolExecutor(self._threads, thread_name_prefix="tetherdrag-deflate")
+                self._storer = ThreadPoolExecutor(1, thread_name_prefix="tetherdrag-store")
         except BaseException:
             self._discard()
             raise
@@ -712,24 +752,24 @@ class AtomicWriter:
         staged.next_row += n
 
     def _submit(self, staged: _Staged, row: int, block: NDArray[Any]) -> None:
-        assert self._pool is not None
+        assert self._pool is not None and self._storer is not None
         if len(block) < staged.chunk_rows:  # the file's last chunk, from the caller's rows
             padded = staged.new_buffer()
             padded[: len(block)] = block
             block = padded
         offset = (row, *([0] * (staged.dataset.ndim - 1)))
-        future = self._pool.submit(encode_chunk, block, self._shuffle_deflate)
-        self._pending.append((staged.dataset, offset, future))
+        encoded = self._pool.submit(encode_chunk, block, self._shuffle_deflate)
+        stored = self._storer.submit(_store_chunk, staged.dataset, offset, encoded)
+        self._pending.append((encoded, stored))
 
     def _store(self, wait: bool) -> None:
-        """Store encoded chunks in order: those done, and with ``wait`` until few are left."""
+        """Raise the error of any chunk stored so far; with ``wait``, wait until few are left."""
         while self._pending:
-            dataset, offset, future = self._pending[0]
-            if not future.done() and not (wait and len(self._pending) > self._threads):
+            stored = self._pending[0][1]
+            if not stored.done() and not (wait and len(self._pending) > self._threads):
                 return
-            data = future.result()
+            stored.result()
             self._pending.popleft()
-            dataset.id.write_direct_chunk(offset, data, filter_mask=0)
 
     def set_attrs(self, attrs: Mapping[str, Any]) -> None:
         """Set (or overwrite) attributes of the root group."""
@@ -746,8 +786,8 @@ class AtomicWriter:
                         f"{staged.dataset.name}: {staged.next_row} of {staged.n_rows} rows written"
                     )
             while self._pending:
-                dataset, offset, future = self._pending.popleft()
-                dataset.id.write_direct_chunk(offset, future.result(), filter_mask=0)
+                self._pending[0][1].result()
+                self._pending.popleft()
             self._shutdown_pool()
             self._file.close()
             os.replace(self.temporary, self.path)
@@ -755,11 +795,15 @@ class AtomicWriter:
 
     def _shutdown_pool(self) -> None:
         if self._pool is not None:
-            for _, _, future in self._pending:
-                future.cancel()
+            for encoded, stored in self._pending:
+                stored.cancel()
+                encoded.cancel()
             self._pending.clear()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        if self._storer is not None:
+            self._storer.shutdown(wait=True, cancel_futures=True)
+            self._storer = None
 
     def _discard(self) -> None:
         try:
@@ -775,6 +819,11 @@ class AtomicWriter:
                     ABANDONED_FILES.append((self._file, getattr(self, "_datasets", {})))
         finally:
             self.temporary.unlink(missing_ok=True)
+
+
+def _store_chunk(dataset: Any, offset: tuple[int, ...], encoded: Future[bytes]) -> None:
+    """Write one encoded chunk where it belongs (in the storing thread, chunk after chunk)."""
+    dataset.id.write_direct_chunk(offset, encoded.result(), filter_mask=0)
 
 
 def state_specs(with_diameter: bool = True) -> list[DatasetSpec]:
