@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .drag_coefficient import ConstantDragCoefficient
-from .elements import SegmentLoad, drag_density
+from .elements import SegmentLoad
 from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
 from .models import MODEL_NAMES, NodeForces, evaluate_states
 from .quadrature import QuadratureRule, midpoint_rule
@@ -310,22 +310,6 @@ def is_midpoint(quadrature: QuadratureRule) -> bool:
     )
 
 
-def rule_load(
-    states: SegmentStates, environment: Environment, quadrature: QuadratureRule, epsilon: float
-) -> SegmentLoad:
-    """``D = sum_i w_i f(phi_i)`` and ``M1 = sum_i w_i phi_i f(phi_i)`` [N] of a rule (numpy).
-
-    ``f`` is :func:`~tetherdrag_cli.physics.elements.drag_density` with the node's length
-    smoothing ``eps / w_i``: for the midpoint rule, ``N_E eps`` as the element model.
-    """
-    nodes, weights = rule_arrays(quadrature)
-    smoothing: Any = epsilon / weights  # per node: broadcast against the (M, K) of each node
-    f = drag_density(states, nodes, environment, epsilon, smoothing)
-    return SegmentLoad(
-        total=np.einsum("n,mnk->mk", weights, f), first_moment=np.einsum("n,mnk->mk", weights * nodes, f)
-    )
-
-
 def numpy_model_forces(
     states: SegmentStates,
     environment: Environment,
@@ -339,8 +323,8 @@ def numpy_model_forces(
 
     The states are taken in runs of about :data:`NUMPY_ELEMENT_BUDGET` element evaluations,
     which bounds the memory of its (M, N_E, 3) temporaries; every state's result is the same
-    as from a single call. With a ``quadrature`` other than the midpoint rule, 'multi' is that
-    rule's load (:func:`rule_load`) through the split rule.
+    as from a single call. With a ``quadrature``, 'multi' is that rule (its nodes per state where
+    it has them, as ``graded``), evaluated by ``evaluate_states`` and split by ``rule``.
     """
     m = len(states)
     general = quadrature is not None and not is_midpoint(quadrature)
