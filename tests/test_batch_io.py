@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import h5py
@@ -77,6 +78,44 @@ def test_compiled_shuffle_is_numpys_transpose(dtype: str, n: int) -> None:
     assert back.dtype == block.dtype and back.tobytes() == raw.tobytes()
 
 
+@pytest.mark.parametrize("planes", [1, 4, 8])
+@pytest.mark.parametrize("kind", ["random", "zeros", "mixed", "exponents"])
+@pytest.mark.parametrize("n", [1, 100, 16_383, 65_535, 65_536, 140_000])
+def test_plane_deflate_is_a_standard_zlib_stream(planes: int, kind: str, n: int) -> None:
+    # Oracle: Python's zlib (the reference inflater, which checks the Adler-32) must give back
+    # the bytes; planes of random bytes are stored, others deflated, and a plane longer than a
+    # stored block (65,535 bytes) spans several.
+    rng = np.random.default_rng(n + planes)
+    size = n * planes
+    if kind == "random":
+        data = rng.integers(0, 256, size, dtype=np.uint8)
+    elif kind == "zeros":
+        data = np.zeros(size, dtype=np.uint8)
+    elif kind == "mixed":  # random planes, then constant ones: the shuffled doubles' pattern
+        data = np.concatenate([rng.integers(0, 256, n, dtype=np.uint8) if k % 2 else np.full(n, 0x40, np.uint8)
+                               for k in range(planes)])  # fmt: skip
+    else:
+        data = hdf5io.shuffle_bytes(rng.normal(size=size // 8 + 1)).reshape(-1)[:size].copy()
+    stream = hdf5io.deflate_planes(data, planes)
+    assert stream[:2] == hdf5io.ZLIB_HEADER
+    assert zlib.decompress(stream) == data.tobytes()
+    if kind == "zeros" and size > 1000:
+        assert len(stream) < size / 50  # deflated, not stored
+    if kind == "random":  # stored: 5 bytes of block header per 65,535, header and trailer
+        assert len(stream) <= size + 5 * (size // 65_535 + planes + 1) + 6
+
+
+def test_plane_deflate_is_no_larger_than_whole_deflate_by_much() -> None:
+    # The doubles of a result: whole-chunk ISA-L deflate is the yardstick (the previous writer).
+    rng = np.random.default_rng(3)
+    block = rng.normal(size=(32_768, 3)) * np.array([1e3, 1e2, 1e1])
+    data = hdf5io.shuffle_bytes(block)
+    planes = hdf5io.deflate_planes(data, 8)
+    whole = hdf5io._DEFLATE(data, hdf5io.ISAL_LEVEL)
+    assert zlib.decompress(planes) == zlib.decompress(whole) == data.tobytes()
+    assert len(planes) < 1.05 * len(whole)
+
+
 @pytest.mark.parametrize("compression", ["gzip", "none"])
 def test_direct_chunks_read_back_as_h5py_filters_write(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, compression: str
@@ -109,6 +148,26 @@ def test_direct_chunks_read_back_as_h5py_filters_write(
     if compression == "gzip":  # stored deflated: a chunk of the 0/1 flags shrinks
         with h5py.File(direct, "r") as a:
             assert a["results/a/flag"].id.get_chunk_info(0).size < 37
+
+
+def test_large_direct_chunks_of_planes_read_back_as_h5py_filters_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Chunks of 2,048 rows (48 KiB of doubles): deflated plane by plane (deflate_planes), which
+    # plain h5py must read as it reads its own filter's output.
+    monkeypatch.setattr(hdf5io, "CHUNK_ROWS", 2048)
+    rng = np.random.default_rng(17)
+    m = 10_000
+    arrays = _arrays(rng, m)
+    arrays["results/a/total"][:3000] = 0.0  # planes that deflate to nothing
+    direct = tmp_path / "direct.h5"
+    _write_direct(direct, arrays, "gzip", [3000, 2048, 4952])
+    with h5py.File(direct, "r") as a:
+        for spec in SPECS:
+            assert a[spec.path].compression == "gzip" and a[spec.path].shuffle
+            assert a[spec.path][()].tobytes() == arrays[spec.path].tobytes()
+        # zeros, deflated (8 planes of about 30 bytes each), not stored (49,152 bytes)
+        assert a["results/a/total"].id.get_chunk_info(0).size < 1000
 
 
 @pytest.mark.skipif(shutil.which("h5dump") is None, reason="h5dump (hdf5-tools) not installed")

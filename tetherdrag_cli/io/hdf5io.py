@@ -20,6 +20,7 @@ arrays between files and memory and checks them; it computes no physics.
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import functools
 import os
@@ -37,6 +38,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from ..physics.native import KernelSpec, pointer
+from ..physics.native import load as native_load
 from ..physics.segment import SegmentStates
 
 #: The group of a state file and its datasets of shape (M, 3), in the order they are checked.
@@ -129,22 +132,51 @@ def _deflate() -> Callable[[Any, int], bytes]:
 
 
 _COMPILED_SHUFFLE: dict[str, Any] = {}
+_P = ctypes.c_void_p
+_I = ctypes.c_int64
+#: The byte shuffle of :mod:`.shuffle_kernel` as a native kernel (``build_entry``).
+SHUFFLE_KERNEL = KernelSpec(
+    "byte-shuffle", f"{__package__}.shuffle_kernel", "build_entry", (_I, _I, _I, _P, _P, _P, _P)
+)
+
+
+class _CompiledShuffle:
+    """The functions of :mod:`.shuffle_kernel` on numpy arrays, through its C entry."""
+
+    def __init__(self, function: Callable[..., None]) -> None:
+        self.function = function
+
+    def _call(self, mode: int, n: int, itemsize: int, source: NDArray[Any], target: NDArray[Any]) -> None:
+        if source.nbytes != n * itemsize or target.nbytes != n * itemsize:
+            raise ValueError("byte shuffle: the arrays hold different numbers of bytes")
+        src, dst = pointer(source), pointer(target)
+        self.function(mode, n, itemsize, src, dst, src, dst)
+
+    def shuffle_into(self, source: NDArray[np.uint8], target: NDArray[np.uint8], itemsize: int) -> None:
+        self._call(0, source.size // itemsize, itemsize, source, target)
+
+    def unshuffle_into(self, source: NDArray[np.uint8], target: NDArray[np.uint8], itemsize: int) -> None:
+        self._call(1, source.size // itemsize, itemsize, source, target)
+
+    def shuffle8_into(self, source: NDArray[np.uint64], target: NDArray[np.uint8]) -> None:
+        self._call(2, source.size, 8, source, target)
+
+    def unshuffle8_into(self, source: NDArray[np.uint8], target: NDArray[np.uint64]) -> None:
+        self._call(3, target.size, 8, source, target)
 
 
 def use_compiled_shuffle() -> bool:
-    """Load the compiled byte shuffle (:mod:`.shuffle_kernel`) if numba is allowed and
-    installed; afterwards :func:`shuffle_bytes` uses it. Returns whether it is in use."""
+    """Load the compiled byte shuffle (:mod:`.shuffle_kernel`, by
+    :func:`~tetherdrag_cli.physics.native.load`: numba is not imported once it is cached) if
+    numba is allowed and installed; afterwards :func:`shuffle_bytes` uses it. Returns whether
+    it is in use."""
     if "module" not in _COMPILED_SHUFFLE:
         module: Any = None
         if os.environ.get("TETHERDRAG_NO_NUMBA", "") in ("", "0"):
             try:
-                import importlib
-
-                module = importlib.import_module(".shuffle_kernel", __package__)
+                module = _CompiledShuffle(native_load(SHUFFLE_KERNEL).function)
             except ImportError:  # pragma: no cover - numba is a dependency
                 module = None
-            if module is not None:
-                module.warm_up()
         _COMPILED_SHUFFLE["module"] = module
     return _COMPILED_SHUFFLE["module"] is not None
 
@@ -183,11 +215,91 @@ def encode_chunk(block: NDArray[Any], shuffle_deflate: bool) -> bytes:
     """A full HDF5 chunk as stored: shuffled and deflated (zlib format), or raw bytes."""
     if not shuffle_deflate:
         return np.ascontiguousarray(block).tobytes()
-    data = shuffle_bytes(block) if block.dtype.itemsize > 1 else np.ascontiguousarray(block).view(np.uint8)
-    return _DEFLATE(data, ISAL_LEVEL)
+    itemsize = block.dtype.itemsize
+    data = shuffle_bytes(block) if itemsize > 1 else np.ascontiguousarray(block).view(np.uint8)
+    if _RAW_DEFLATE is None or itemsize == 1 or data.size < PLANES_FROM:
+        return _DEFLATE(data, ISAL_LEVEL)  # one plane, or small: the planes' framing would show
+    return deflate_planes(data, itemsize)
 
 
 _DEFLATE = _deflate()
+
+
+def _raw_deflate() -> Callable[[Any], bytes] | None:
+    try:
+        from isal import isal_zlib
+    except ImportError:  # pragma: no cover - isal is a dependency
+        return None
+
+    def compress(data: Any) -> bytes:
+        engine = isal_zlib.compressobj(ISAL_LEVEL, isal_zlib.DEFLATED, -15)
+        return bytes(engine.compress(data)) + bytes(engine.flush(isal_zlib.Z_SYNC_FLUSH))
+
+    return compress
+
+
+_RAW_DEFLATE = _raw_deflate()
+#: The zlib header of a deflate stream with a 32 KiB window (RFC 1950; ``0x7801 % 31 == 0``).
+ZLIB_HEADER = b"\x78\x01"
+#: The last block of every stream: an empty stored block with the final bit (RFC 1951, 3.2.4).
+FINAL_BLOCK = b"\x01\x00\x00\xff\xff"
+#: Longest stored block (RFC 1951: LEN is 16 bits).
+STORED_MAX = 65535
+#: Bytes of a plane compressed to decide whether the plane is compressed or stored.
+PLANE_SAMPLE = 4096
+#: A plane is compressed when its sample compresses below this fraction of its size.
+PLANE_COMPRESSED_BELOW = 0.9
+#: Chunks of fewer bytes are deflated whole (the framing of the planes costs about 5 bytes each).
+PLANES_FROM = 16384
+
+
+def _stored_blocks(plane: memoryview) -> list[bytes | memoryview]:
+    """``plane`` as non-final stored deflate blocks (the stream is byte-aligned before each)."""
+    parts: list[bytes | memoryview] = []
+    for start in range(0, len(plane), STORED_MAX):
+        piece = plane[start : start + STORED_MAX]
+        size = len(piece)
+        parts.append(bytes((0, size & 0xFF, size >> 8, ~size & 0xFF, (~size >> 8) & 0xFF)))
+        parts.append(piece)
+    return parts
+
+
+def deflate_planes(data: NDArray[np.uint8], planes: int) -> bytes:
+    """``data`` (shuffled bytes: ``planes`` equal planes, one per byte of an element) as one
+    standard zlib stream, each plane deflated (ISA-L, :data:`ISAL_LEVEL`) or stored.
+
+    After the byte shuffle, the low bytes of the mantissas of computed doubles are random and
+    do not compress; deflating them is most of the time a general-purpose encoder spends, for
+    nothing. Here a plane whose first :data:`PLANE_SAMPLE` bytes do not deflate below
+    :data:`PLANE_COMPRESSED_BELOW` of their size is written as stored blocks (RFC 1951, 3.2.4:
+    a copy), every other plane is deflated; each part ends on a byte (a sync flush), the stream
+    ends with an empty final block and the Adler-32 of all the bytes (RFC 1950). Any inflater
+    reads it: HDF5's deflate filter, zlib, h5py, h5dump.
+    """
+    assert _RAW_DEFLATE is not None
+    flat = memoryview(np.ascontiguousarray(data).reshape(-1).data).cast("B")
+    size = len(flat) // planes if planes > 0 and len(flat) % planes == 0 else len(flat)
+    parts: list[bytes | memoryview] = [ZLIB_HEADER]
+    for start in range(0, len(flat), max(size, 1)):
+        plane = flat[start : start + size]
+        sample = plane[:PLANE_SAMPLE]
+        if len(_RAW_DEFLATE(sample)) < PLANE_COMPRESSED_BELOW * len(sample):
+            parts.append(_RAW_DEFLATE(plane))
+        else:
+            parts.extend(_stored_blocks(plane))
+    parts.append(FINAL_BLOCK)
+    parts.append(_adler32(flat).to_bytes(4, "big"))
+    return b"".join(parts)
+
+
+def _adler32(data: Any) -> int:
+    try:
+        from isal import isal_zlib
+    except ImportError:  # pragma: no cover - isal is a dependency
+        import zlib
+
+        return zlib.adler32(data)
+    return int(isal_zlib.adler32(data))
 
 
 def _inflate() -> Callable[[bytes, int], bytes]:

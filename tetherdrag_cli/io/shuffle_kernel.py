@@ -58,12 +58,29 @@ def unshuffle8_into(source, target):  # pragma: no cover - compiled
             target[i] |= np.uint64(source[o + i]) << s
 
 
-def warm_up() -> None:
-    """Load (or compile) the functions now."""
-    data = np.arange(16, dtype=np.uint8)
-    out = np.empty_like(data)
-    shuffle_into(data, out, 8)
-    unshuffle_into(out, data, 8)
-    words = np.arange(2, dtype=np.uint64)
-    shuffle8_into(words, out)
-    unshuffle8_into(out, words)
+#: What :func:`build_entry`'s function does, by its ``mode`` argument.
+SHUFFLE, UNSHUFFLE, SHUFFLE8, UNSHUFFLE8 = 0, 1, 2, 3
+
+
+def build_entry():  # type: ignore[no-untyped-def]
+    """The four functions as one C function (a numba ``cfunc``), compiled now:
+    ``entry(mode, n, itemsize, source, target)`` on ``n`` elements of ``itemsize`` bytes, the
+    pointers given as bytes (``SHUFFLE``, ``UNSHUFFLE``) or as ``uint64`` (the source of
+    ``SHUFFLE8``, the target of ``UNSHUFFLE8``); see :mod:`tetherdrag_cli.physics.native`."""
+    from numba import carray, types
+
+    u8 = types.CPointer(types.uint8)
+    u64 = types.CPointer(types.uint64)
+    signature = types.void(types.int64, types.int64, types.int64, u8, u8, u64, u64)
+
+    def entry(mode, n, itemsize, source, target, source64, target64):  # pragma: no cover - compiled
+        if mode == SHUFFLE:
+            shuffle_into(carray(source, (n * itemsize,)), carray(target, (n * itemsize,)), itemsize)
+        elif mode == UNSHUFFLE:
+            unshuffle_into(carray(source, (n * itemsize,)), carray(target, (n * itemsize,)), itemsize)
+        elif mode == SHUFFLE8:
+            shuffle8_into(carray(source64, (n,)), carray(target, (8 * n,)))
+        elif mode == UNSHUFFLE8:
+            unshuffle8_into(carray(source, (8 * n,)), carray(target64, (n,)))
+
+    return numba.cfunc(signature, nopython=True)(entry)

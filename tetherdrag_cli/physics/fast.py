@@ -25,7 +25,9 @@ note's printed ``document`` rule) are applied afterwards to ``D`` and ``M1`` by
 
 from __future__ import annotations
 
+import ctypes
 import importlib.abc
+import importlib.util
 import os
 import sys
 import threading
@@ -37,10 +39,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import native
 from .drag_coefficient import ConstantDragCoefficient
 from .elements import SegmentLoad
 from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
 from .models import MODEL_NAMES, NodeForces, evaluate_states
+from .native import KernelSpec
 from .quadrature import QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
@@ -144,7 +148,7 @@ def numba_enabled() -> bool:
     return os.environ.get(NO_NUMBA_VARIABLE, "") in ("", "0")
 
 
-_COMPILED: dict[str, Callable[..., None]] = {}
+_COMPILED: dict[str, Any] = {}
 _LOADING = threading.Lock()
 
 
@@ -169,26 +173,87 @@ def _skipping_imports(active: bool) -> Iterator[None]:
             sys.meta_path.remove(hook)
 
 
-def compiled_loop(quick_start: bool = False) -> Callable[..., None] | None:
-    """The numba-compiled loop, or ``None`` when numba is missing or disabled.
+#: States per block and rows of the scratch array of the compiled loop (``fast_kernel.BLOCK``
+#: and ``fast_kernel.SCRATCH_ROWS``; a test holds them equal).
+KERNEL_BLOCK = 64
+KERNEL_SCRATCH_ROWS = 37
+_P = ctypes.c_void_p
+_I = ctypes.c_int64
+_D = ctypes.c_double
+#: The C arguments of the compiled loop (``fast_kernel.build_entry``).
+ENTRY_ARGUMENTS = (_I, _P, _P, _P, _P, _P, _I, _P, _P, _D, _D, _I, _P, _P, _D, _I, _P, _P, _P, _P, _P)
+#: The compiled loop as a native kernel (:mod:`~tetherdrag_cli.physics.native`).
+FUSED_KERNEL = KernelSpec("fused-loop", f"{__package__}.fast_kernel", "build_entry", ENTRY_ARGUMENTS)
+_ONE_RULE = np.array([[0.5], [1.0]])  # the node and weight of the one-element models
 
-    The first call in a process imports numba (about 0.3 s) and compiles the loop, or loads
-    it from numba's cache; compilation happens at the first evaluation, not here (see
-    :func:`warm_up`). With ``quick_start``, numba is imported without
-    :data:`SKIPPED_WHILE_LOADING`.
+
+def _caller(function: Callable[..., None]) -> Callable[..., None]:
+    """The compiled loop with numpy arrays: the arguments of ``fast_kernel.fused_loop`` without
+    its ``one_rule`` and ``scratch``, checked so that the C function reads and writes only them."""
+
+    def loop(
+        qu: NDArray[np.float64],
+        ql: NDArray[np.float64],
+        vu: NDArray[np.float64],
+        vl: NDArray[np.float64],
+        diameter: NDArray[np.float64],
+        wind_code: int,
+        wind: NDArray[np.float64],
+        direction: NDArray[np.float64],
+        density: float,
+        cd: float,
+        nodes: NDArray[np.float64],
+        weights: NDArray[np.float64],
+        epsilon: float,
+        rule_code: int,
+        want: NDArray[np.int64],
+        out: NDArray[np.float64],
+        first: NDArray[np.float64],
+    ) -> None:
+        m, k = len(qu), len(nodes)
+        shapes = [
+            (qu, (m, 3)), (ql, (m, 3)), (vu, (m, 3)), (vl, (m, 3)), (diameter, (m,)), (wind, (4,)),
+            (direction, (3,)), (nodes, (k,)), (weights, (k,)), (out, (3, 4, m, 3)), (first, (2, m, 3)),
+        ]  # fmt: skip
+        for array, shape in shapes:
+            if array.shape != shape or array.dtype != np.float64:
+                raise ValueError(
+                    f"compiled loop: an array of shape {array.shape} ({array.dtype}), not {shape}"
+                )
+        if want.shape != (3,) or want.dtype != np.int64:
+            raise ValueError("compiled loop: want must be 3 int64")
+        scratch = np.empty((KERNEL_SCRATCH_ROWS, KERNEL_BLOCK))
+        ptr = native.pointer
+        function(
+            m, ptr(qu), ptr(ql), ptr(vu), ptr(vl), ptr(diameter), int(wind_code), ptr(wind),
+            ptr(direction), float(density), float(cd), k, ptr(nodes), ptr(weights), float(epsilon),
+            int(rule_code), ptr(want), ptr(out), ptr(first), ptr(_ONE_RULE), ptr(scratch),
+        )  # fmt: skip
+
+    return loop
+
+
+def compiled_loop(quick_start: bool = False) -> Callable[..., None] | None:
+    """The compiled loop, or ``None`` when numba is missing or disabled.
+
+    Its machine code comes from this tool's cache by llvmlite, without importing numba (about
+    0.05 s; :mod:`~tetherdrag_cli.physics.native`); the first process compiles it with numba
+    (a few seconds) and fills the cache. With ``quick_start``, numba (if it has to be imported)
+    is imported without :data:`SKIPPED_WHILE_LOADING`.
     """
     if not numba_enabled():
         return None
     with _LOADING:
         if "loop" not in _COMPILED:
+            if importlib.util.find_spec("numba") is None:
+                return None
             try:
                 with _skipping_imports(quick_start):
-                    import numba  # noqa: F401
-            except ImportError:
+                    kernel = native.load(FUSED_KERNEL)
+            except ImportError:  # pragma: no cover - numba is a dependency
                 return None
-            from . import fast_kernel
-
-            _COMPILED["loop"] = fast_kernel.fused_loop
+            _COMPILED["loop"] = _caller(kernel.function)
+            _COMPILED["source"] = kernel.source  # type: ignore[assignment]
     return _COMPILED["loop"]
 
 

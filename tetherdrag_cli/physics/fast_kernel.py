@@ -29,6 +29,8 @@ import numpy as np
 
 #: States per block (a multiple of any vector width).
 BLOCK = 64
+#: Rows of the loop's scratch array: 25 per-state quantities of a block and its 4 x 3 results.
+SCRATCH_ROWS = 37
 #: Floating-point liberties of the loop: the sign of a zero may differ, and a product followed
 #: by a sum may be fused into one rounding (FMA), which the vector units do in one instruction.
 FASTMATH = {"nsz", "contract"}
@@ -152,11 +154,16 @@ def fused_loop(
     want,
     out,
     first,
+    one_rule,
+    scratch,
 ):  # pragma: no cover - compiled; tested through fast.model_forces
     """The three models' loads and node forces of ``M`` states; see ``fast.fused_model_forces``.
 
     ``out[target, quantity, i]`` (targets split, single, multi; quantities total, moment,
     upper, lower) and ``first[model, i]`` (``M1`` of the one-element model and of the rule).
+    ``one_rule`` is ``[[0.5], [1.0]]``, the node and weight of the one-element models, and
+    ``scratch`` has shape (:data:`SCRATCH_ROWS`, :data:`BLOCK`): the loop allocates nothing, so
+    its machine code needs no runtime (:mod:`~tetherdrag_cli.physics.native`).
     """
     m = qu.shape[0]
     nb = BLOCK
@@ -169,35 +176,34 @@ def fused_loop(
     w1 = direction[1]
     w2 = direction[2]
     half_density = 0.5 * density
-    one_nodes = np.array([0.5])
-    one_weights = np.array([1.0])
-    # Per-state data of a block, structure of arrays.
-    t0 = np.empty(nb)
-    t1 = np.empty(nb)
-    t2 = np.empty(nb)
-    z_low = np.empty(nb)
-    v0 = np.empty(nb)
-    v1 = np.empty(nb)
-    v2 = np.empty(nb)
-    d0 = np.empty(nb)
-    d1 = np.empty(nb)
-    d2 = np.empty(nb)
-    lsq = np.empty(nb)
-    leps = np.empty(nb)
-    dscale = np.empty(nb)
-    s0 = np.empty(nb)
-    s1 = np.empty(nb)
-    s2 = np.empty(nb)
-    p0 = np.empty(nb)
-    p1 = np.empty(nb)
-    p2 = np.empty(nb)
-    speed = np.empty(nb)
-    height = np.empty(nb)
-    arg = np.empty(nb)
-    res = np.empty(nb)
-    scratch_a = np.empty(nb)
-    scratch_b = np.empty(nb)
-    result = np.empty((4, 3, nb))
+    one_nodes = one_rule[0]
+    one_weights = one_rule[1]
+    # Per-state data of a block, structure of arrays (rows of the scratch array).
+    t0 = scratch[0]
+    t1 = scratch[1]
+    t2 = scratch[2]
+    z_low = scratch[3]
+    v0 = scratch[4]
+    v1 = scratch[5]
+    v2 = scratch[6]
+    d0 = scratch[7]
+    d1 = scratch[8]
+    d2 = scratch[9]
+    lsq = scratch[10]
+    leps = scratch[11]
+    dscale = scratch[12]
+    s0 = scratch[13]
+    s1 = scratch[14]
+    s2 = scratch[15]
+    p0 = scratch[16]
+    p1 = scratch[17]
+    p2 = scratch[18]
+    speed = scratch[19]
+    height = scratch[20]
+    arg = scratch[21]
+    res = scratch[22]
+    scratch_a = scratch[23]
+    scratch_b = scratch[24]
     if wind_code == 1:
         inv_ref = 1.0 / z_ref
     else:
@@ -300,42 +306,85 @@ def fused_loop(
                     h0 = 0.5 * s0[j]
                     h1 = 0.5 * s1[j]
                     h2 = 0.5 * s2[j]
-                    result[0, 0, j] = s0[j]
-                    result[0, 1, j] = s1[j]
-                    result[0, 2, j] = s2[j]
-                    result[1, 0, j] = m0
-                    result[1, 1, j] = m1
-                    result[1, 2, j] = m2
+                    scratch[25, j] = s0[j]
+                    scratch[26, j] = s1[j]
+                    scratch[27, j] = s2[j]
+                    scratch[28, j] = m0
+                    scratch[29, j] = m1
+                    scratch[30, j] = m2
                     if code == 0:  # equivalent: D/2 +- (tau x t) / L^2
                         inv = 1.0 / lsq[j]
                         o0 = (m1 * t2[j] - m2 * t1[j]) * inv
                         o1 = (m2 * t0[j] - m0 * t2[j]) * inv
                         o2 = (m0 * t1[j] - m1 * t0[j]) * inv
-                        result[2, 0, j] = h0 + o0
-                        result[2, 1, j] = h1 + o1
-                        result[2, 2, j] = h2 + o2
-                        result[3, 0, j] = h0 - o0
-                        result[3, 1, j] = h1 - o1
-                        result[3, 2, j] = h2 - o2
+                        scratch[31, j] = h0 + o0
+                        scratch[32, j] = h1 + o1
+                        scratch[33, j] = h2 + o2
+                        scratch[34, j] = h0 - o0
+                        scratch[35, j] = h1 - o1
+                        scratch[36, j] = h2 - o2
                     elif code == 1:  # lever: M1 and D - M1
-                        result[2, 0, j] = p0[j]
-                        result[2, 1, j] = p1[j]
-                        result[2, 2, j] = p2[j]
-                        result[3, 0, j] = s0[j] - p0[j]
-                        result[3, 1, j] = s1[j] - p1[j]
-                        result[3, 2, j] = s2[j] - p2[j]
+                        scratch[31, j] = p0[j]
+                        scratch[32, j] = p1[j]
+                        scratch[33, j] = p2[j]
+                        scratch[34, j] = s0[j] - p0[j]
+                        scratch[35, j] = s1[j] - p1[j]
+                        scratch[36, j] = s2[j] - p2[j]
                     else:  # half (and rules applied afterwards, which overwrite these)
-                        result[2, 0, j] = h0
-                        result[2, 1, j] = h1
-                        result[2, 2, j] = h2
-                        result[3, 0, j] = h0
-                        result[3, 1, j] = h1
-                        result[3, 2, j] = h2
+                        scratch[31, j] = h0
+                        scratch[32, j] = h1
+                        scratch[33, j] = h2
+                        scratch[34, j] = h0
+                        scratch[35, j] = h1
+                        scratch[36, j] = h2
                 for j in range(valid):
                     for q in range(4):
                         for c in range(3):
-                            out[target, q, b + j, c] = result[q, c, j]
+                            out[target, q, b + j, c] = scratch[25 + 3 * q + c, j]
             for j in range(valid):
                 first[model, b + j, 0] = p0[j]
                 first[model, b + j, 1] = p1[j]
                 first[model, b + j, 2] = p2[j]
+
+
+def build_entry():  # type: ignore[no-untyped-def]
+    """:func:`fused_loop` as a C function (a numba ``cfunc``) of pointers and numbers, compiled
+    now; :mod:`~tetherdrag_cli.physics.native` keeps its machine code. Arguments in the order of
+    :data:`~tetherdrag_cli.physics.fast.ENTRY_ARGUMENTS`: ``M``, the four (M, 3) and the (M,)
+    state arrays, the wind code, wind (4,), direction (3,), density, C_D, ``K``, nodes (K,),
+    weights (K,), eps, the rule code, want (3,) as int64, out (3, 4, M, 3), first (2, M, 3),
+    one_rule (2, 1) and scratch (:data:`SCRATCH_ROWS`, :data:`BLOCK`), all C-contiguous."""
+    from numba import carray, types
+
+    f64 = types.CPointer(types.float64)
+    i64 = types.CPointer(types.int64)
+    signature = types.void(
+        types.int64, f64, f64, f64, f64, f64, types.int64, f64, f64, types.float64, types.float64,
+        types.int64, f64, f64, types.float64, types.int64, i64, f64, f64, f64, f64,
+    )  # fmt: skip
+
+    def entry(m, qu, ql, vu, vl, d, wind_code, wind, direction, density, cd, k, nodes, weights,
+              epsilon, rule_code, want, out, first, one_rule, scratch):  # fmt: skip  # pragma: no cover
+        fused_loop(
+            carray(qu, (m, 3)),
+            carray(ql, (m, 3)),
+            carray(vu, (m, 3)),
+            carray(vl, (m, 3)),
+            carray(d, (m,)),
+            wind_code,
+            carray(wind, (4,)),
+            carray(direction, (3,)),
+            density,
+            cd,
+            carray(nodes, (k,)),
+            carray(weights, (k,)),
+            epsilon,
+            rule_code,
+            carray(want, (3,)),
+            carray(out, (3, 4, m, 3)),
+            carray(first, (2, m, 3)),
+            carray(one_rule, (2, 1)),
+            carray(scratch, (SCRATCH_ROWS, BLOCK)),
+        )
+
+    return numba.cfunc(signature, nopython=True, fastmath=FASTMATH, error_model="numpy")(entry)
