@@ -437,7 +437,7 @@ with StateReader(sys.argv[1]) as reader:
     m = reader.n_states
     chunks = [reader.read(a, min(a + size, m)) for a in range(0, m, size)]
 t3 = time.perf_counter()
-results = [batch.compute_chunk(c.states, case.environment, options) for c in chunks]
+results = [batch.compute_chunk(c.states, case.environment, options) for c in chunks]  # ChunkResults
 t4 = time.perf_counter()
 specs, groups = batch._specs(options)
 times = []

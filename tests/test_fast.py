@@ -16,7 +16,8 @@ from conftest import WINDS, make_env, random_states
 from numpy.testing import assert_allclose, assert_array_equal
 
 from tetherdrag_cli.physics import fast
-from tetherdrag_cli.physics.environment import UniformWind
+from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+from tetherdrag_cli.physics.environment import Environment, UniformAir, UniformWind
 from tetherdrag_cli.physics.models import MODEL_NAMES, QUANTITIES, evaluate_states
 from tetherdrag_cli.physics.segment import SegmentStates
 from tetherdrag_cli.physics.split import SPLIT_RULES
@@ -281,3 +282,29 @@ def test_vectorised_log_and_exp_match_numpy() -> None:
     y = rng.uniform(-700, 700, 10000)
     kernel._exp_block(y, out[: y.size], a[: y.size])
     assert np.max(np.abs(out[: y.size] / np.exp(y) - 1.0)) <= 4.5e-16
+
+
+def test_compiled_loop_counts_the_values_that_are_not_finite(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Oracle: numpy's isfinite over the returned arrays. A speed of 1e160 m/s squares to inf
+    # (the drag of such a state is not a double); the count decides whether batch checks again.
+    env = Environment(UniformWind(10.0), UniformAir(1.225), ConstantDragCoefficient(1.0))
+    rng = np.random.default_rng(11)
+    m = 130
+    upper = rng.normal(size=(m, 3)) + [0.0, 0.0, 100.0]
+    velocity = rng.normal(size=(m, 3))
+    velocity[[3, 77]] = 1e160
+    states = SegmentStates.from_arrays(upper, np.zeros((m, 3)), velocity, np.zeros((m, 3)), 0.003)
+    status: list[int] = []
+    forces = fast.model_forces(states, env, 5, status=status)
+    expected = sum(int(np.count_nonzero(~np.isfinite(f.get(q)))) for f in forces.values() for q in QUANTITIES)
+    assert expected > 0 and status == [expected]
+    status = []
+    fast.model_forces(fast.state_rows(states, 4, 70), env, 5, status=status)
+    assert status == [0]
+    status = []
+    fast.model_forces(states, env, 5, rule="document", status=status)  # a rule applied afterwards
+    assert status == [-1]
+    monkeypatch.setenv("TETHERDRAG_NO_NUMBA", "1")
+    status = []
+    fast.model_forces(states, env, 5, status=status)
+    assert status == [-1]

@@ -17,6 +17,33 @@ from .commands.options import RULE_NAMES
 __all__ = ["COMMANDS", "RULE_NAMES", "cli", "main"]
 
 
+#: glibc's ``mallopt`` parameters (malloc.h) and the values set by :func:`keep_freed_memory`.
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD_BYTES = 32 << 20  # glibc's largest
+TRIM_THRESHOLD_BYTES = 512 << 20
+
+
+def keep_freed_memory() -> bool:
+    """Make glibc's malloc serve blocks up to 32 MiB from its heap and keep what is freed.
+
+    By default a block above 128 KiB (a chunk of results, a deflated HDF5 chunk) is mapped
+    fresh and unmapped when freed, so every chunk of a run touches new pages: on a virtual
+    machine each first touch is a page fault the host serves (here 0.25 to 2.7 s a GB). With
+    this the chunks reuse the memory of the chunks before. Returns whether it was set (not on
+    a C library without ``mallopt``).
+    """
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # pragma: no cover - not glibc
+        return False
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    ok = mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES) == 1
+    return bool(mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) == 1 and ok)
+
+
 def main() -> None:
     """Entry point of the console script.
 
@@ -25,6 +52,7 @@ def main() -> None:
     and HDF5 took 0.2 to 0.3 s of a 2 s ``batch`` run. Not while coverage.py measures, which
     saves its data at exit.
     """
+    keep_freed_memory()
     try:
         cli(prog_name="tetherdrag")
     except SystemExit as done:

@@ -26,6 +26,7 @@ import functools
 import os
 import secrets
 import sys
+import threading
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -181,13 +182,17 @@ def use_compiled_shuffle() -> bool:
     return _COMPILED_SHUFFLE["module"] is not None
 
 
-def shuffle_bytes(block: NDArray[Any]) -> NDArray[np.uint8]:
-    """HDF5's shuffle filter: byte ``k`` of every element, then byte ``k + 1``, ... (a copy)."""
+def shuffle_bytes(block: NDArray[Any], out: NDArray[np.uint8] | None = None) -> NDArray[np.uint8]:
+    """HDF5's shuffle filter: byte ``k`` of every element, then byte ``k + 1``, ... (a copy,
+    into ``out`` if given: a flat uint8 array of the block's size)."""
     raw = np.ascontiguousarray(block).view(np.uint8).reshape(-1)
     itemsize = block.dtype.itemsize
     module = _COMPILED_SHUFFLE.get("module")
     if module is not None:
-        out = np.empty_like(raw)
+        if out is None:
+            out = np.empty_like(raw)
+        elif out.shape != raw.shape or out.dtype != np.uint8:
+            raise ValueError(f"shuffle: out has shape {out.shape}, not {raw.shape} bytes")
         if itemsize == 8 and sys.byteorder == "little":
             module.shuffle8_into(raw.view(np.uint64), out)
         else:
@@ -216,13 +221,28 @@ def encode_chunk(block: NDArray[Any], shuffle_deflate: bool) -> bytes:
     if not shuffle_deflate:
         return np.ascontiguousarray(block).tobytes()
     itemsize = block.dtype.itemsize
-    data = shuffle_bytes(block) if itemsize > 1 else np.ascontiguousarray(block).view(np.uint8)
+    data = (
+        shuffle_bytes(block, _scratch(block.nbytes))
+        if itemsize > 1
+        else np.ascontiguousarray(block).view(np.uint8)
+    )
     if _RAW_DEFLATE is None or itemsize == 1 or data.size < PLANES_FROM:
         return _DEFLATE(data, ISAL_LEVEL)  # one plane, or small: the planes' framing would show
     return deflate_planes(data, itemsize)
 
 
 _DEFLATE = _deflate()
+_SCRATCH = threading.local()
+
+
+def _scratch(nbytes: int) -> NDArray[np.uint8]:
+    """This thread's buffer for a shuffled chunk (reused: fresh memory costs page faults, about
+    a quarter of the shuffle's time; the deflated bytes are copies, so it is free again after)."""
+    buffer = getattr(_SCRATCH, "buffer", None)
+    if buffer is None or buffer.size < nbytes:
+        buffer = np.empty(nbytes, dtype=np.uint8)
+        _SCRATCH.buffer = buffer
+    return buffer[:nbytes]
 
 
 def _raw_deflate() -> Callable[[Any], bytes] | None:

@@ -181,7 +181,7 @@ _P = ctypes.c_void_p
 _I = ctypes.c_int64
 _D = ctypes.c_double
 #: The C arguments of the compiled loop (``fast_kernel.build_entry``).
-ENTRY_ARGUMENTS = (_I, _P, _P, _P, _P, _P, _I, _P, _P, _D, _D, _I, _P, _P, _D, _I, _P, _P, _P, _P, _P)
+ENTRY_ARGUMENTS = (_I, _P, _P, _P, _P, _P, _I, _P, _P, _D, _D, _I, _P, _P, _D, _I, _P, _P, _P, _P, _P, _P)
 #: The compiled loop as a native kernel (:mod:`~tetherdrag_cli.physics.native`).
 FUSED_KERNEL = KernelSpec("fused-loop", f"{__package__}.fast_kernel", "build_entry", ENTRY_ARGUMENTS)
 _ONE_RULE = np.array([[0.5], [1.0]])  # the node and weight of the one-element models
@@ -189,7 +189,8 @@ _ONE_RULE = np.array([[0.5], [1.0]])  # the node and weight of the one-element m
 
 def _caller(function: Callable[..., None]) -> Callable[..., None]:
     """The compiled loop with numpy arrays: the arguments of ``fast_kernel.fused_loop`` without
-    its ``one_rule`` and ``scratch``, checked so that the C function reads and writes only them."""
+    its ``one_rule`` and ``scratch``, checked so that the C function reads and writes only them;
+    returns how many values written to ``out`` are not finite."""
 
     def loop(
         qu: NDArray[np.float64],
@@ -209,7 +210,7 @@ def _caller(function: Callable[..., None]) -> Callable[..., None]:
         want: NDArray[np.int64],
         out: NDArray[np.float64],
         first: NDArray[np.float64],
-    ) -> None:
+    ) -> int:
         m, k = len(qu), len(nodes)
         shapes = [
             (qu, (m, 3)), (ql, (m, 3)), (vu, (m, 3)), (vl, (m, 3)), (diameter, (m,)), (wind, (4,)),
@@ -223,12 +224,14 @@ def _caller(function: Callable[..., None]) -> Callable[..., None]:
         if want.shape != (3,) or want.dtype != np.int64:
             raise ValueError("compiled loop: want must be 3 int64")
         scratch = np.empty((KERNEL_SCRATCH_ROWS, KERNEL_BLOCK))
+        status = np.zeros(1, dtype=np.int64)
         ptr = native.pointer
         function(
             m, ptr(qu), ptr(ql), ptr(vu), ptr(vl), ptr(diameter), int(wind_code), ptr(wind),
             ptr(direction), float(density), float(cd), k, ptr(nodes), ptr(weights), float(epsilon),
-            int(rule_code), ptr(want), ptr(out), ptr(first), ptr(_ONE_RULE), ptr(scratch),
+            int(rule_code), ptr(want), ptr(out), ptr(first), ptr(_ONE_RULE), ptr(scratch), ptr(status),
         )  # fmt: skip
+        return int(status[0])
 
     return loop
 
@@ -313,7 +316,8 @@ def fused_model_forces(
     epsilon: float,
     rule: str,
     models: Sequence[str],
-    loop: Callable[..., None],
+    loop: Callable[..., Any],
+    status: list[int] | None = None,
 ) -> dict[str, NodeForces]:
     """The models' node forces by the compiled loop; arguments as :func:`model_forces`.
 
@@ -335,7 +339,7 @@ def fused_model_forces(
             states.diameter,
         )
     ]
-    loop(
+    nonfinite = loop(
         *arrays,
         params.wind_code,
         params.wind,
@@ -361,6 +365,8 @@ def fused_model_forces(
             upper, lower = SPLIT_RULES[rule](load, axis)
             block[2], block[3] = upper, lower
         result[name] = NodeForces(total=block[0], moment=block[1], upper=block[2], lower=block[3])
+    if status is not None:  # the loop counted its own values; a rule applied here is not counted
+        status.append(int(nonfinite) if axis is None else -1)
     return result
 
 
@@ -420,6 +426,7 @@ def model_forces(
     rule: str = DEFAULT_RULE,
     models: Sequence[str] = MODEL_NAMES,
     quadrature: QuadratureRule | None = None,
+    status: list[int] | None = None,
 ) -> dict[str, NodeForces]:
     """Total drag, moment and node forces of the note's models on ``M`` states.
 
@@ -445,6 +452,10 @@ def model_forces(
         ``midpoint_rule(n_elements)``, the note's N_E elements. Node ``i``'s perpendicular
         length is smoothed by ``eps / w_i`` (``N_E eps`` for the midpoint rule). A rule whose nodes differ per
         state (``graded``, shape (M, K)) runs on the numpy path.
+    status : list, optional
+        If given, one number is appended: how many of the returned values are not finite
+        (NaN or infinite), counted by the compiled loop as it writes them, or -1 where it was
+        not counted (the numpy path, a split rule applied after the loop).
 
     Returns
     -------
@@ -474,6 +485,8 @@ def model_forces(
             raise ValueError(f"n_elements must be >= 1, got {n_elements}")
         rule_of_multi = midpoint_rule(n_elements)
     elif quadrature.per_state:  # nodes per state (graded): the compiled loop takes one rule for all
+        if status is not None:
+            status.append(-1)
         return numpy_model_forces(states, environment, n_elements, epsilon, rule, models, quadrature)
     else:
         rule_arrays(quadrature)
@@ -481,5 +494,7 @@ def model_forces(
     params = kernel_parameters(environment)
     loop = compiled_loop() if params is not None else None
     if params is None or loop is None:
+        if status is not None:
+            status.append(-1)
         return numpy_model_forces(states, environment, n_elements, epsilon, rule, models, quadrature)
-    return fused_model_forces(states, params, rule_of_multi, epsilon, rule, models, loop)
+    return fused_model_forces(states, params, rule_of_multi, epsilon, rule, models, loop, status)

@@ -156,6 +156,7 @@ def fused_loop(
     first,
     one_rule,
     scratch,
+    status,
 ):  # pragma: no cover - compiled; tested through fast.model_forces
     """The three models' loads and node forces of ``M`` states; see ``fast.fused_model_forces``.
 
@@ -163,7 +164,8 @@ def fused_loop(
     upper, lower) and ``first[model, i]`` (``M1`` of the one-element model and of the rule).
     ``one_rule`` is ``[[0.5], [1.0]]``, the node and weight of the one-element models, and
     ``scratch`` has shape (:data:`SCRATCH_ROWS`, :data:`BLOCK`): the loop allocates nothing, so
-    its machine code needs no runtime (:mod:`~tetherdrag_cli.physics.native`).
+    its machine code needs no runtime (:mod:`~tetherdrag_cli.physics.native`). ``status[0]``
+    is set to the number of values written to ``out`` that are not finite (NaN or infinite).
     """
     m = qu.shape[0]
     nb = BLOCK
@@ -209,6 +211,7 @@ def fused_loop(
     else:
         inv_ref = 1.0 / shape
     log_scale = u_ref / log_ref
+    nonfinite = 0
     for b in range(0, m, nb):
         valid = min(nb, m - b)
         for j in range(nb):
@@ -340,11 +343,15 @@ def fused_loop(
                 for j in range(valid):
                     for q in range(4):
                         for c in range(3):
-                            out[target, q, b + j, c] = scratch[25 + 3 * q + c, j]
+                            v = scratch[25 + 3 * q + c, j]
+                            out[target, q, b + j, c] = v
+                            if v - v != 0.0:  # NaN for NaN and infinities, 0 for every finite v
+                                nonfinite += 1
             for j in range(valid):
                 first[model, b + j, 0] = p0[j]
                 first[model, b + j, 1] = p1[j]
                 first[model, b + j, 2] = p2[j]
+    status[0] = nonfinite
 
 
 def build_entry():  # type: ignore[no-untyped-def]
@@ -353,18 +360,19 @@ def build_entry():  # type: ignore[no-untyped-def]
     :data:`~tetherdrag_cli.physics.fast.ENTRY_ARGUMENTS`: ``M``, the four (M, 3) and the (M,)
     state arrays, the wind code, wind (4,), direction (3,), density, C_D, ``K``, nodes (K,),
     weights (K,), eps, the rule code, want (3,) as int64, out (3, 4, M, 3), first (2, M, 3),
-    one_rule (2, 1) and scratch (:data:`SCRATCH_ROWS`, :data:`BLOCK`), all C-contiguous."""
+    one_rule (2, 1), scratch (:data:`SCRATCH_ROWS`, :data:`BLOCK`) and status (1,) as int64,
+    all C-contiguous."""
     from numba import carray, types
 
     f64 = types.CPointer(types.float64)
     i64 = types.CPointer(types.int64)
     signature = types.void(
         types.int64, f64, f64, f64, f64, f64, types.int64, f64, f64, types.float64, types.float64,
-        types.int64, f64, f64, types.float64, types.int64, i64, f64, f64, f64, f64,
+        types.int64, f64, f64, types.float64, types.int64, i64, f64, f64, f64, f64, i64,
     )  # fmt: skip
 
     def entry(m, qu, ql, vu, vl, d, wind_code, wind, direction, density, cd, k, nodes, weights,
-              epsilon, rule_code, want, out, first, one_rule, scratch):  # fmt: skip  # pragma: no cover
+              epsilon, rule_code, want, out, first, one_rule, scratch, status):  # fmt: skip  # pragma: no cover
         fused_loop(
             carray(qu, (m, 3)),
             carray(ql, (m, 3)),
@@ -385,6 +393,7 @@ def build_entry():  # type: ignore[no-untyped-def]
             carray(first, (2, m, 3)),
             carray(one_rule, (2, 1)),
             carray(scratch, (SCRATCH_ROWS, BLOCK)),
+            carray(status, (1,)),
         )
 
     return numba.cfunc(signature, nopython=True, fastmath=FASTMATH, error_model="numpy")(entry)

@@ -299,10 +299,24 @@ def result_paths(options: BatchOptions) -> list[str]:
     return paths
 
 
+class ChunkResults(dict[str, NDArray[Any]]):
+    """A chunk's results, dataset path -> array (:func:`compute_chunk`); ``models_finite`` is
+    True when the compiled loop counted no non-finite value among the models' results as it
+    wrote them (then only the reference's are checked again)."""
+
+    models_finite: bool = False
+
+
 def _forces_of(chunk: dict[str, NDArray[Any]]) -> dict[str, NDArray[Any]]:
-    """The forces and moments of a chunk's results (not the normalised errors), by dataset path."""
+    """The forces and moments of a chunk's results (not the normalised errors) that still need
+    the finite check, by dataset path."""
+    checked = getattr(chunk, "models_finite", False)
     return {
-        path: a for path, a in chunk.items() if path.rsplit("/", 1)[-1] in UNITS and "/error/" not in path
+        path: a
+        for path, a in chunk.items()
+        if path.rsplit("/", 1)[-1] in UNITS
+        and "/error/" not in path
+        and not (checked and not path.startswith("results/reference/"))
     }
 
 
@@ -323,14 +337,23 @@ def compute_chunk(
     quad = quadrature_rule(options.quadrature, options.n_elements, states, environment)
     # A state beyond what a double holds (a speed of 1e160 m/s squared) gives inf or NaN: no
     # numpy warnings, the result check of run_batch names the row instead.
+    status: list[int] = []
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         forces = model_forces(
-            states, environment, options.n_elements, options.epsilon, options.rule, options.models, quad
+            states,
+            environment,
+            options.n_elements,
+            options.epsilon,
+            options.rule,
+            options.models,
+            quad,
+            status,
         )
-    out: dict[str, NDArray[Any]] = {}
+    out = ChunkResults()
     for name, f in forces.items():
         for q in UNITS:
             out[f"results/{name}/{q}"] = f.get(q)
+    out.models_finite = bool(status) and status[0] == 0  # counted by the compiled loop
     if not options.reference:
         return out
     m = len(states)
