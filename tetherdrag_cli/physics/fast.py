@@ -187,7 +187,7 @@ FUSED_KERNEL = KernelSpec("fused-loop", f"{__package__}.fast_kernel", "build_ent
 _ONE_RULE = np.array([[0.5], [1.0]])  # the node and weight of the one-element models
 
 
-def _caller(function: Callable[..., None]) -> Callable[..., None]:
+def _caller(function: Callable[..., None]) -> Callable[..., int]:
     """The compiled loop with numpy arrays: the arguments of ``fast_kernel.fused_loop`` without
     its ``one_rule`` and ``scratch``, checked so that the C function reads and writes only them;
     returns how many values written to ``out`` are not finite."""
@@ -236,7 +236,7 @@ def _caller(function: Callable[..., None]) -> Callable[..., None]:
     return loop
 
 
-def compiled_loop(quick_start: bool = False) -> Callable[..., None] | None:
+def compiled_loop(quick_start: bool = False) -> Callable[..., int] | None:
     """The compiled loop, or ``None`` when numba is missing or disabled.
 
     Its machine code comes from this tool's cache by llvmlite, without importing numba (about
