@@ -472,7 +472,7 @@ def bench_breakdown(states_file: Path, directory: Path, repeat: int) -> None:
     labels = [
         "interpreter start",
         "imports (numpy, h5py, click, rich, tetherdrag)",
-        "import numba, load the compiled loop (quick start)",
+        "load the compiled loop (llvmlite, from the kernel cache)",
         "read and check the states",
         "compute the three models, one thread",
         "write the results: gzip (direct chunks, threads)",
@@ -549,36 +549,42 @@ def bench_startup(repeat: int, directory: Path) -> None:
     t = subprocess_time([str(BIN / "tetherdrag"), "--help"], max(5, repeat))
     row("tetherdrag --help", f"{t * 1000:.0f} ms", "", f"goal < 400 ms: {'met' if t < 0.4 else 'NOT met'}")
     probe = (
-        "import time; t0 = time.perf_counter(); import numba; t1 = time.perf_counter(); "
+        "import sys, time; "
         "from tetherdrag_cli.physics import fast; from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir; "
         "from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient; "
         "from tetherdrag_cli.physics.segment import SegmentStates; "
         "env = Environment(PowerWind(10.0), UniformAir(), ConstantDragCoefficient()); "
         "s = SegmentStates.from_arrays([0, 0, 1], [0, 0, 0], [0, 0, 0], [0, 0, 0], 1e-3); "
         "t2 = time.perf_counter(); fast.model_forces(s, env, 10); t3 = time.perf_counter(); "
-        "print(t1 - t0, t3 - t2)"
+        "print(t3 - t2, int('numba' in sys.modules))"
     )
-    cache = directory / "numba-cache"
+    cache = directory / "kernel-cache"
 
     def probe_run() -> tuple[float, float]:
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-        out = subprocess.run(
-            [sys.executable, "-c", probe], check=True, capture_output=True, text=True, env=env
-        )
+        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache / "numba"), TETHERDRAG_CACHE_DIR=str(cache / "native"))
+        out = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True, env=env)
         a, b = out.stdout.split()
         return float(a), float(b)
 
+    numba_import = subprocess_time([sys.executable, "-c", "import numba"], max(3, repeat // 2)) - subprocess_time(
+        [sys.executable, "-c", "import numpy"], max(3, repeat // 2)
+    )
     cold = []
     for _ in range(max(1, repeat // 2)):
         shutil.rmtree(cache, ignore_errors=True)
         cold.append(probe_run())
     warm = [probe_run() for _ in range(max(1, repeat // 2))]
-    row("import numba", f"{statistics.median(w[0] for w in warm) * 1000:.0f} ms")
+    row("import numba (not done once the kernels are cached)", f"{numba_import * 1000:.0f} ms")
     row(
-        "first call, empty cache (compiles the loop)",
-        f"{statistics.median(c[1] for c in cold) * 1000:.0f} ms",
+        "first call, empty caches (numba compiles the loop)",
+        f"{statistics.median(c[0] for c in cold) * 1000:.0f} ms",
     )
-    row("first call, cache filled (loads it)", f"{statistics.median(w[1] for w in warm) * 1000:.0f} ms")
+    imported = "numba imported" if any(w[1] for w in warm) else "numba not imported"
+    row(
+        "first call, kernel cached (llvmlite links it)",
+        f"{statistics.median(w[0] for w in warm) * 1000:.0f} ms",
+        f"({imported})",
+    )
 
 
 def main() -> None:

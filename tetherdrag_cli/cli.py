@@ -44,6 +44,12 @@ def keep_freed_memory() -> bool:
     return bool(mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES) == 1 and ok)
 
 
+#: Threads of OpenBLAS (numpy's BLAS) unless the user chose: one. No command does linear
+#: algebra big enough to share out, and idle BLAS threads spun for 2 % of a ``batch`` run's CPU
+#: time beside this tool's own threads and workers.
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "1")
+
+
 def main() -> None:
     """Entry point of the console script.
 
@@ -53,6 +59,7 @@ def main() -> None:
     saves its data at exit.
     """
     keep_freed_memory()
+    os.environ.setdefault(*BLAS_THREADS)  # before numpy is imported (read when OpenBLAS loads)
     try:
         cli(prog_name="tetherdrag")
     except SystemExit as done:
