@@ -495,3 +495,22 @@ def test_reference_in_several_runs_and_its_stop(rng: np.random.Generator) -> Non
     with pytest.raises(BatchInterrupted):
         compute_chunk(states, case.environment, options, should_stop=stop_on_second)
     assert len(calls) == 2
+
+
+def test_a_plane_plan_is_reused_then_sampled_again() -> None:
+    # The stream is right whatever the plan says (zlib is the oracle); a plan holds for
+    # PLAN_CHUNKS chunks, then the planes are sampled again, so a dataset whose values change
+    # from random to constant gets its constant planes deflated after at most that many chunks.
+    rng = np.random.default_rng(8)
+    plan = hdf5io.PlanePlan()
+    noisy = rng.normal(size=(8192, 3))
+    for _ in range(hdf5io.PLAN_CHUNKS - 1):
+        stream = hdf5io.encode_chunk(noisy, True, plan)
+        assert zlib.decompress(stream) == hdf5io.shuffle_bytes(noisy).tobytes()
+    assert plan.planes is not None and not all(plan.planes) and plan.uses == hdf5io.PLAN_CHUNKS - 1
+    constant = np.full((8192, 3), 2.5)
+    stored = hdf5io.encode_chunk(constant, True, plan)  # the old plan: random planes stored
+    assert zlib.decompress(stored) == hdf5io.shuffle_bytes(constant).tobytes()
+    resampled = hdf5io.encode_chunk(constant, True, plan)
+    assert zlib.decompress(resampled) == hdf5io.shuffle_bytes(constant).tobytes()
+    assert plan.planes == (True,) * 8 and len(resampled) < len(stored) / 10

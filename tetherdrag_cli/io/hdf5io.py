@@ -216,8 +216,26 @@ def unshuffle_bytes(data: bytes | NDArray[Any], dtype: np.dtype[Any]) -> NDArray
     return np.ascontiguousarray(raw.reshape(dtype.itemsize, -1).T).view(dtype).ravel()
 
 
-def encode_chunk(block: NDArray[Any], shuffle_deflate: bool) -> bytes:
-    """A full HDF5 chunk as stored: shuffled and deflated (zlib format), or raw bytes."""
+class PlanePlan:
+    """Which byte planes of a dataset's chunks are deflated (True) or stored, decided from one
+    chunk's samples and used for the next :data:`PLAN_CHUNKS` chunks of the dataset (the
+    values of one dataset compress alike; a sample costs about 20 us of ISA-L's set-up, as
+    much as deflating a whole exponent plane). Shared by the threads encoding the dataset; a
+    race only means one more sampling."""
+
+    def __init__(self) -> None:
+        self.planes: tuple[bool, ...] | None = None
+        self.uses = 0
+
+
+#: Chunks encoded with one :class:`PlanePlan` before its planes are sampled again.
+PLAN_CHUNKS = 16
+
+
+def encode_chunk(block: NDArray[Any], shuffle_deflate: bool, plan: PlanePlan | None = None) -> bytes:
+    """A full HDF5 chunk as stored: shuffled and deflated (zlib format), or raw bytes; with a
+    ``plan``, the planes to deflate are those it holds (sampled anew when it has none or is
+    used up)."""
     if not shuffle_deflate:
         return np.ascontiguousarray(block).tobytes()
     itemsize = block.dtype.itemsize
@@ -228,7 +246,14 @@ def encode_chunk(block: NDArray[Any], shuffle_deflate: bool) -> bytes:
     )
     if _RAW_DEFLATE is None or itemsize == 1 or data.size < PLANES_FROM:
         return _DEFLATE(data, ISAL_LEVEL)  # one plane, or small: the planes' framing would show
-    return deflate_planes(data, itemsize)
+    planes = None
+    if plan is not None and plan.planes is not None and plan.uses < PLAN_CHUNKS:
+        planes = plan.planes
+        plan.uses += 1
+    stream, chosen = deflate_planes_with(data, itemsize, planes)
+    if plan is not None and planes is None:
+        plan.planes, plan.uses = chosen, 1
+    return stream
 
 
 _DEFLATE = _deflate()
@@ -296,20 +321,34 @@ def deflate_planes(data: NDArray[np.uint8], planes: int) -> bytes:
     ends with an empty final block and the Adler-32 of all the bytes (RFC 1950). Any inflater
     reads it: HDF5's deflate filter, zlib, h5py, h5dump.
     """
+    return deflate_planes_with(data, planes)[0]
+
+
+def deflate_planes_with(
+    data: NDArray[np.uint8], planes: int, chosen: tuple[bool, ...] | None = None
+) -> tuple[bytes, tuple[bool, ...]]:
+    """:func:`deflate_planes`, with the planes to deflate given (``chosen``, one flag per
+    plane) or sampled (None); returns the stream and the flags used."""
     assert _RAW_DEFLATE is not None
     flat = memoryview(np.ascontiguousarray(data).reshape(-1).data).cast("B")
     size = len(flat) // planes if planes > 0 and len(flat) % planes == 0 else len(flat)
     parts: list[bytes | memoryview] = [ZLIB_HEADER]
-    for start in range(0, len(flat), max(size, 1)):
+    flags: list[bool] = []
+    for index, start in enumerate(range(0, len(flat), max(size, 1))):
         plane = flat[start : start + size]
-        sample = plane[:PLANE_SAMPLE]
-        if len(_RAW_DEFLATE(sample)) < PLANE_COMPRESSED_BELOW * len(sample):
+        if chosen is not None and index < len(chosen):
+            deflate = chosen[index]
+        else:
+            sample = plane[:PLANE_SAMPLE]
+            deflate = len(_RAW_DEFLATE(sample)) < PLANE_COMPRESSED_BELOW * len(sample)
+        flags.append(deflate)
+        if deflate:
             parts.append(_RAW_DEFLATE(plane))
         else:
             parts.extend(_stored_blocks(plane))
     parts.append(FINAL_BLOCK)
     parts.append(_adler32(flat).to_bytes(4, "big"))
-    return b"".join(parts)
+    return b"".join(parts), tuple(flags)
 
 
 def _adler32(data: Any) -> int:
@@ -707,6 +746,7 @@ class _Staged:
         self.next_row = 0  # rows received so far
         self.buffer: NDArray[Any] | None = None
         self.filled = 0
+        self.plan = PlanePlan()
 
     def new_buffer(self) -> NDArray[Any]:
         # Zeros beyond the last row: the dataset's fill value, never read inside its extent.
@@ -890,7 +930,7 @@ class AtomicWriter:
             padded[: len(block)] = block
             block = padded
         offset = (row, *([0] * (staged.dataset.ndim - 1)))
-        encoded = self._pool.submit(encode_chunk, block, self._shuffle_deflate)
+        encoded = self._pool.submit(encode_chunk, block, self._shuffle_deflate, staged.plan)
         stored = self._storer.submit(_store_chunk, staged.dataset, offset, encoded)
         self._pending.append((encoded, stored))
 
