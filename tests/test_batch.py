@@ -437,6 +437,33 @@ def test_cli_example_then_batch(tmp_path: Path) -> None:
     assert quiet.exit_code == 0 and quiet.stderr == ""
 
 
+def test_quiet_run_imports_only_what_it_uses(tmp_path: Path) -> None:
+    # Start-up is part of every run (docs/performance.md, run E): a quiet batch with one worker
+    # that prints nothing needs no rich (tables, progress), no importlib.metadata (the version
+    # is a constant) and no process pool; a run that prints its summary does import rich.
+    states = write_example(tmp_path / "s.h5", 500)
+    code = (
+        "import sys; before = set(sys.modules); from tetherdrag_cli.cli import cli\n"
+        "cli(sys.argv[1:], standalone_mode=False)\n"
+        "print(' '.join(sorted(set(sys.modules) - before)))"
+    )
+    args = ["batch", str(states), "--case", str(CROSSWIND), "--out", str(tmp_path / "r.h5")]
+    env = {**os.environ, "TETHERDRAG_NO_NUMBA": "1"}
+
+    def imported(*extra: str) -> set[str]:
+        proc = subprocess.run(
+            [sys.executable, "-c", code, *args, *extra], capture_output=True, text=True, env=env, check=False
+        )
+        assert proc.returncode == 0, proc.stderr
+        return set(proc.stdout.split())
+
+    quiet = imported("--quiet")
+    assert "tetherdrag_cli.studies.batch" in quiet and "h5py" in quiet  # it did run
+    unused = {"rich", "rich.console", "importlib.metadata", "concurrent.futures.process"}
+    assert quiet & unused == set()
+    assert "rich.console" in imported()
+
+
 def test_cli_names_match_the_library() -> None:
     assert MODEL_CHOICES == MODEL_NAMES
     assert set(COMPRESSION_CHOICES) == set(COMPRESSION)

@@ -34,6 +34,14 @@ def test_version_single_source() -> None:
     assert td.__version__ == pyproject["project"]["version"]
 
 
+def test_version_is_the_installed_distribution() -> None:
+    # __version__ is a constant (no importlib.metadata at start-up): it must be the version
+    # pip installed, or a stale install would report another version than its metadata.
+    from importlib import metadata
+
+    assert td.__version__ == metadata.version("tetherdrag")
+
+
 def test_changelog_names_the_version() -> None:
     text = (ROOT / "CHANGELOG.md").read_text()
     assert "[Keep a Changelog]" in text

@@ -6,13 +6,13 @@ loaded on first use so that the command line starts quickly.
 
 from __future__ import annotations
 
-from importlib import import_module, metadata
+from importlib import import_module
 from typing import Any
 
-try:
-    __version__ = metadata.version("tetherdrag")
-except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0+unknown"
+#: The package version: the same as pyproject.toml's ``[project] version`` and the installed
+#: distribution's (``tests/test_package.py`` checks both). A constant, not
+#: ``importlib.metadata.version``, whose import cost 30 ms of every command's start.
+__version__ = "0.1.0"
 
 _API = {
     "load_case": "io.case",

@@ -7,7 +7,7 @@ import os
 import shlex
 import signal
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -270,10 +270,10 @@ def batch(
       tetherdrag batch states.h5 --case cases/crosswind-main-tether.toml --out results.h5 \\
           --models multi --elements 20 --reference --workers 2
     """
-    from .console import make_console
+    from .console import lazy_console
 
     command_line = shlex.join(["tetherdrag", *sys.argv[1:]])
-    err = make_console(stderr=True)
+    err = lazy_console(stderr=True)
     if example is not None:
         if states is not None or template is not None or out is not None:
             raise click.UsageError("--example writes a state file; give it without STATES, --case or --out")
@@ -296,7 +296,7 @@ def batch(
             except NoSpaceError as exc:
                 _no_space(exc)
         if not quiet:
-            err.print(
+            err().print(
                 f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
                 f"  tetherdrag batch {shlex.quote(example)} --case cases/crosswind-main-tether.toml "
                 "--out results.h5"
@@ -344,7 +344,7 @@ def _run(
     compression: str,
     quiet: bool,
     command_line: str,
-    err: Any,
+    err: Callable[[], Any],
     interrupts: _Interrupts,
     strict: bool,
 ) -> None:
@@ -377,7 +377,7 @@ def _run(
     )
     try:
         if show:
-            with _progress_bar(err) as bar:
+            with _progress_bar(err()) as bar:
                 task = bar.add_task("batch", total=None)
 
                 def progress(done: int, total: int) -> None:
@@ -394,7 +394,7 @@ def _run(
         _no_space(exc)
     print_warnings(states, list(summary.warnings))  # implausible states, Reynolds range
     if summary.not_converged:
-        err.print(
+        err().print(
             f"warning: the reference missed its tolerance {options.rtol:g} on {summary.not_converged:,} "
             f"of {summary.n_states:,} states (worst estimate {summary.worst_estimate:.2e}); "
             "see /results/reference/converged",
@@ -403,7 +403,7 @@ def _run(
     if not quiet:
         rate = summary.n_states / summary.seconds if summary.seconds > 0 else float("inf")
         ref = "with reference" if options.reference else "no reference"
-        err.print(
+        err().print(
             f"wrote {out}: {summary.n_states:,} states, {', '.join(options.models)} "
             f"(N_E = {options.n_elements}, rule {options.rule}), {ref}, "
             f"{summary.seconds:.1f} s ({rate:,.0f} states/s, {summary.kernel} kernel)",

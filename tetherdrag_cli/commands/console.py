@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from typing import Any
 
 
@@ -24,6 +25,20 @@ def make_console(stderr: bool = False) -> Any:
         return Console(file=stream, width=120, no_color=True, color_system=None, force_terminal=False)
     width = None if stream.isatty() else 120
     return Console(file=stream, width=width, highlight=False)
+
+
+def lazy_console(stderr: bool = False) -> Callable[[], Any]:
+    """A function giving :func:`make_console`'s console, made at its first call (the same one
+    afterwards): a command that may print nothing (``batch --quiet``) then never imports rich,
+    20 to 30 ms of its start."""
+    made: list[Any] = []
+
+    def console() -> Any:
+        if not made:
+            made.append(make_console(stderr))
+        return made[0]
+
+    return console
 
 
 def stderr_is_terminal() -> bool:

@@ -26,12 +26,11 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import BrokenExecutor, Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,6 +66,9 @@ from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES, evaluations, q
 from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import FRAME_RULES, FRAME_TOLERANCE, SPLIT_RULES
+
+if TYPE_CHECKING:  # imported where used: only --workers > 1 needs processes (6 ms of start)
+    from concurrent.futures import ProcessPoolExecutor
 
 #: Rows read, computed and written at a time unless told otherwise.
 DEFAULT_CHUNK_SIZE = 65536
@@ -479,6 +481,7 @@ def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
 
 def _pool(environment: Environment, options: BatchOptions, quick_start: bool) -> ProcessPoolExecutor:
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
     # fork: workers start with this process's imports (numpy, h5py); spawn elsewhere.
     method = "fork" if sys.platform.startswith("linux") else "spawn"
@@ -678,7 +681,11 @@ def run_batch(
                     )
                 writer.commit()
         finished = True
-    except BrokenProcessPool:
+    except BrokenExecutor as exc:
+        from concurrent.futures.process import BrokenProcessPool
+
+        if not isinstance(exc, BrokenProcessPool):  # pragma: no cover - the thread pool has no initializer
+            raise
         raise WorkerDied(
             f"a worker process ended without returning its chunk (killed, or out of memory); "
             f"nothing written to {out_path}"
