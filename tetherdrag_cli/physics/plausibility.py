@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .environment import Environment, environment_warnings
+from .environment import Environment, IsaAir, UniformAir, environment_warnings
 from .models import Evaluation, reynolds_warnings
 from .segment import SegmentStates
 
@@ -125,32 +125,137 @@ def find_implausible(states: SegmentStates, environment: Environment) -> list[Im
     Returns
     -------
     list of Implausible
-        In the order of :data:`PLAUSIBLE`; empty when every value is plausible.
+        In the order of :data:`PLAUSIBLE`; empty when every value is plausible. The same
+        findings as :func:`implausible_by_rules`.
 
     Notes
     -----
     Heights come from the nodes (a straight segment is below the ground only if a node is), and
     so does the density (every air model's density is monotonic in height).
+
+    Each quantity is first screened by a few whole-array reductions that can only say "every
+    value is plausible" (:func:`_surely_plausible`); only a quantity that fails its screen is
+    evaluated value by value (:func:`implausible_by_rules`'s rule). The screen of a norm
+    compares the largest component, then the largest squared norm, with the squared limit
+    less :data:`SCREEN_MARGIN`; a NaN or an infinity fails every screen, so such values are
+    judged by the rule itself. About ten times cheaper than the rules on plausible states.
     """
     if len(states) == 0:
         return []
-    heights = np.stack([states.upper_position[:, 2], states.lower_position[:, 2]], axis=1)
-    with np.errstate(over="ignore"):  # a speed beyond 1e154 m/s is inf here: implausible all the same
-        speeds = np.stack(
-            [np.linalg.norm(states.upper_velocity, axis=1), np.linalg.norm(states.lower_velocity, axis=1)],
-            axis=1,
-        )
-    density = np.asarray(environment.air.density(heights), dtype=float)
-    cd = _given_drag_coefficients(environment, len(states))
-    found = [
-        _outside("diameter", states.diameter[:, None]),
-        _outside("height", heights),
-        _outside("length", states.length[:, None]),
-        _outside("speed", speeds),
-        _outside("density", density),
-        _outside("cd", cd),
-    ]
+    found = []
+    for quantity in PLAUSIBLE:
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow fails the screen
+            if _surely_plausible(quantity, states, environment):
+                continue
+        finding = _outside(quantity, _rule_values(quantity, states, environment))
+        if finding is not None:
+            found.append(finding)
+    return found
+
+
+def implausible_by_rules(states: SegmentStates, environment: Environment) -> list[Implausible]:
+    """The rules of :data:`PLAUSIBLE` evaluated on every value of every state: the definition
+    of :func:`find_implausible`'s findings (which it gives faster)."""
+    if len(states) == 0:
+        return []
+    found = [_outside(q, _rule_values(q, states, environment)) for q in PLAUSIBLE]
     return [f for f in found if f is not None]
+
+
+#: Relative margin [-] of the screens of norms and of the ISA density: a squared norm within
+#: it of its squared limit (or a density of its limit) is judged by the rule itself. The
+#: screen's squared norms may differ from the rule's ``np.linalg.norm`` by a few ulp (another
+#: order of summation), and a computed density need not be monotonic to the last ulp.
+SCREEN_MARGIN = 1e-12
+
+
+def _rule_values(quantity: str, states: SegmentStates, environment: Environment) -> NDArray[np.float64]:
+    """The values the rule of ``quantity`` looks at, shape (M, K)."""
+    if quantity == "diameter":
+        return states.diameter[:, None]
+    if quantity == "length":
+        return states.length[:, None]
+    if quantity == "speed":
+        with np.errstate(over="ignore"):  # a speed beyond 1e154 m/s is inf: implausible all the same
+            return np.stack(
+                [
+                    np.linalg.norm(states.upper_velocity, axis=1),
+                    np.linalg.norm(states.lower_velocity, axis=1),
+                ],
+                axis=1,
+            )
+    if quantity == "cd":
+        return _given_drag_coefficients(environment, len(states))
+    heights = np.stack([states.upper_position[:, 2], states.lower_position[:, 2]], axis=1)
+    if quantity == "height":
+        return heights
+    assert quantity == "density", quantity
+    return np.asarray(environment.air.density(heights), dtype=float)
+
+
+def _within(low: float, high: float, lowest: float, highest: float) -> bool:
+    """Whether ``[low, high]`` lies in the plausible range (False for a NaN)."""
+    return bool(low >= lowest and high <= highest)
+
+
+def _norms_below(vectors: NDArray[np.float64], limit: float) -> bool:
+    """Whether every row of ``vectors`` (M, 3) surely has a norm <= ``limit``: by its largest
+    component (``|v|^2 <= 3 max |v_k|^2``), else by its largest squared norm."""
+    bound = limit * limit * (1.0 - SCREEN_MARGIN)
+    biggest = max(float(vectors.max()), -float(vectors.min()))
+    if 3.0 * biggest * biggest <= bound:
+        return True
+    return bool(np.einsum("mk,mk->m", vectors, vectors).max() <= bound)
+
+
+def _lengths_below(states: SegmentStates, limit: float) -> bool:
+    """:func:`_norms_below` for ``t = q_u - q_l``; the first bound from the extreme coordinates
+    (``|t_k| <= max(max q_u - min q_l, max q_l - min q_u)``), without computing ``t``."""
+    upper, lower = states.upper_position, states.lower_position
+    top_u, bottom_u = float(upper.max()), float(upper.min())
+    top_l, bottom_l = float(lower.max()), float(lower.min())
+    biggest = max(top_u - bottom_l, top_l - bottom_u)
+    if 3.0 * biggest * biggest <= limit * limit * (1.0 - SCREEN_MARGIN):
+        return True
+    return _norms_below(upper - lower, limit)
+
+
+def _height_range(states: SegmentStates, highest: bool = True) -> tuple[float, float]:
+    """The lowest and (if ``highest``, else NaN) the highest node height [m]; NaN where a
+    height is NaN."""
+    zu, zl = states.upper_position[:, 2], states.lower_position[:, 2]
+    low = min(float(zu.min()), float(zl.min()))
+    return low, max(float(zu.max()), float(zl.max())) if highest else math.nan
+
+
+def _surely_plausible(quantity: str, states: SegmentStates, environment: Environment) -> bool:
+    """Whether every value of ``quantity`` is plausible, by whole-array reductions; False
+    means "look at every value" (it may still all be plausible)."""
+    lowest, highest, *_ = PLAUSIBLE[quantity]
+    if quantity == "diameter":
+        return _within(float(states.diameter.min()), float(states.diameter.max()), lowest, highest)
+    if quantity == "height":  # no upper limit (inf): the highest node is not looked for
+        low, high = _height_range(states, math.isfinite(highest))
+        return _within(low, high if math.isfinite(highest) else low, lowest, highest)
+    if quantity in ("speed", "length"):
+        if lowest > 0.0:  # a norm is never below 0: only the upper limit is screened
+            return False
+        if quantity == "length":
+            return _lengths_below(states, highest)
+        return _norms_below(states.upper_velocity, highest) and _norms_below(states.lower_velocity, highest)
+    if quantity == "cd":  # the same values for every state (a constant or a table's points)
+        cd = _given_drag_coefficients(environment, 1)
+        return _within(float(cd.min()), float(cd.max()), lowest, highest)
+    assert quantity == "density", quantity
+    air = environment.air
+    if isinstance(air, UniformAir):  # the same density at every height
+        rho = air.density(np.zeros(1))
+        return _within(float(rho.min()), float(rho.max()), lowest, highest)
+    if isinstance(air, IsaAir):  # monotonic in height: its extremes are at the extreme heights
+        rho = air.density(np.array(_height_range(states)))
+        margin = 1.0 - SCREEN_MARGIN
+        return _within(float(rho.min()) * margin, float(rho.max()), lowest, highest * margin)
+    return False
 
 
 def _given_drag_coefficients(environment: Environment, m: int) -> NDArray[np.float64]:
