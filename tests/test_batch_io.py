@@ -211,6 +211,96 @@ def test_state_reader_reads_every_layout_as_h5py(tmp_path: Path, layout: str, by
             assert chunk.upper_position.dtype == np.float64 and chunk.upper_position.dtype.isnative
 
 
+@pytest.mark.parametrize("layout", ["gzip+shuffle", "gzip", "chunked raw", "lzf (through h5py)"])
+@pytest.mark.parametrize("byteorder", ["<f8", ">f8"])
+@pytest.mark.parametrize("shuffle", ["compiled", "numpy"])
+def test_sequential_reads_are_the_bytes_h5py_reads(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, layout: str, byteorder: str, shuffle: str
+) -> None:
+    # The reader decodes a chunk that lies wholly in the rows asked for straight into the
+    # result's rows, and a chunk a read cuts on its own (kept for the next read). Read as the
+    # batch reads, in consecutive ranges of several sizes (on, across and inside the chunks
+    # of 1000 rows), every row must be the bytes h5py's filters give, -0.0 and subnormal
+    # values included, with the compiled and with numpy's unshuffle.
+    if shuffle == "compiled":
+        if not hdf5io.use_compiled_shuffle():
+            pytest.skip("numba not installed")
+    else:
+        monkeypatch.setitem(hdf5io._COMPILED_SHUFFLE, "module", None)
+    rng = np.random.default_rng(17)
+    m = 5003
+    data = {
+        name: rng.normal(size=(m, 3)) * 10.0 ** rng.integers(-150, 150, (m, 1))
+        for name in ("q_upper", "q_lower", "dq_upper", "dq_lower")
+    }
+    data["dq_lower"][::7, 1] = -0.0
+    data["dq_upper"][::11, 2] = 5e-324
+    diameter = rng.uniform(1e-3, 1e-2, m)
+    path = tmp_path / "s.h5"
+    options = LAYOUTS[layout]
+    with h5py.File(path, "w") as f:
+        for name, value in data.items():
+            f.create_dataset(f"states/{name}", data=value.astype(byteorder), **options)
+        diameter_options = {k: (v[0],) if k == "chunks" else v for k, v in options.items()}
+        f.create_dataset("states/diameter", data=diameter.astype(byteorder), **diameter_options)
+    with h5py.File(path) as f:
+        expected = {name: np.asarray(f[f"states/{name}"][()], dtype=np.float64) for name in data}
+    for size in (1000, 2000, 999, 1001, 333, 5003, 1):
+        with StateReader(path) as reader:
+            got: dict[str, list[np.ndarray]] = {name: [] for name in data}
+            diameters = []
+            for start in range(0, m, size) if size > 1 else range(990, 1010):
+                states = reader.read(start, min(m, start + size)).states
+                got["q_upper"].append(states.upper_position)
+                got["q_lower"].append(states.lower_position)
+                got["dq_upper"].append(states.upper_velocity)
+                got["dq_lower"].append(states.lower_velocity)
+                diameters.append(states.diameter)
+        rows = slice(None) if size > 1 else slice(990, 1010)
+        for name, parts in got.items():
+            assert np.concatenate(parts).tobytes() == expected[name][rows].tobytes(), (size, name)
+        assert np.concatenate(diameters).tobytes() == diameter[rows].tobytes(), size
+
+
+def test_fast_row_check_agrees_with_the_row_by_row_rules(rng: np.random.Generator) -> None:
+    # rows_look_good (sums, minima and maxima) must say False wherever first_bad_row finds a
+    # row: NaN, infinities, a diameter <= 0, zero-length and overflowing segments, planted in
+    # the first, a middle and the last row of every dataset.
+    from tetherdrag_cli.io.hdf5io import VECTOR_DATASETS, first_bad_row, rows_look_good
+
+    m = 200
+    base = random_states(rng, m)
+    arrays = {
+        "q_upper": base.upper_position,
+        "q_lower": base.lower_position,
+        "dq_upper": base.upper_velocity,
+        "dq_lower": base.lower_velocity,
+    }
+    assert rows_look_good(arrays, base.diameter) and first_bad_row(arrays, base.diameter) is None
+    for name in (*VECTOR_DATASETS, "diameter"):
+        for row in (0, 77, m - 1):
+            for value in (np.nan, np.inf, -np.inf, 0.0, -1e-3, 1e200):
+                planted = {k: v.copy() for k, v in arrays.items()}
+                diameter = base.diameter.copy()
+                if name == "diameter":
+                    diameter[row] = value
+                else:
+                    planted[name][row, 1] = value
+                found = first_bad_row(planted, diameter)
+                if found is not None:
+                    assert not rows_look_good(planted, diameter), (name, row, value, found)
+    # A zero-length segment, and one whose |t|^2 overflows: no single value is bad.
+    for upper in (arrays["q_lower"][5], arrays["q_lower"][5] + 1e155):
+        planted = {k: v.copy() for k, v in arrays.items()}
+        planted["q_upper"][5] = upper
+        assert first_bad_row(planted, base.diameter) is not None
+        assert not rows_look_good(planted, base.diameter)
+    # Finite values whose sum overflows: the fast check declines, the rules find nothing.
+    planted = {k: v.copy() for k, v in arrays.items()}
+    planted["dq_upper"][:2] = 1.5e308
+    assert not rows_look_good(planted, base.diameter) and first_bad_row(planted, base.diameter) is None
+
+
 def _corrupt_chunk(path: Path, dataset: str, index: int) -> None:
     with h5py.File(path, "r") as f:
         info = f[dataset].id.get_chunk_info(index)

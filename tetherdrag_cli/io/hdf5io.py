@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import errno
 import functools
+import math
 import os
 import secrets
 import sys
@@ -254,8 +255,8 @@ class _DirectRows:
             return b""
         return bytes(data)
 
-    def decode(self, index: int, data: bytes) -> NDArray[Any]:
-        """Chunk ``index`` as an array of rows (runs in any thread: no HDF5 call)."""
+    def _inflated(self, index: int, data: bytes) -> bytes:
+        """The raw bytes of chunk ``index`` (any thread: no HDF5 call)."""
         count = self.chunk_rows * int(np.prod(self.row_shape, dtype=np.int64))
         size = count * self.dtype.itemsize
         try:
@@ -264,53 +265,91 @@ class _DirectRows:
             raise CorruptChunkError(f"chunk {index} does not inflate ({exc})") from None
         if len(raw) != size:
             raise CorruptChunkError(f"chunk {index} has {len(raw)} bytes, expected {size}")
+        return raw
+
+    def decode(self, index: int, data: bytes) -> NDArray[Any]:
+        """Chunk ``index`` as an array of rows (runs in any thread: no HDF5 call)."""
+        raw = self._inflated(index, data)
         flat = unshuffle_bytes(raw, self.dtype) if self.shuffle else np.frombuffer(raw, dtype=self.dtype)
         return flat.reshape(self.chunk_rows, *self.row_shape)
 
+    def decode_into(self, index: int, data: bytes, target: NDArray[np.float64]) -> None:
+        """Chunk ``index``, every row of it, decoded straight into ``target`` (C-contiguous
+        float64 rows of this dataset's native-order dtype; any thread): no array of its own."""
+        raw = self._inflated(index, data)
+        assert target.flags.c_contiguous  # reshape(-1) must be a view of it, not a copy
+        flat = target.reshape(-1)
+        if not self.shuffle:
+            flat.view(np.uint8)[:] = np.frombuffer(raw, dtype=np.uint8)
+            return
+        module = _COMPILED_SHUFFLE.get("module")
+        if module is not None and sys.byteorder == "little" and hasattr(module, "unshuffle8_into"):
+            module.unshuffle8_into(np.frombuffer(raw, dtype=np.uint8), flat.view(np.uint64))
+        else:  # numpy's transpose of the byte planes, written in place
+            planes = np.frombuffer(raw, dtype=np.uint8).reshape(8, -1)
+            flat.view(np.uint8).reshape(-1, 8)[:] = planes.T
+
     def read(self, start: int, stop: int, pool: ThreadPoolExecutor | None) -> NDArray[np.float64]:
         """Rows ``start:stop`` as float64 (native byte order)."""
-        return self.begin(start, stop, pool)()
+        out = np.empty((stop - start, *self.row_shape), dtype=np.float64)
+        self.begin_into(start, stop, out, pool)()
+        return out
 
-    def begin(
-        self, start: int, stop: int, pool: ThreadPoolExecutor | None
-    ) -> Callable[[], NDArray[np.float64]]:
-        """Start reading rows ``start:stop`` (the chunks inflate in ``pool`` meanwhile); the
-        function returned gives them, as :meth:`read` does."""
-        first, last = start // self.chunk_rows, (stop - 1) // self.chunk_rows
+    def begin_into(
+        self, start: int, stop: int, out: NDArray[np.float64], pool: ThreadPoolExecutor | None
+    ) -> Callable[[], None]:
+        """Start reading rows ``start:stop`` into ``out`` (C-contiguous float64, one row each);
+        the chunks inflate in ``pool`` meanwhile and the function returned waits for them.
+
+        A chunk whose rows all fall in the range is decoded straight into its rows of ``out``;
+        one that the range cuts (or of another byte order) is decoded on its own and its rows
+        copied, and the last such chunk is kept for the next read, which starts in it.
+        """
+        size = self.chunk_rows
+        first, last = start // size, (stop - 1) // size
         indices = list(range(first, last + 1))
-        blocks: dict[int, Any] = {}
-        if self._cached is not None and self._cached[0] in indices:
-            blocks[self._cached[0]] = self._cached[1]
-        todo = [i for i in indices if i not in blocks]
+        cached = self._cached if self._cached is not None and self._cached[0] in indices else None
+        todo = [i for i in indices if cached is None or i != cached[0]]
         stored = {i: self.chunk_bytes(i) for i in todo}
         if any(len(data) == 0 for data in stored.values()):
-            rows = np.asarray(self.dataset[start:stop], dtype=np.float64)
-            return lambda: rows
-        futures: dict[int, Future[NDArray[Any]]] = {}
-        if pool is not None:
-            futures = {i: pool.submit(self.decode, i, stored[i]) for i in todo}
-        else:
-            for i in todo:
-                blocks[i] = self.decode(i, stored[i])
-        return functools.partial(self._finish, start, stop, indices, blocks, futures)
-
-    def _finish(
-        self,
-        start: int,
-        stop: int,
-        indices: list[int],
-        blocks: dict[int, Any],
-        futures: dict[int, Future[NDArray[Any]]],
-    ) -> NDArray[np.float64]:
-        last = indices[-1]
-        for i, future in futures.items():
-            blocks[i] = future.result()
-        out = np.empty((stop - start, *self.row_shape), dtype=np.float64)
+            self.dataset.read_direct(out, np.s_[start:stop])
+            return _done
+        native = self.dtype == np.dtype(np.float64)
+        self._cached = None
+        work: list[tuple[int, Future[Any] | None, Any]] = []
         for i in indices:
-            lo, hi = max(start, i * self.chunk_rows), min(stop, (i + 1) * self.chunk_rows)
-            out[lo - start : hi - start] = blocks[i][lo - i * self.chunk_rows : hi - i * self.chunk_rows]
-        self._cached = (last, blocks[last])
-        return out
+            lo, hi = max(start, i * size), min(stop, (i + 1) * size)
+            rows = out[lo - start : hi - start]
+            if cached is not None and i == cached[0]:
+                rows[:] = cached[1][lo - i * size : hi - i * size]
+                continue
+            whole = native and lo == i * size and hi == (i + 1) * size
+            if whole:
+                call: Callable[[], Any] = functools.partial(self.decode_into, i, stored[i], rows)
+            else:
+                call = functools.partial(self._decode_rows, i, stored[i], rows, lo - i * size)
+            if pool is None:
+                work.append((i, None, call()))
+            else:
+                work.append((i, pool.submit(call), None))
+        return functools.partial(self._finish, last, work)
+
+    def _decode_rows(self, index: int, data: bytes, rows: NDArray[np.float64], offset: int) -> NDArray[Any]:
+        """Chunk ``index`` decoded on its own; its rows from ``offset`` copied into ``rows``."""
+        block = self.decode(index, data)
+        rows[:] = block[offset : offset + len(rows)]
+        return block
+
+    def _finish(self, last: int, work: list[tuple[int, Future[Any] | None, Any]]) -> None:
+        for i, future, block in work:
+            if future is not None:
+                block = future.result()
+            if i == last and block is not None:
+                self._cached = (i, block)
+
+
+def _done() -> None:
+    return None
 
 
 def _name(dataset: str) -> str:
@@ -442,38 +481,45 @@ class StateReader:
             self._pool = None
         self._file.close()
 
-    def _rows(self, name: str, start: int, stop: int, started: Any = None) -> Any:
-        """Without ``started``: begin reading rows ``start:stop`` of a dataset (what to pass
-        as ``started``); with it: the rows, as float64. Errors name the dataset and rows."""
+    def _rows_into(self, name: str, start: int, stop: int, out: NDArray[np.float64]) -> Callable[[], None]:
+        """Begin reading rows ``start:stop`` of a dataset into ``out``; the function returned
+        waits until they are there. Errors (from either) name the dataset and the rows."""
         direct = self._direct.get(name)
-        try:
-            if started is not None:
-                return started() if direct is not None else started
-            if direct is not None:
-                return direct.begin(start, stop, self._pool)
-            return np.asarray(self._datasets[name][start:stop], dtype=np.float64)
-        except CorruptChunkError as exc:
-            raise InputError(
-                self.path, f"{_name(name)} rows {start} to {stop - 1}", f"corrupted: {exc}"
-            ) from None
-        except OSError as exc:  # HDF5 cannot read or inflate a chunk
-            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise InputError(
-                self.path, f"{_name(name)} rows {start} to {stop - 1}", f"cannot be read ({message})"
-            ) from None
+        where = f"{_name(name)} rows {start} to {stop - 1}"
+
+        def guarded(call: Callable[[], Any]) -> Any:
+            try:
+                return call()
+            except CorruptChunkError as exc:
+                raise InputError(self.path, where, f"corrupted: {exc}") from None
+            except OSError as exc:  # HDF5 cannot read or inflate a chunk
+                message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise InputError(self.path, where, f"cannot be read ({message})") from None
+
+        if direct is None:
+            guarded(lambda: self._datasets[name].read_direct(out, np.s_[start:stop]))
+            return _done
+        finish = guarded(lambda: direct.begin_into(start, stop, out, self._pool))
+        return lambda: guarded(finish)
 
     def read(self, start: int, stop: int) -> StateChunk:
         """Rows ``start:stop``, checked; raises :class:`InputError` at the first bad row."""
-        # Chunks read directly inflate in the pool for every dataset at once.
-        names = [*VECTOR_DATASETS, *([DIAMETER_DATASET] if self.has_diameter else [])]
-        started = {name: self._rows(name, start, stop) for name in names}
-        rows = {name: self._rows(name, start, stop, started[name]) for name in names}
-        arrays = {name: rows[name] for name in VECTOR_DATASETS}
+        n = stop - start
+        # One block for the chunk: the four (n, 3) datasets, then the diameters. Chunks read
+        # directly inflate in the pool for every dataset at once, straight into their rows.
+        block = np.empty(13 * n, dtype=np.float64)
+        vectors = block[: 12 * n].reshape(4, n, 3)
+        arrays = {name: vectors[k] for k, name in enumerate(VECTOR_DATASETS)}
+        diameter = block[12 * n :]
+        targets = dict(arrays)
         if self.has_diameter:
-            diameter = rows[DIAMETER_DATASET]
+            targets[DIAMETER_DATASET] = diameter
         else:
             assert self.default_diameter is not None
-            diameter = np.full(stop - start, float(self.default_diameter))
+            diameter[:] = float(self.default_diameter)
+        waits = [self._rows_into(name, start, stop, out) for name, out in targets.items()]
+        for wait in waits:
+            wait()
         bad = None if rows_look_good(arrays, diameter) else first_bad_row(arrays, diameter, self.has_diameter)
         if bad is not None:
             dataset, row, message = bad
@@ -486,16 +532,22 @@ class StateReader:
 
 def rows_look_good(arrays: Mapping[str, NDArray[np.float64]], diameter: NDArray[np.float64]) -> bool:
     """Whether every row passes the rules of :func:`first_bad_row`, by whole-array reductions
-    (fast); where it returns False, :func:`first_bad_row` finds the row."""
-    for name in VECTOR_DATASETS:
-        if not np.isfinite(arrays[name]).all():
+    (fast, no array of booleans); where it returns False, :func:`first_bad_row` finds the row.
+
+    A sum is finite only if every term is (an infinity or a NaN makes every partial sum that
+    holds it infinite or NaN), so a finite sum of each dataset stands for "all finite"; a sum
+    that overflows with finite terms only sends the chunk to :func:`first_bad_row`, which
+    finds nothing. A NaN diameter or squared length makes ``min > 0`` false.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):  # inf + -inf, an overflowing sum
+        for name in VECTOR_DATASETS:
+            if not math.isfinite(float(np.add.reduce(arrays[name], axis=None))):
+                return False
+        if not (float(diameter.min()) > 0.0 and float(diameter.max()) < math.inf):
             return False
-    if not (np.isfinite(diameter).all() and (diameter > 0.0).all()):
-        return False
-    t = arrays["q_upper"] - arrays["q_lower"]
-    with np.errstate(over="ignore", invalid="ignore"):
+        t = arrays["q_upper"] - arrays["q_lower"]
         length_sq = np.einsum("mk,mk->m", t, t)
-    return bool(np.isfinite(length_sq).all() and (length_sq > 0.0).all())
+        return bool(float(length_sq.min()) > 0.0 and float(length_sq.max()) < math.inf)
 
 
 def first_bad_row(
