@@ -80,3 +80,25 @@ def test_the_same_file_without_the_bad_row_runs(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     with h5py.File(tmp_path / "r.h5") as f:
         assert np.isfinite(f["results/multi/total"][()]).all()
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+@pytest.mark.parametrize("row", [0, 5, 9])
+def test_the_result_check_finds_every_non_finite_value(value: float, row: int) -> None:
+    # require_finite first sums each array (finite only if every value is) and only then
+    # looks value by value: the first bad row of the first bad array is named, whatever the
+    # value, as the value-by-value rule (np.isfinite) says.
+    from tetherdrag_cli.errors import InputError
+    from tetherdrag_cli.physics.finite import require_finite
+
+    good = np.arange(30.0).reshape(10, 3)
+    bad = good.copy()
+    bad[row, 2] = value
+    bad[7, 0] = np.nan  # a second one, later (or earlier) than ``row``
+    first = min(row, 7)
+    with pytest.raises(InputError) as caught:
+        require_finite("s.h5", {"a": good, "b": bad}, row_offset=100, unit="row")
+    assert "s.h5: b: non-finite result" in str(caught.value)
+    assert f"in row {100 + first} (the first of {2 if row != 7 else 1})" in str(caught.value)
+    # Finite values whose sum overflows: no error (the sum alone would have said "look").
+    require_finite("s.h5", {"big": np.full((4, 3), 1.5e308)})

@@ -541,7 +541,7 @@ def rows_look_good(arrays: Mapping[str, NDArray[np.float64]], diameter: NDArray[
     """
     with np.errstate(over="ignore", invalid="ignore"):  # inf + -inf, an overflowing sum
         for name in VECTOR_DATASETS:
-            if not math.isfinite(float(np.add.reduce(arrays[name], axis=None))):
+            if not math.isfinite(float(np.add.reduce(arrays[name].reshape(-1)))):
                 return False
         if not (float(diameter.min()) > 0.0 and float(diameter.max()) < math.inf):
             return False

@@ -10,6 +10,7 @@ line and exit code 2. :func:`require_finite_evaluation` applies it to everything
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -52,6 +53,8 @@ def require_finite(
     """
     for name, values in arrays.items():
         a = np.asarray(values, dtype=float)
+        if _surely_finite(a):
+            continue
         bad = ~np.isfinite(a)
         if not bad.any():
             continue
@@ -65,6 +68,15 @@ def require_finite(
             f"non-finite result ({float(value)}) in {unit} {row_offset + first} (the first of {len(rows)}); "
             "the inputs there are outside what the models can represent",
         )
+
+
+def _surely_finite(a: np.ndarray) -> bool:
+    """Whether every value of ``a`` is finite, by its sum (one pass, no array of booleans): a
+    sum is finite only if every term is, since an infinity or a NaN makes every partial sum
+    that holds it infinite or NaN. False may also mean that finite values overflowed the sum;
+    the caller then looks value by value."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return math.isfinite(float(np.add.reduce(a.reshape(-1))))
 
 
 def evaluation_arrays(ev: Any) -> dict[str, Any]:
