@@ -262,6 +262,32 @@ def test_sequential_reads_are_the_bytes_h5py_reads(
         assert np.concatenate(diameters).tobytes() == diameter[rows].tobytes(), size
 
 
+@pytest.mark.parametrize("userblock", [0, 1024])
+def test_chunks_read_from_the_file_are_hdf5s(tmp_path: Path, userblock: int) -> None:
+    # The reader reads a chunk's stored bytes itself (os.pread at the address HDF5 gives, in
+    # the pool's threads) where the file has no user block: there the addresses are offsets
+    # in the file. With a user block HDF5 reads them. Either way the rows are h5py's.
+    rng = np.random.default_rng(19)
+    states = random_states(rng, 3000)
+    path = tmp_path / "s.h5"
+    data = {
+        "q_upper": states.upper_position,
+        "q_lower": states.lower_position,
+        "dq_upper": states.upper_velocity,
+        "dq_lower": states.lower_velocity,
+    }
+    with h5py.File(path, "w", userblock_size=userblock) as f:
+        for name, value in data.items():
+            f.create_dataset(f"states/{name}", data=value, chunks=(700, 3), compression="gzip", shuffle=True)
+        f.create_dataset("states/diameter", data=states.diameter, chunks=(700,), compression="gzip")
+    with StateReader(path) as reader:
+        located = [bool(d._where) for d in reader._direct.values() if d is not None]
+        assert located == [userblock == 0] * 5
+        got = [reader.read(a, min(3000, a + 1000)).states for a in range(0, 3000, 1000)]
+    assert np.concatenate([g.lower_velocity for g in got]).tobytes() == data["dq_lower"].tobytes()
+    assert np.concatenate([g.diameter for g in got]).tobytes() == states.diameter.tobytes()
+
+
 def test_fast_row_check_agrees_with_the_row_by_row_rules(rng: np.random.Generator) -> None:
     # rows_look_good (sums, minima and maxima) must say False wherever first_bad_row finds a
     # row: NaN, infinities, a diameter <= 0, zero-length and overflowing segments, planted in

@@ -229,6 +229,10 @@ class _DirectRows:
         self.row_shape = tuple(dataset.shape[1:])
         self.dtype = dataset.dtype
         self._cached: tuple[int, NDArray[Any]] | None = None
+        # Where each stored chunk is in the file (chunk index -> byte offset, size), when its
+        # bytes may be read with os.pread in any thread (:meth:`locate`); else HDF5 reads them.
+        self._fd: int | None = None
+        self._where: dict[int, tuple[int, int]] = {}
 
     @staticmethod
     def open(dataset: Any) -> _DirectRows | None:
@@ -246,6 +250,37 @@ class _DirectRows:
         if filters not in ([], [FILTER_DEFLATE], [FILTER_SHUFFLE, FILTER_DEFLATE]):
             return None
         return _DirectRows(dataset, int(dataset.chunks[0]), FILTER_SHUFFLE in filters, bool(filters))
+
+    def locate(self, fd: int) -> bool:
+        """Find every stored chunk in the file (one HDF5 call), so that its bytes can be read
+        by ``os.pread`` on ``fd``, HDF5's own descriptor of the file, in the pool's threads
+        instead of by HDF5 in the calling thread. Only for chunks stored with every filter
+        (filter mask 0), and only if the first chunk so read is the bytes HDF5 gives; returns
+        whether it is in use. The caller makes sure the file has no user block (addresses
+        in it are then offsets in the file) and is opened with the default (sec2) driver."""
+        where: dict[int, tuple[int, int]] = {}
+
+        def visit(info: Any) -> None:
+            if info.filter_mask == 0 and info.size > 0:
+                where[int(info.chunk_offset[0]) // self.chunk_rows] = (int(info.byte_offset), int(info.size))
+
+        try:
+            self.dataset.id.chunk_iter(visit)
+            if where:
+                index = min(where)
+                offset, size = where[index]
+                if os.pread(fd, size, offset) != self.chunk_bytes(index):
+                    return False
+        except Exception:  # an older HDF5 without chunk_iter, or anything unusual
+            return False
+        self._fd, self._where = fd, where
+        return True
+
+    def _read_at(self, index: int) -> bytes:
+        """The stored bytes of a located chunk, read from the file (any thread)."""
+        assert self._fd is not None
+        offset, size = self._where[index]
+        return os.pread(self._fd, size, offset)
 
     def chunk_bytes(self, index: int) -> bytes:
         """The stored bytes of chunk ``index`` (the calling thread talks to HDF5)."""
@@ -273,10 +308,11 @@ class _DirectRows:
         flat = unshuffle_bytes(raw, self.dtype) if self.shuffle else np.frombuffer(raw, dtype=self.dtype)
         return flat.reshape(self.chunk_rows, *self.row_shape)
 
-    def decode_into(self, index: int, data: bytes, target: NDArray[np.float64]) -> None:
+    def decode_into(self, index: int, data: bytes | None, target: NDArray[np.float64]) -> None:
         """Chunk ``index``, every row of it, decoded straight into ``target`` (C-contiguous
-        float64 rows of this dataset's native-order dtype; any thread): no array of its own."""
-        raw = self._inflated(index, data)
+        float64 rows of this dataset's native-order dtype; any thread): no array of its own.
+        ``data`` None: a located chunk, read here."""
+        raw = self._inflated(index, self._read_at(index) if data is None else data)
         assert target.flags.c_contiguous  # reshape(-1) must be a view of it, not a copy
         flat = target.reshape(-1)
         if not self.shuffle:
@@ -310,8 +346,9 @@ class _DirectRows:
         indices = list(range(first, last + 1))
         cached = self._cached if self._cached is not None and self._cached[0] in indices else None
         todo = [i for i in indices if cached is None or i != cached[0]]
-        stored = {i: self.chunk_bytes(i) for i in todo}
-        if any(len(data) == 0 for data in stored.values()):
+        # Chunks not located (not stored, or stored with a filter skipped) are HDF5's to read.
+        stored: dict[int, bytes | None] = {i: None if i in self._where else self.chunk_bytes(i) for i in todo}
+        if any(data is not None and len(data) == 0 for data in stored.values()):
             self.dataset.read_direct(out, np.s_[start:stop])
             return _done
         native = self.dtype == np.dtype(np.float64)
@@ -334,9 +371,11 @@ class _DirectRows:
                 work.append((i, pool.submit(call), None))
         return functools.partial(self._finish, last, work)
 
-    def _decode_rows(self, index: int, data: bytes, rows: NDArray[np.float64], offset: int) -> NDArray[Any]:
+    def _decode_rows(
+        self, index: int, data: bytes | None, rows: NDArray[np.float64], offset: int
+    ) -> NDArray[Any]:
         """Chunk ``index`` decoded on its own; its rows from ``offset`` copied into ``rows``."""
-        block = self.decode(index, data)
+        block = self.decode(index, self._read_at(index) if data is None else data)
         rows[:] = block[offset : offset + len(rows)]
         return block
 
@@ -418,9 +457,23 @@ class StateReader:
         self.default_diameter = default_diameter
         self.n_states = int(self._datasets[VECTOR_DATASETS[0]].shape[0])
         self._direct = {name: _DirectRows.open(ds) for name, ds in self._datasets.items()}
+        self._locate_chunks()
         self._pool: ThreadPoolExecutor | None = None
         if any(self._direct.values()):
             self._pool = ThreadPoolExecutor(compression_threads(), thread_name_prefix="tetherdrag-inflate")
+
+    def _locate_chunks(self) -> None:
+        """Let the datasets read directly read their chunks' bytes in the pool's threads
+        (``os.pread`` on HDF5's descriptor of the file), where the file allows it."""
+        try:
+            if self._file.driver != "sec2" or self._file.userblock_size != 0:
+                return
+            fd = int(self._file.id.get_vfd_handle())
+        except Exception:  # pragma: no cover - no descriptor to share: HDF5 reads the chunks
+            return
+        for direct in self._direct.values():
+            if direct is not None:
+                direct.locate(fd)
 
     def _check_structure(self, h5py: Any) -> tuple[dict[str, Any], bool]:
         group = self._file.get(STATE_GROUP)
