@@ -94,6 +94,8 @@ ProgressCallback = Callable[[int, int], None]
 StopCallback = Callable[[], bool]
 #: How often [s] the driver looks at its stop callback while it waits for a chunk.
 POLL_SECONDS = 0.05
+#: Chunks the tally thread may lag behind the reading (each holds its chunk's states).
+TALLY_AHEAD = 2
 #: How often [s] a worker process checks that its parent is still alive.
 PARENT_POLL_SECONDS = 0.25
 
@@ -623,6 +625,11 @@ def run_batch(
         # held import lock): this process shuffles with numpy then.
     finished = False
     tally = InputTally(environment, options)
+    # One worker: the tally runs in a thread of its own, chunk after chunk in order (numpy's
+    # reductions release the GIL), at most TALLY_AHEAD chunks behind the reading. With worker
+    # processes it stays in this thread: no other thread may run while workers are forked.
+    tallier = ThreadPoolExecutor(1, thread_name_prefix="tetherdrag-tally") if options.workers == 1 else None
+    tallies: deque[Future[None]] = deque()
 
     def check() -> None:
         if stop():
@@ -667,13 +674,20 @@ def run_batch(
                 for start, states in _chunks(reader, options.chunk_size, options.rule):
                     check()
                     pending.append((start, pool.submit(task, states)))
-                    tally.add(states)  # while the pool computes
+                    if tallier is None:
+                        tally.add(states)  # while the pool computes
+                    else:
+                        tallies.append(tallier.submit(tally.add, states))
+                        while len(tallies) > TALLY_AHEAD:
+                            tallies.popleft().result()
                     while len(pending) >= 2 * options.workers:
                         first, future = pending.popleft()
                         store(first, result(future))
                 while pending:
                     first, future = pending.popleft()
                     store(first, result(future))
+                while tallies:
+                    tallies.popleft().result()
                 check()
                 if options.reference:
                     writer.set_attrs(
@@ -691,6 +705,8 @@ def run_batch(
             f"nothing written to {out_path}"
         ) from None
     finally:
+        if tallier is not None:
+            tallier.shutdown(wait=finished, cancel_futures=not finished)
         if finished:
             pool.shutdown(wait=True)
         elif options.workers == 1:  # the thread ends after its current run (it asks stop())
