@@ -26,12 +26,11 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import BrokenExecutor, Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +67,9 @@ from ..physics.reference import DEFAULT_RTOL, reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import FRAME_RULES, FRAME_TOLERANCE, SPLIT_RULES
 
+if TYPE_CHECKING:  # imported where used: only --workers > 1 needs processes (6 ms of start)
+    from concurrent.futures import ProcessPoolExecutor
+
 #: Rows read, computed and written at a time unless told otherwise.
 DEFAULT_CHUNK_SIZE = 65536
 #: States per call of the reference quadrature (its temporaries grow with the states and their
@@ -92,6 +94,8 @@ ProgressCallback = Callable[[int, int], None]
 StopCallback = Callable[[], bool]
 #: How often [s] the driver looks at its stop callback while it waits for a chunk.
 POLL_SECONDS = 0.05
+#: Chunks the tally thread may lag behind the reading (each holds its chunk's states).
+TALLY_AHEAD = 2
 #: How often [s] a worker process checks that its parent is still alive.
 PARENT_POLL_SECONDS = 0.25
 
@@ -502,6 +506,7 @@ def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
 
 def _pool(environment: Environment, options: BatchOptions, quick_start: bool) -> ProcessPoolExecutor:
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
     # fork: workers start with this process's imports (numpy, h5py); spawn elsewhere.
     method = "fork" if sys.platform.startswith("linux") else "spawn"
@@ -643,6 +648,11 @@ def run_batch(
         # held import lock): this process shuffles with numpy then.
     finished = False
     tally = InputTally(environment, options)
+    # One worker: the tally runs in a thread of its own, chunk after chunk in order (numpy's
+    # reductions release the GIL), at most TALLY_AHEAD chunks behind the reading. With worker
+    # processes it stays in this thread: no other thread may run while workers are forked.
+    tallier = ThreadPoolExecutor(1, thread_name_prefix="tetherdrag-tally") if options.workers == 1 else None
+    tallies: deque[Future[None]] = deque()
 
     def check() -> None:
         if stop():
@@ -687,13 +697,20 @@ def run_batch(
                 for start, states in _chunks(reader, options.chunk_size, options.rule):
                     check()
                     pending.append((start, pool.submit(task, states)))
-                    tally.add(states)  # while the pool computes
+                    if tallier is None:
+                        tally.add(states)  # while the pool computes
+                    else:
+                        tallies.append(tallier.submit(tally.add, states))
+                        while len(tallies) > TALLY_AHEAD:
+                            tallies.popleft().result()
                     while len(pending) >= 2 * options.workers:
                         first, future = pending.popleft()
                         store(first, result(future))
                 while pending:
                     first, future = pending.popleft()
                     store(first, result(future))
+                while tallies:
+                    tallies.popleft().result()
                 check()
                 if options.reference:
                     writer.set_attrs(
@@ -701,12 +718,18 @@ def run_batch(
                     )
                 writer.commit()
         finished = True
-    except BrokenProcessPool:
+    except BrokenExecutor as exc:
+        from concurrent.futures.process import BrokenProcessPool
+
+        if not isinstance(exc, BrokenProcessPool):  # pragma: no cover - the thread pool has no initializer
+            raise
         raise WorkerDied(
             f"a worker process ended without returning its chunk (killed, or out of memory); "
             f"nothing written to {out_path}"
         ) from None
     finally:
+        if tallier is not None:
+            tallier.shutdown(wait=finished, cancel_futures=not finished)
         if finished:
             pool.shutdown(wait=True)
         elif options.workers == 1:  # the thread ends after its current run (it asks stop())
