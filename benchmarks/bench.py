@@ -561,14 +561,18 @@ def bench_startup(repeat: int, directory: Path) -> None:
     cache = directory / "kernel-cache"
 
     def probe_run() -> tuple[float, float]:
-        env = dict(os.environ, NUMBA_CACHE_DIR=str(cache / "numba"), TETHERDRAG_CACHE_DIR=str(cache / "native"))
-        out = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True, env=env)
+        env = dict(
+            os.environ, NUMBA_CACHE_DIR=str(cache / "numba"), TETHERDRAG_CACHE_DIR=str(cache / "native")
+        )
+        out = subprocess.run(
+            [sys.executable, "-c", probe], check=True, capture_output=True, text=True, env=env
+        )
         a, b = out.stdout.split()
         return float(a), float(b)
 
-    numba_import = subprocess_time([sys.executable, "-c", "import numba"], max(3, repeat // 2)) - subprocess_time(
-        [sys.executable, "-c", "import numpy"], max(3, repeat // 2)
-    )
+    numba_import = subprocess_time(
+        [sys.executable, "-c", "import numba"], max(3, repeat // 2)
+    ) - subprocess_time([sys.executable, "-c", "import numpy"], max(3, repeat // 2))
     cold = []
     for _ in range(max(1, repeat // 2)):
         shutil.rmtree(cache, ignore_errors=True)
