@@ -28,6 +28,9 @@ validate: $(STAMP)
 # Speed figures of docs/performance.md, each a ratio against baselines measured in the same run.
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]' || echo "casadi not installed: its baselines are skipped"
+	# byte-compiled as pip compiles an installed package (an editable install with
+	# PYTHONDONTWRITEBYTECODE set would compile the package again in every process)
+	$(BIN)/python -m compileall -q tetherdrag_cli
 	$(BIN)/python benchmarks/bench.py
 
 lint: $(STAMP)

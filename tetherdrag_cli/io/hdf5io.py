@@ -25,7 +25,6 @@ import errno
 import functools
 import math
 import os
-import secrets
 import sys
 import threading
 from collections import deque
@@ -73,8 +72,11 @@ DIRECT_CODECS = {"gzip": True, "none": False}
 #: zlib's level 1).
 DEFLATE_LEVEL = 1
 ISAL_LEVEL = 2
-#: Compressed chunks waiting to be stored, per compression thread (bounds the memory).
-PENDING_PER_THREAD = 8
+#: Chunks being encoded or waiting to be stored, per compression thread (bounds the memory:
+#: two chunks of a batch run's results, 24 HDF5 chunks each, with two threads). When there are
+#: more, the caller waits until half are stored, so that it reads on while the threads encode
+#: (waiting until nearly all were stored cost 5 to 10 % of a run: medians of 10 runs each).
+PENDING_PER_THREAD = 24
 #: Rows per HDF5 chunk of written datasets (768 KiB for (rows, 3) float64); fewer when the
 #: file has fewer rows.
 CHUNK_ROWS = 32768
@@ -915,7 +917,7 @@ class AtomicWriter:
             raise InputError(str(path), "", "cannot write: is a directory")
         # A hidden name beside the target (same file system, so the rename is atomic), created
         # by h5py with mode "w-" (fails if it exists) and the permissions the umask gives.
-        tmp = directory / f".{self.path.name}.{os.getpid()}.{secrets.token_hex(4)}.part"
+        tmp = directory / f".{self.path.name}.{os.getpid()}.{os.urandom(4).hex()}.part"
         self.temporary = tmp
         self._committed = False
         self._file: Any = None
@@ -1041,9 +1043,10 @@ class AtomicWriter:
 
     def _store(self, wait: bool) -> None:
         """Raise the error of any chunk stored so far; with ``wait``, wait until few are left."""
+        left = PENDING_PER_THREAD * self._threads // 2
         while self._pending:
             stored = self._pending[0][1]
-            if not stored.done() and not (wait and len(self._pending) > self._threads):
+            if not stored.done() and not (wait and len(self._pending) > left):
                 return
             stored.result()
             self._pending.popleft()
