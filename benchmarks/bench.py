@@ -349,6 +349,28 @@ def bench_kernel(repeat: int) -> dict[str, float]:
     return rates
 
 
+def copy_with_h5py_filter(source: Path, target: Path) -> None:
+    """Copy a state file's datasets and attributes, written by h5py's gzip filter (level 4)."""
+    import h5py
+
+    with h5py.File(source, "r") as a, h5py.File(target, "w") as b:
+        for key, value in a.attrs.items():
+            b.attrs[key] = value
+
+        def copy(name: str, obj: object) -> None:
+            if isinstance(obj, h5py.Dataset):
+                chunks = (min(32768, obj.shape[0]), *obj.shape[1:]) if obj.ndim else None
+                d = b.create_dataset(name, data=obj[()], chunks=chunks, compression="gzip", shuffle=True)
+                for key, value in obj.attrs.items():
+                    d.attrs[key] = value
+            elif isinstance(obj, h5py.Group):
+                group = b.require_group(name)
+                for key, value in obj.attrs.items():
+                    group.attrs[key] = value
+
+        a.visititems(copy)
+
+
 def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Path) -> None:
     print(f"\n2. whole `tetherdrag batch` run: {m:,} states, N_E = 10, no reference (fresh process each)")
     states_file = directory / "states.h5"
@@ -356,9 +378,13 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
         [str(BIN / "tetherdrag"), "batch", "--example", str(states_file), "--states", str(m), "--quiet"],
         check=True,
     )
+    # The same states as a user's file would hold them: written by h5py's own gzip filter
+    # (level 4, shuffle), which tetherdrag's reader inflates as it is (no stored planes).
+    h5py_file = directory / "states-h5py.h5"
+    copy_with_h5py_filter(states_file, h5py_file)
     # Rounds, each one CasADi sample and one run of every configuration, so that the ratios
     # compare figures measured under the same load of the shared machine.
-    configs = [(c, w) for c in ("gzip", "lzf", "none") for w in (1, 2)]
+    configs = [(c, w) for c in ("gzip", "lzf", "none") for w in (1, 2)] + [("gzip, h5py-written input", 1)]
     samples: dict[tuple[str, int], list[float]] = {key: [] for key in configs}
     casadi_samples: list[float] = []
     casadi = None
@@ -380,10 +406,12 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
             [f(x[i]) for i in range(len(x))]
             casadi_samples.append((time.perf_counter() - t) / len(x) * m)
         for compression, workers in configs:
-            out = directory / f"r-{compression}-{workers}.h5"
-            command = [str(BIN / "tetherdrag"), "batch", str(states_file), "--case", str(TEMPLATE)]
+            source = h5py_file if "h5py" in compression else states_file
+            codec = compression.split(",")[0]
+            out = directory / f"r-{codec}-{workers}.h5"
+            command = [str(BIN / "tetherdrag"), "batch", str(source), "--case", str(TEMPLATE)]
             command += ["--out", str(out), "--elements", str(N_E), "--quiet"]
-            command += ["--compression", compression, "--workers", str(workers)]
+            command += ["--compression", codec, "--workers", str(workers)]
             samples[(compression, workers)].append(subprocess_time(command, 1))
             out.unlink()
     runs = {key: statistics.median(v) for key, v in samples.items()}
@@ -394,12 +422,16 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
             f"{casadi_all:.1f} s",
             f"(per-state calls, scaled to M; rounds {', '.join(f'{c:.1f}' for c in casadi_samples)})",
         )
-        per_round = [c / r for c, r in zip(casadi_samples, samples[("gzip", 1)], strict=True)]
-        row(
-            "  default run vs CasADi, round by round",
-            ", ".join(f"{r:.1f} x" for r in per_round),
-            f"median {statistics.median(per_round):.1f} x",
-        )
+        for key, label in [
+            (("gzip", 1), "default run"),
+            (("gzip, h5py-written input", 1), "h5py-written input"),
+        ]:
+            per_round = [c / r for c, r in zip(casadi_samples, samples[key], strict=True)]
+            row(
+                f"  {label} vs CasADi, round by round",
+                ", ".join(f"{r:.1f} x" for r in per_round),
+                f"median {statistics.median(per_round):.1f} x",
+            )
     command = [str(BIN / "tetherdrag"), "batch", str(states_file), "--case", str(TEMPLATE), "--quiet"]
     command += ["--out", str(directory / "r-numpy.h5"), "--elements", str(N_E), "--compression", "none"]
     env = dict(os.environ, TETHERDRAG_NO_NUMBA="1")
