@@ -194,7 +194,7 @@ def _progress_bar(console: Any) -> Any:
 @click.option(
     "--chunk-size",
     type=click.IntRange(1, 10_000_000),
-    default=65536,
+    default=32768,
     show_default=True,
     help="States read, computed and written at a time (peak memory grows with it, not with M).",
 )

@@ -70,8 +70,11 @@ from ..physics.split import FRAME_RULES, FRAME_TOLERANCE, SPLIT_RULES
 if TYPE_CHECKING:  # imported where used: only --workers > 1 needs processes (6 ms of start)
     from concurrent.futures import ProcessPoolExecutor
 
-#: Rows read, computed and written at a time unless told otherwise.
-DEFAULT_CHUNK_SIZE = 65536
+#: Rows read, computed and written at a time unless told otherwise: one HDF5 chunk of the result
+#: file (``hdf5io.CHUNK_ROWS``). Fresh memory is dear on a virtual machine (a page touched for
+#: the first time is a fault the host serves): with 65,536 a run peaked at 230 MB and took 1.33 s
+#: after a pause of 4 s, with 32,768 178 MB and 0.92 s (medians of 5, docs/performance.md).
+DEFAULT_CHUNK_SIZE = 32768
 #: States per call of the reference quadrature (its temporaries grow with the states and their
 #: intervals; this size was the fastest measured, see docs/performance.md).
 REFERENCE_STATES_PER_CALL = 512
