@@ -454,6 +454,8 @@ def bench_whole_run(m: int, repeat: int, rates: dict[str, float], directory: Pat
 BREAKDOWN = """
 import sys, time
 t0 = time.perf_counter()
+from tetherdrag_cli.cli import keep_freed_memory
+keep_freed_memory()  # as the command line does
 import numpy, h5py, click, rich
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.io.hdf5io import AtomicWriter, StateReader
@@ -469,8 +471,10 @@ with StateReader(sys.argv[1]) as reader:
     m = reader.n_states
     chunks = [reader.read(a, min(a + size, m)) for a in range(0, m, size)]
 t3 = time.perf_counter()
-results = [batch.compute_chunk(c.states, case.environment, options) for c in chunks]  # ChunkResults
+for c in chunks:  # as a run computes: one chunk's results at a time, their memory reused
+    batch.compute_chunk(c.states, case.environment, options)
 t4 = time.perf_counter()
+results = [batch.compute_chunk(c.states, case.environment, options) for c in chunks]  # kept: untimed
 specs, groups = batch._specs(options)
 times = []
 for compression in ("gzip", "lzf", "none"):
