@@ -203,3 +203,13 @@ def test_caller_checks_shapes() -> None:
         loop(*bad)
     with pytest.raises(ValueError, match="want"):
         loop(*good[:14], np.ones(3), *good[15:])
+
+
+def test_read_refuses_what_is_not_a_regular_file(tmp_path: Path) -> None:
+    # A FIFO where a cache file should be would block a plain read forever.
+    fifo = tmp_path / "fused-loop-x.kernel"
+    os.mkfifo(fifo)
+    with pytest.raises(native.NativeError, match="regular file"):
+        native._read(fifo)
+    with pytest.raises(native.NativeError, match="regular file"):
+        native._read(tmp_path)

@@ -32,6 +32,7 @@ import importlib.util
 import json
 import os
 import platform
+import stat
 import sys
 import tempfile
 import threading
@@ -165,7 +166,14 @@ def cache_directories(spec: KernelSpec) -> list[Path]:
     return [beside, Path.home() / ".cache" / "tetherdrag"]
 
 
+#: Largest cache file read (the kernels' objects are about 40 KB).
+MAX_CACHE_BYTES = 16 << 20
+
+
 def _read(path: Path) -> tuple[dict[str, Any], bytes]:
+    info = path.stat()
+    if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_CACHE_BYTES:
+        raise NativeError(f"{path}: not a regular file of at most {MAX_CACHE_BYTES} bytes")
     data = path.read_bytes()
     if not data.startswith(MAGIC):
         raise NativeError(f"{path}: not a kernel cache file")
