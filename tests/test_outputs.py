@@ -39,6 +39,8 @@ DATA = ROOT / "tests" / "data"
 CASE = CASES / "crosswind-main-tether.toml"
 EXPORT = DATA / "awebox-single-kite.csv"
 TEMPLATE = CASES / "awebox-single-kite.toml"
+TABLE_CASE = CASES / "table-wind-main-tether.toml"  # [wind] file = "profiles/....csv"
+TABLE_WIND = CASES / "profiles" / "log-law-5ms-z0-0.1.csv"
 EXE = [sys.executable, "-m", "tetherdrag_cli"]
 
 
@@ -77,10 +79,14 @@ def _alias(kind: str, source: Path, name: str) -> Path:
 
 
 def _inputs(tmp: Path) -> dict[str, Path]:
-    files = {"case": CASE, "export": EXPORT, "template": TEMPLATE}
+    files = {"case": CASE, "export": EXPORT, "template": TEMPLATE, "table": TABLE_CASE}
     out = {key: tmp / path.name for key, path in files.items()}
     for key, path in files.items():
         shutil.copy(path, out[key])
+    # the wind file of the table case, at the same place relative to it
+    out["wind"] = tmp / TABLE_WIND.relative_to(CASES)
+    out["wind"].parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(TABLE_WIND, out["wind"])
     return out
 
 
@@ -100,6 +106,23 @@ ALIAS_COMMANDS = {
     "convergence --plot": ("case", lambda f, o: ["convergence", f["case"], "--sweep", "1..4", "--plot", o]),
     "cd --plot": ("case", lambda f, o: ["cd", "--case", f["case"], "--plot", o]),
     "batch --out": ("states", lambda f, o: ["batch", f["states"], "--case", f["case"], "--out", o]),
+    "export --out": ("case", lambda f, o: ["export", f["case"], "--out", o]),
+    # the file a case refers to is an input too
+    "batch --out over a case's wind file": (
+        "wind",
+        lambda f, o: ["batch", f["states"], "--case", f["table"], "--out", o],
+    ),
+    "convergence --csv over a case's wind file": (
+        "wind",
+        lambda f, o: ["convergence", f["table"], "--sweep", "1..4", "--csv", o],
+    ),
+    "cd --plot over a case's wind file": ("wind", lambda f, o: ["cd", "--case", f["table"], "--plot", o]),
+    "export --out over a case's wind file": ("wind", lambda f, o: ["export", f["table"], "--out", o]),
+    "validate --junit over a case's wind file": ("wind", lambda f, o: ["validate", f["table"], "--junit", o]),
+    "trajectory --out over a case's wind file": (
+        "wind",
+        lambda f, o: ["trajectory", f["export"], "--case", f["table"], "--out", o],
+    ),
 }
 
 

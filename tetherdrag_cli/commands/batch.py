@@ -18,6 +18,7 @@ from .options import (
     INPUT_FILE,
     InputFailure,
     SuggestingChoice,
+    case_inputs,
     elements_option,
     exit_if_strict,
     handle_input_errors,
@@ -358,6 +359,7 @@ def _run(
     refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
     target = check_output(out, "--out")
     case = load_case(template, require_segment=False)
+    refuse_aliases([("--out", out)], case_inputs("--case", [case]))  # and the files it refers to
     options = options_for(
         case,
         elements,

@@ -11,6 +11,7 @@ from .options import (
     INPUT_FILE,
     FiniteFloatRange,
     SuggestingChoice,
+    case_inputs,
     emit_json,
     handle_input_errors,
     json_option,
@@ -117,7 +118,7 @@ def cd(
         for name in (names or (DEFAULT_CORRELATIONS if not cases else ()))
     ]
     loaded = load_cases(list(cases), require_segment=False)
-    refuse_aliases([("--plot", plot_path)], [("--case", c) for c in cases])
+    refuse_aliases([("--plot", plot_path)], [("--case", c) for c in cases] + case_inputs("--case", loaded))
     for case in loaded:
         model = case.environment.drag_coefficient
         models.append((f"{case.name}: {getattr(model, 'name', 'constant')}", model))

@@ -16,6 +16,7 @@ from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
     InputFailure,
+    case_inputs,
     emit_json,
     exit_if_strict,
     handle_input_errors,
@@ -465,7 +466,7 @@ def convergence(
     figure_files = _figure_files(loaded, plot_dir, plot_format) if plot_dir is not None else []
     refuse_aliases(
         [("--csv", csv_path), ("--plot", plot_path), *(("--plot-dir", f) for f in figure_files)],
-        [("CASE", c) for c in cases],
+        [("CASE", c) for c in cases] + case_inputs("CASE", loaded),
     )
     if elements is not None:  # after every check: bad input stays one line
         click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)

@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import click
 
-from .options import InputFailure, elements_option, handle_input_errors, quadrature_option, rule_option
+from .options import (
+    InputFailure,
+    case_inputs,
+    elements_option,
+    handle_input_errors,
+    quadrature_option,
+    rule_option,
+)
 
 
 @click.command()
@@ -38,10 +45,14 @@ def export(
       tetherdrag export cases/crosswind-main-tether.toml --out drag.casadi -q graded -n 8 --rule lever
     """
     from ..io.case import load_case
+    from ..io.outputs import check_output, refuse_aliases
     from ..studies.export import MissingDependency, export_case
     from .console import make_console
 
+    refuse_aliases([("--out", out)], [("CASE", case)])
+    check_output(out, "--out")
     loaded = load_case(case)
+    refuse_aliases([("--out", out)], case_inputs("CASE", [loaded]))  # and its wind file
     try:
         summary = export_case(loaded, out, fmt, quadrature[0] if quadrature else None, elements, rule)
     except MissingDependency as exc:

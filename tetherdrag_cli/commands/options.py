@@ -346,3 +346,13 @@ def quadrature_option(text: str, many: bool = False, short: bool = True) -> Deco
         return decorated
 
     return decorate
+
+
+def case_inputs(option: str, cases: Any) -> list[tuple[str, str]]:
+    """The inputs a command read through its cases, as ``refuse_aliases`` takes them: each
+    case file (named by ``option``) and the files it refers to (a ``[wind] file``)."""
+    out: list[tuple[str, str]] = []
+    for case in cases:
+        out.append((option, case.path))
+        out += [(f"[wind] file of {case.path}", f) for f in getattr(case, "files", ())]
+    return out

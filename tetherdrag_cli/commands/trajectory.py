@@ -12,6 +12,7 @@ import click
 from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
+    case_inputs,
     elements_option,
     emit_json,
     exit_if_strict,
@@ -504,7 +505,12 @@ def trajectory(
         ]
     refuse_aliases(
         [("--out", out), *figures],
-        [("EXPORT", export), ("--case", template), ("--awebox-outputs", companion)],
+        [
+            ("EXPORT", export),
+            ("--case", template),
+            ("--awebox-outputs", companion),
+            *case_inputs("--case", [case]),
+        ],
     )
     analyses = analyse_trajectory(traj, case, elements, rule, ns, tols, quantities=quantities)
     orbits = (

@@ -141,6 +141,12 @@ def validate(
 
     quad = quadrature[0] if quadrature else None
     report = run_validation(paths, fail_fast=fail_fast, progress=progress, quadrature=quad)
+    if junit is not None:  # and the files the cases referred to (a [wind] file)
+        read = [(f"[wind] file of {c.path}", f) for c in report.cases for f in c.files]
+        try:
+            refuse_aliases([("--junit", junit)], read)
+        except InputError as exc:
+            raise InputFailure(str(exc)) from None
     # The report goes to a temporary file first, renamed into place after the summary is
     # printed, so an interrupt or a failure leaves no report.
     try:

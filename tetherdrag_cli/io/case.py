@@ -152,6 +152,9 @@ class Case:
     quadrature : str
         Quadrature rule of 'multi' (``[models] quadrature``, a key of ``QUADRATURES``;
         default the note's midpoint rule).
+    files : tuple of str
+        The other files the case was read from (a ``[wind] file`` table), so that a command
+        can refuse to write over them as it refuses to write over the case itself.
 
     Examples
     --------
@@ -171,6 +174,7 @@ class Case:
     extra: dict[str, Any] = field(default_factory=dict)
     diameter: float | None = None
     quadrature: str = DEFAULT_QUADRATURE
+    files: tuple[str, ...] = ()
 
 
 class _Table:
@@ -183,6 +187,7 @@ class _Table:
             raise InputError(source, self._key(""), f"must be a table, got {_describe(data)}")
         self.data = data
         self.seen: set[str] = set()
+        self.files: list[str] = []  # other files read for this table (a wind CSV)
 
     def _key(self, key: str) -> str:
         if not self.name:
@@ -592,6 +597,7 @@ def _table_wind(wind: _Table) -> WindProfile:
         wind.reject("heights", "not used with file (the file gives the heights)")
         name = wind.string("file")
         base = Path(wind.source).parent
+        wind.files.append(str(base / name))
         heights, rows, vectors = read_wind_csv(base / name, wind)
         if vectors:
             wind.reject("direction", "not used with a file of wind vectors (wind_x, wind_y, wind_z)")
@@ -640,6 +646,7 @@ def _wind(top: _Table) -> WindProfile:
     profile = wind.string("profile", choices=tuple(WIND_PROFILES))
     model = _WIND_READERS[profile](wind, profile)
     wind.finish()
+    top.files.extend(wind.files)
     return model
 
 
@@ -795,6 +802,7 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
         extra,
         diameter=diameter,
         quadrature=quadrature,
+        files=tuple(top.files),
     )
 
 

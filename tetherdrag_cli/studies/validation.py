@@ -156,6 +156,8 @@ class CaseResult:
         (:func:`~tetherdrag_cli.physics.plausibility.input_warnings`); they fail no check.
     tolerances : bool
         Whether the case has a ``[validate]`` table; without it only the built-in checks ran.
+    files : tuple of str
+        The other files the case read (its ``[wind] file``): inputs a report must not replace.
     """
 
     path: str
@@ -164,6 +166,7 @@ class CaseResult:
     seconds: float
     warnings: list[str] = field(default_factory=list)
     tolerances: bool = True
+    files: tuple[str, ...] = ()
 
     @property
     def note(self) -> str:
@@ -366,9 +369,10 @@ def run_case(
 
     warnings: list[str] = []
     has_table = True
+    files: tuple[str, ...] = ()
 
     def done(name: str) -> CaseResult:
-        return CaseResult(path, name, tests, time.perf_counter() - start, warnings, has_table)
+        return CaseResult(path, name, tests, time.perf_counter() - start, warnings, has_table, files)
 
     def add(test: TestResult) -> bool:
         tests.append(test)
@@ -376,6 +380,7 @@ def run_case(
 
     try:
         case = load_case(path)
+        files = case.files
         bounds = validate_tolerances(case)
     except InputError as exc:
         tests.append(
