@@ -463,7 +463,7 @@ from tetherdrag_cli.physics import fast
 from tetherdrag_cli.studies import batch
 t1 = time.perf_counter()
 case = load_case(sys.argv[2], require_segment=False)
-fast.warm_up(case.environment, quick_start=True)
+fast.warm_up(case.environment)
 t2 = time.perf_counter()
 options = batch.options_for(case, 10)
 size = batch.DEFAULT_CHUNK_SIZE

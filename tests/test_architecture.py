@@ -15,7 +15,7 @@ LINT_IMPORTS = Path(sys.executable).parent / "lint-imports"
 
 pytestmark = pytest.mark.skipif(not LINT_IMPORTS.exists(), reason="import-linter is a test extra")
 
-LAYERS = ("physics", "io", "studies", "figures", "commands")
+LAYERS = ("system", "physics", "io", "studies", "figures", "commands")
 
 
 def _lint(tree: Path) -> subprocess.CompletedProcess[str]:
@@ -54,6 +54,8 @@ def test_the_tree_keeps_its_contracts(tmp_path: Path) -> None:
     [
         # physics importing a study: against the flow.
         ("physics/segment.py", "from ..studies import checks as _bad\n", "Layers"),
+        # the system layer importing physics: against the flow.
+        ("system/files.py", "from ..physics import segment as _bad\n", "Layers"),
         # io importing a figure: against the flow.
         ("io/case.py", "from ..figures import convergence as _bad\n", "Layers"),
         # a kernel importing the API module.

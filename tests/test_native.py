@@ -1,4 +1,4 @@
-"""The compiled kernels' cache (physics/native.py): numba compiles once, llvmlite loads later.
+"""The compiled kernels' cache (system/compiled.py): numba compiles once, llvmlite loads later.
 
 The oracle of every number is the generic numpy path (``numpy_model_forces``), which shares no
 code with the compiled loop; the byte shuffle's is numpy's transpose. Processes of their own
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tetherdrag_cli.physics import native
+from tetherdrag_cli.system import compiled as native
 
 pytest.importorskip("numba")
 
@@ -24,7 +24,8 @@ pytest.importorskip("numba")
 PROBE = r"""
 import json, sys
 import numpy as np
-from tetherdrag_cli.physics import fast, native
+from tetherdrag_cli.physics import fast
+from tetherdrag_cli.system import compiled as native
 from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
 from tetherdrag_cli.physics.segment import SegmentStates

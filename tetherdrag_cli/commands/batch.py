@@ -14,6 +14,7 @@ from typing import Any
 
 import click
 
+from ..system.files import STOP_SIGNALS, handlers_installed
 from .options import (
     INPUT_FILE,
     InputFailure,
@@ -70,21 +71,11 @@ class _Interrupts:
             if self.signal is None:
                 self.signal = signum
 
-        names = [n for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)]
-        previous: dict[int, Any] = {}
-        try:
-            for name in names:
-                number = getattr(signal, name)
-                previous[number] = signal.signal(number, handler)
-            if hasattr(signal, "SIGXFSZ"):
-                previous[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        except ValueError:  # not the main thread: leave the handlers alone
-            pass
-        try:
+        handlers: dict[int, Any] = dict.fromkeys(STOP_SIGNALS, handler)
+        if hasattr(signal, "SIGXFSZ"):
+            handlers[signal.SIGXFSZ] = signal.SIG_IGN
+        with handlers_installed(handlers):  # in the main thread only
             yield self
-        finally:
-            for number, old in previous.items():
-                signal.signal(number, old)
 
     def exit(self, target: str) -> None:
         """Say that nothing was written and exit with 128 + the signal's number, at once: the
@@ -374,9 +365,7 @@ def _run(
     )
     show = stderr_is_terminal() and not quiet
     _prepare_output(target)
-    run = functools.partial(
-        run_batch, states, case, out, options, command_line, stop=interrupts.stop, quick_start=True
-    )
+    run = functools.partial(run_batch, states, case, out, options, command_line, stop=interrupts.stop)
     try:
         if show:
             with _progress_bar(err()) as bar:

@@ -20,6 +20,8 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from ..system.files import handlers_installed
+
 #: Parameters of the commands that name files or folders they write.
 OUTPUT_PARAMETERS = ("out", "junit", "csv_path", "plot_path", "plot_dir", "example")
 #: The signals that stop a command (SIGHUP: the terminal was closed; exit code 129).
@@ -45,19 +47,9 @@ def signals_raise() -> Iterator[None]:
     Outside the main thread (where Python cannot set handlers) the handlers are left alone.
     The previous handlers are restored at the end.
     """
-    previous: dict[int, Any] = {}
-    try:
-        for name in STOP_SIGNALS:
-            number = getattr(signal, name, None)
-            if number is not None:
-                previous[number] = signal.signal(number, _raise)
-    except ValueError:  # not the main thread
-        pass
-    try:
+    numbers = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
+    with handlers_installed(dict.fromkeys(numbers, _raise)):
         yield
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
 
 
 def interrupted_message(outputs: Sequence[str]) -> str:

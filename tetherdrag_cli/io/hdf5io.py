@@ -21,7 +21,6 @@ arrays between files and memory and checks them; it computes no physics.
 from __future__ import annotations
 
 import ctypes
-import errno
 import functools
 import math
 import os
@@ -39,9 +38,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
-from ..physics.native import KernelSpec, pointer
-from ..physics.native import load as native_load
 from ..physics.segment import SegmentStates
+from ..system.compiled import KernelSpec, pointer
+from ..system.compiled import load as load_kernel
+from ..system.files import is_no_space, publish, temporary_beside
+from ..system.files import same_file as same_file  # studies/batch.py imports it from here
 
 #: The group of a state file and its datasets of shape (M, 3), in the order they are checked.
 STATE_GROUP = "states"
@@ -94,20 +95,6 @@ class NoSpaceError(InputError):
     def __init__(self, path: str | Path) -> None:
         super().__init__(str(path), "", "no space left on the device")
         self.args = (f"no space left writing {path}",)
-
-
-#: errno values that mean "the file cannot grow": no space, quota, file-size limit.
-NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
-#: The same as HDF5 reports them inside its messages.
-NO_SPACE_TEXTS = ("errno = 28", "errno = 122", "errno = 27", "No space left", "File too large", "quota")
-
-
-def is_no_space(exc: BaseException) -> bool:
-    """Whether ``exc`` (an ``OSError`` from Python, or an ``OSError`` or ``RuntimeError`` from
-    HDF5 through h5py) means a full disk."""
-    if isinstance(exc, OSError) and exc.errno in NO_SPACE_ERRNOS:
-        return True
-    return isinstance(exc, (OSError, RuntimeError)) and any(text in str(exc) for text in NO_SPACE_TEXTS)
 
 
 #: HDF5 files whose writes failed for lack of space, kept referenced for the life of the process:
@@ -171,14 +158,14 @@ class _CompiledShuffle:
 
 def use_compiled_shuffle() -> bool:
     """Load the compiled byte shuffle (:mod:`.shuffle_kernel`, by
-    :func:`~tetherdrag_cli.physics.native.load`: numba is not imported once it is cached) if
+    :func:`~tetherdrag_cli.system.compiled.load`: numba is not imported once it is cached) if
     numba is allowed and installed; afterwards :func:`shuffle_bytes` uses it. Returns whether
     it is in use."""
     if "module" not in _COMPILED_SHUFFLE:
         module: Any = None
         if os.environ.get("TETHERDRAG_NO_NUMBA", "") in ("", "0"):
             try:
-                module = _CompiledShuffle(native_load(SHUFFLE_KERNEL).function)
+                module = _CompiledShuffle(load_kernel(SHUFFLE_KERNEL).function)
             except ImportError:  # pragma: no cover - numba is a dependency
                 module = None
         _COMPILED_SHUFFLE["module"] = module
@@ -915,10 +902,6 @@ class AtomicWriter:
             )
         if self.path.is_dir():
             raise InputError(str(path), "", "cannot write: is a directory")
-        # A hidden name beside the target (same file system, so the rename is atomic), created
-        # by h5py with mode "w-" (fails if it exists) and the permissions the umask gives.
-        tmp = directory / f".{self.path.name}.{os.getpid()}.{os.urandom(4).hex()}.part"
-        self.temporary = tmp
         self._committed = False
         self._file: Any = None
         self._pool: ThreadPoolExecutor | None = None
@@ -930,9 +913,19 @@ class AtomicWriter:
         self._direct = compression in DIRECT_CODECS
         self._shuffle_deflate = DIRECT_CODECS.get(compression, False)
         self._threads = threads or compression_threads()
+        # A hidden name beside the target (same file system, so the rename is atomic), created
+        # exclusively by mkstemp (a planted link is never followed), then opened by h5py; it is
+        # given the output mode (0o666 & ~umask) when it is renamed (system/files.publish).
         try:
-            self._file = h5py.File(tmp, "w-", rdcc_nbytes=WRITE_CACHE_BYTES)
+            fd, tmp = temporary_beside(self.path)
         except OSError as exc:
+            raise InputError(str(path), "", f"cannot write ({exc})") from None
+        os.close(fd)
+        self.temporary = Path(tmp)
+        try:
+            self._file = h5py.File(tmp, "w", rdcc_nbytes=WRITE_CACHE_BYTES)
+        except OSError as exc:
+            self.temporary.unlink(missing_ok=True)
             raise InputError(str(path), "", f"cannot write ({exc})") from None
         try:
             with self._space_errors():
@@ -1070,7 +1063,7 @@ class AtomicWriter:
                 self._pending.popleft()
             self._shutdown_pool()
             self._file.close()
-            os.replace(self.temporary, self.path)
+            publish(self.temporary, self.path)
         self._committed = True
 
     def _shutdown_pool(self) -> None:
@@ -1133,14 +1126,3 @@ def state_arrays(states: SegmentStates) -> dict[str, NDArray[np.float64]]:
         _name("dq_lower"): states.lower_velocity,
         _name(DIAMETER_DATASET): states.diameter,
     }
-
-
-def same_file(a: str | Path, b: str | Path) -> bool:
-    """Whether two paths name the same existing file (or the same path)."""
-    pa, pb = Path(a), Path(b)
-    try:
-        if pa.exists() and pb.exists():
-            return os.path.samefile(pa, pb)
-    except OSError:
-        pass
-    return pa.resolve() == pb.resolve()

@@ -1,7 +1,8 @@
 """Every file the tool writes: checked before any work, then written whole or not at all.
 
-One mechanism for every output (HDF5, JUnit XML, CSV, figures); the policy is in
-``docs/outputs.md``:
+One mechanism for every output (HDF5, JUnit XML, CSV, figures, exported functions); the
+policy is in ``docs/outputs.md``, built on the primitives of :mod:`tetherdrag_cli.system.files`
+(the same-file test, the full-disk test, signals held, the temporary file beside the target):
 
 - :func:`refuse_aliases`: an output that is the same file as an input (the same path, a
   symbolic link to it, a hard link of it) or as another output is refused before anything is
@@ -28,26 +29,30 @@ No click, no printing: the commands turn :class:`OutputError` (an
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
-import signal
-import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, TypeAlias
 
 from ..errors import InputError
+from ..system.files import (
+    NO_SPACE_ERRNOS,
+    current_umask,
+    file_mode,
+    fsync_path,
+    is_no_space,
+    same_file,
+    signals_held,
+    temporary_beside,
+)
 
 #: A path, or a pair ``(option, path)`` naming where it came from (``("--out", "r.h5")``).
 PathLike: TypeAlias = "str | os.PathLike[str]"
 Named: TypeAlias = "str | os.PathLike[str] | tuple[str, str | os.PathLike[str] | None] | None"
 
-#: ``errno`` values that mean the device (or the file-size limit, or the quota) is full.
-NO_SPACE = frozenset(
-    code for code in (errno.ENOSPC, errno.EFBIG, getattr(errno, "EDQUOT", None)) if code is not None
-)
-#: Texts of the same errors as libraries (HDF5) report them without an ``errno``.
-_NO_SPACE_TEXTS = ("no space left", "file too large", "disk quota", "errno = 28", "errno = 27")
+#: ``errno`` values that mean the device (or the file-size limit, or the quota) is full
+#: (:func:`~tetherdrag_cli.system.files.is_no_space` also reads libraries' messages).
+NO_SPACE = NO_SPACE_ERRNOS
 #: Suffixes of the figure formats (matplotlib's names).
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
@@ -84,30 +89,6 @@ def _named(item: Named, default: str = "") -> tuple[str, Path] | None:
         label, path = item
         return None if path is None else (label, Path(path))
     return default, Path(item)
-
-
-def _identity(path: Path) -> tuple[int, int] | None:
-    try:
-        st = path.stat()
-    except OSError:
-        return None
-    return st.st_dev, st.st_ino
-
-
-def same_file(a: PathLike, b: PathLike) -> bool:
-    """Whether two paths name the same file: the same path once resolved, or, where both exist,
-    the same device and inode (a symbolic or a hard link).
-
-    Examples
-    --------
-    >>> same_file("cases/../cases/note-worked-example.toml", "cases/note-worked-example.toml")
-    True
-    """
-    pa, pb = Path(a), Path(b)
-    ia, ib = _identity(pa), _identity(pb)
-    if ia is not None and ia == ib:
-        return True
-    return os.path.realpath(pa) == os.path.realpath(pb)
 
 
 def refuse_aliases(outputs: Iterable[Named], inputs: Iterable[Named]) -> None:
@@ -215,68 +196,11 @@ def check_directory(path: PathLike, option: str = "") -> Path:
     return p
 
 
-def current_umask() -> int:
-    """The process's umask, read without changing it where the system tells (Linux)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _is_no_space(exc: BaseException) -> bool:
-    if isinstance(exc, OSError) and exc.errno in NO_SPACE:
-        return True
-    text = str(exc).lower()
-    return any(t in text for t in _NO_SPACE_TEXTS)
-
-
 def _write_error(exc: BaseException, path: Path, option: str) -> OutputError:
-    if _is_no_space(exc):
+    if is_no_space(exc):
         return OutputError(str(path), option, f"no space left writing {path}; nothing written")
     reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc) or type(exc).__name__
     return OutputError(str(path), option, f"cannot write {path} ({reason}); nothing written")
-
-
-@contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """Hold SIGINT, SIGTERM and SIGHUP back while renames or cleanup run, then deliver them.
-
-    The handlers are swapped (not the signal mask: another thread, numpy's, would still take
-    the signal and Python would run the handler here), so this works in the main thread only;
-    elsewhere it does nothing.
-    """
-    caught: list[int] = []
-
-    def defer(signum: int, frame: Any) -> None:
-        caught.append(signum)
-
-    previous: dict[int, Any] = {}
-    try:
-        for number in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", signal.SIGTERM)):
-            previous[number] = signal.signal(number, defer)
-    except ValueError:  # not the main thread
-        pass
-    try:
-        yield
-    finally:
-        for held, handler in previous.items():
-            signal.signal(held, handler)
-        for signum in dict.fromkeys(caught):
-            signal.raise_signal(signum)
-
-
-def _fsync_path(path: str) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class Transaction:
@@ -313,15 +237,14 @@ class Transaction:
 
     def _temporary(self, target: Path, option: str) -> tuple[int, str]:
         try:
-            target.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+            fd, tmp = temporary_beside(target)
         except OSError as exc:
             raise _write_error(exc, target, option) from None
         self._temporaries.append(tmp)
         return fd, tmp
 
     def _finish(self, tmp: str, target: Path) -> None:
-        os.chmod(tmp, 0o666 & ~current_umask())
+        os.chmod(tmp, file_mode())
         self._pending.append((tmp, target))
 
     @contextlib.contextmanager
@@ -364,7 +287,7 @@ class Transaction:
         os.close(fd)
         try:
             yield Path(tmp)
-            _fsync_path(tmp)
+            fsync_path(tmp)
             self._finish(tmp, target)
         except OutputError:
             raise
@@ -373,7 +296,7 @@ class Transaction:
 
     def commit(self) -> list[Path]:
         """Rename every completed temporary file to its target; return the targets."""
-        with _signals_held():
+        with signals_held():
             try:
                 for tmp, target in self._pending:
                     os.replace(tmp, target)
@@ -386,12 +309,12 @@ class Transaction:
             self._pending = []
         for directory in directories:  # the renames themselves reach the disk (best effort)
             with contextlib.suppress(OSError):
-                _fsync_path(str(directory))
+                fsync_path(directory)
         return list(self.written)
 
     def discard(self) -> None:
         """Remove every temporary file; no target is touched."""
-        with _signals_held():
+        with signals_held():
             for tmp in self._temporaries:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)

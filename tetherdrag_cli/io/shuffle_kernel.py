@@ -66,7 +66,7 @@ def build_entry():  # type: ignore[no-untyped-def]
     """The four functions as one C function (a numba ``cfunc``), compiled now:
     ``entry(mode, n, itemsize, source, target)`` on ``n`` elements of ``itemsize`` bytes, the
     pointers given as bytes (``SHUFFLE``, ``UNSHUFFLE``) or as ``uint64`` (the source of
-    ``SHUFFLE8``, the target of ``UNSHUFFLE8``); see :mod:`tetherdrag_cli.physics.native`."""
+    ``SHUFFLE8``, the target of ``UNSHUFFLE8``); see :mod:`tetherdrag_cli.system.compiled`."""
     from numba import carray, types
 
     u8 = types.CPointer(types.uint8)

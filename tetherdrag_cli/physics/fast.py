@@ -26,25 +26,22 @@ note's printed ``document`` rule) are applied afterwards to ``D`` and ``M1`` by
 from __future__ import annotations
 
 import ctypes
-import importlib.abc
 import importlib.util
 import os
-import sys
 import threading
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import native
+from ..system.compiled import KernelSpec, pointer
+from ..system.compiled import load as load_kernel
 from .drag_coefficient import ConstantDragCoefficient
 from .elements import SegmentLoad
 from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
 from .models import MODEL_NAMES, NodeForces, evaluate_states
-from .native import KernelSpec
 from .quadrature import QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
@@ -62,12 +59,6 @@ NOTE_LAW = ("NoteLaw", "note")
 NUMPY_ELEMENT_BUDGET = 100_000
 #: Environment variable that disables numba.
 NO_NUMBA_VARIABLE = "TETHERDRAG_NO_NUMBA"
-
-#: Modules numba imports while it loads that the compiled loop does not need: ``coverage`` (to
-#: report compiled lines when coverage.py runs) and ``scipy.linalg`` (to find out whether
-#: ``np.dot`` and friends can be compiled), together about 0.2 s of a 1 s run. With
-#: ``quick_start`` (the command line) they are skipped unless already imported.
-SKIPPED_WHILE_LOADING = ("coverage", "scipy.linalg")
 
 _MODEL_INDEX = {name: i for i, name in enumerate(MODEL_NAMES)}
 _QUANTITY_INDEX = {"total": 0, "moment": 1, "upper": 2, "lower": 3}
@@ -152,27 +143,6 @@ _COMPILED: dict[str, Any] = {}
 _LOADING = threading.Lock()
 
 
-class _SkipImports(importlib.abc.MetaPathFinder):
-    """An import hook that makes :data:`SKIPPED_WHILE_LOADING` fail to import."""
-
-    def find_spec(self, name: str, path: Any, target: Any = None) -> None:
-        if name in SKIPPED_WHILE_LOADING:
-            raise ImportError(f"{name} is not imported while the compiled loop loads")
-        return None
-
-
-@contextmanager
-def _skipping_imports(active: bool) -> Iterator[None]:
-    hook = _SkipImports()
-    if active:
-        sys.meta_path.insert(0, hook)
-    try:
-        yield
-    finally:
-        if active:
-            sys.meta_path.remove(hook)
-
-
 #: States per block and rows of the scratch array of the compiled loop (``fast_kernel.BLOCK``
 #: and ``fast_kernel.SCRATCH_ROWS``; a test holds them equal).
 KERNEL_BLOCK = 64
@@ -182,7 +152,7 @@ _I = ctypes.c_int64
 _D = ctypes.c_double
 #: The C arguments of the compiled loop (``fast_kernel.build_entry``).
 ENTRY_ARGUMENTS = (_I, _P, _P, _P, _P, _P, _I, _P, _P, _D, _D, _I, _P, _P, _D, _I, _P, _P, _P, _P, _P, _P)
-#: The compiled loop as a native kernel (:mod:`~tetherdrag_cli.physics.native`).
+#: The compiled loop as a native kernel (:mod:`~tetherdrag_cli.system.compiled`).
 FUSED_KERNEL = KernelSpec("fused-loop", f"{__package__}.fast_kernel", "build_entry", ENTRY_ARGUMENTS)
 _ONE_RULE = np.array([[0.5], [1.0]])  # the node and weight of the one-element models
 
@@ -225,7 +195,7 @@ def _caller(function: Callable[..., None]) -> Callable[..., int]:
             raise ValueError("compiled loop: want must be 3 int64")
         scratch = np.empty((KERNEL_SCRATCH_ROWS, KERNEL_BLOCK))
         status = np.zeros(1, dtype=np.int64)
-        ptr = native.pointer
+        ptr = pointer
         function(
             m, ptr(qu), ptr(ql), ptr(vu), ptr(vl), ptr(diameter), int(wind_code), ptr(wind),
             ptr(direction), float(density), float(cd), k, ptr(nodes), ptr(weights), float(epsilon),
@@ -236,13 +206,12 @@ def _caller(function: Callable[..., None]) -> Callable[..., int]:
     return loop
 
 
-def compiled_loop(quick_start: bool = False) -> Callable[..., int] | None:
+def compiled_loop() -> Callable[..., int] | None:
     """The compiled loop, or ``None`` when numba is missing or disabled.
 
     Its machine code comes from this tool's cache by llvmlite, without importing numba (about
-    0.05 s; :mod:`~tetherdrag_cli.physics.native`); the first process compiles it with numba
-    (a few seconds) and fills the cache. With ``quick_start``, numba (if it has to be imported)
-    is imported without :data:`SKIPPED_WHILE_LOADING`.
+    0.05 s; :mod:`~tetherdrag_cli.system.compiled`); the first process compiles it with numba
+    (a few seconds) and fills the cache.
     """
     if not numba_enabled():
         return None
@@ -251,8 +220,7 @@ def compiled_loop(quick_start: bool = False) -> Callable[..., int] | None:
             if importlib.util.find_spec("numba") is None:
                 return None
             try:
-                with _skipping_imports(quick_start):
-                    kernel = native.load(FUSED_KERNEL)
+                kernel = load_kernel(FUSED_KERNEL)
             except ImportError:  # pragma: no cover - numba is a dependency
                 return None
             _COMPILED["loop"] = _caller(kernel.function)
@@ -260,22 +228,17 @@ def compiled_loop(quick_start: bool = False) -> Callable[..., int] | None:
     return _COMPILED["loop"]
 
 
-def warm_up(environment: Environment, quick_start: bool = False) -> str:
+def warm_up(environment: Environment) -> str:
     """Import numba and load (or compile) the compiled loop now, with one state; returns
-    :func:`kernel_name`. Meant for a thread that runs while the caller reads its input.
-
-    With ``quick_start`` (the command line's choice), numba loads without
-    :data:`SKIPPED_WHILE_LOADING`; numba's BLAS-backed functions then stay unavailable to
-    code numba compiles later in the same process (this tool's kernels use none).
-    """
+    :func:`kernel_name`. Meant for a thread that runs while the caller reads its input."""
     params = kernel_parameters(environment)
     if params is None or not numba_enabled():
         return "numpy"
-    loop = compiled_loop(quick_start)
+    loop = compiled_loop()
     if loop is None:
         return "numpy"
     one = SegmentStates.from_arrays([0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1e-3)
-    with _LOADING, _skipping_imports(quick_start):
+    with _LOADING:
         fused_model_forces(one, params, midpoint_rule(1), 1e-6, DEFAULT_RULE, MODEL_NAMES, loop)
     return "numba"
 

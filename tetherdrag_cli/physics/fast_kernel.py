@@ -164,7 +164,7 @@ def fused_loop(
     upper, lower) and ``first[model, i]`` (``M1`` of the one-element model and of the rule).
     ``one_rule`` is ``[[0.5], [1.0]]``, the node and weight of the one-element models, and
     ``scratch`` has shape (:data:`SCRATCH_ROWS`, :data:`BLOCK`): the loop allocates nothing, so
-    its machine code needs no runtime (:mod:`~tetherdrag_cli.physics.native`). ``status[0]``
+    its machine code needs no runtime (:mod:`~tetherdrag_cli.system.compiled`). ``status[0]``
     is set to the number of values written to ``out`` that are not finite (NaN or infinite).
     """
     m = qu.shape[0]
@@ -356,7 +356,7 @@ def fused_loop(
 
 def build_entry():  # type: ignore[no-untyped-def]
     """:func:`fused_loop` as a C function (a numba ``cfunc``) of pointers and numbers, compiled
-    now; :mod:`~tetherdrag_cli.physics.native` keeps its machine code. Arguments in the order of
+    now; :mod:`~tetherdrag_cli.system.compiled` keeps its machine code. Arguments in the order of
     :data:`~tetherdrag_cli.physics.fast.ENTRY_ARGUMENTS`: ``M``, the four (M, 3) and the (M,)
     state arrays, the wind code, wind (4,), direction (3,), density, C_D, ``K``, nodes (K,),
     weights (K,), eps, the rule code, want (3,) as int64, out (3, 4, M, 3), first (2, M, 3),

@@ -478,7 +478,7 @@ def _watch_parent(parent: int) -> None:
             os._exit(1)
 
 
-def _init_worker(environment: Environment, options: BatchOptions, parent: int, quick_start: bool) -> None:
+def _init_worker(environment: Environment, options: BatchOptions, parent: int) -> None:
     # Ctrl-C (and a closed terminal's SIGHUP) go to the whole process group: the parent
     # handles them, removes its temporary file and ends the workers. A worker ignores Ctrl-C
     # and ends at once on SIGTERM or SIGHUP (not through the parent's handlers it inherited).
@@ -500,14 +500,14 @@ def _init_worker(environment: Environment, options: BatchOptions, parent: int, q
     _WORKER["options"] = options
     from ..physics.fast import warm_up
 
-    warm_up(environment, quick_start)
+    warm_up(environment)
 
 
 def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
     return compute_chunk(states, _WORKER["environment"], _WORKER["options"])
 
 
-def _pool(environment: Environment, options: BatchOptions, quick_start: bool) -> ProcessPoolExecutor:
+def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecutor:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -517,7 +517,7 @@ def _pool(environment: Environment, options: BatchOptions, quick_start: bool) ->
         max_workers=options.workers,
         mp_context=multiprocessing.get_context(method),
         initializer=_init_worker,
-        initargs=(environment, options, os.getpid(), quick_start),
+        initargs=(environment, options, os.getpid()),
     )
 
 
@@ -571,7 +571,6 @@ def run_batch(
     command_line: str = "",
     progress: ProgressCallback | None = None,
     stop: StopCallback | None = None,
-    quick_start: bool = False,
 ) -> BatchSummary:
     """Evaluate the models (and the reference) on every state of a file and write the results.
 
@@ -595,8 +594,6 @@ def run_batch(
         Asked every :data:`POLL_SECONDS` while the run waits, and between chunks; when it
         returns True the run ends with :class:`BatchInterrupted` (workers terminated, the
         temporary file removed) within about that time plus one run of the reference.
-    quick_start : bool
-        Load numba without the modules it does not need here (``fast.warm_up``).
 
     Returns
     -------
@@ -639,13 +636,13 @@ def run_batch(
     pool: Executor
     if options.workers == 1:
         pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tetherdrag-compute")
-        pool.submit(warm_up, environment, quick_start)
+        pool.submit(warm_up, environment)
         pool.submit(use_compiled_shuffle)
         task: Callable[[SegmentStates], dict[str, NDArray[Any]]] = functools.partial(
             compute_chunk, environment=environment, options=options, should_stop=stop
         )
     else:
-        pool = _pool(environment, options, quick_start)
+        pool = _pool(environment, options)
         task = _worker_chunk
         # No thread may import anything while workers are forked (a child would inherit a
         # held import lock): this process shuffles with numpy then.

@@ -19,6 +19,12 @@ to ``abort`` (a kernel that did reach one would stop the process, never return a
 Anything unexpected (a symbol not found, a corrupt or foreign file, a link error) means the
 kernel comes from numba itself, compiled or loaded from numba's cache, as before.
 
+The object code is taken from numba's internals (``_library``, ``serialize_using_object_code``,
+its LLVM text), which numba does not promise to keep: this is done only with the numba and
+llvmlite versions it was tested with (:data:`TESTED_NUMBA`, :data:`TESTED_LLVMLITE`, the bounds
+of ``pyproject.toml``). With any other, one line on stderr says so and every kernel is numba's
+own compiled ``cfunc`` (its ``address``): the same numbers, a slower start.
+
 Where the kernels are cached: ``TETHERDRAG_CACHE_DIR`` if set, else ``__pycache__`` beside the
 kernel's module if it can be written (numba's choice), else ``~/.cache/tetherdrag``.
 """
@@ -32,14 +38,16 @@ import importlib.util
 import json
 import os
 import platform
+import re
 import stat
 import sys
-import tempfile
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from .files import write_atomically
 
 #: First bytes of a cache file (the format's version is part of it).
 MAGIC = b"tetherdrag-native 1\n"
@@ -64,6 +72,10 @@ RUNTIME_UNREACHED = frozenset(
 )
 #: Environment variables of numba's code generation (part of the key).
 CODEGEN_VARIABLES = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_OPT")
+#: The (major, minor) versions of numba and llvmlite whose internals this module was tested
+#: with, first and last (``pyproject.toml`` bounds them alike); outside, numba's own code is used.
+TESTED_NUMBA = ((0, 59), (0, 68))
+TESTED_LLVMLITE = ((0, 42), (0, 50))
 
 
 class NativeError(Exception):
@@ -128,6 +140,49 @@ def _package_file(package: str, name: str) -> bytes:
         return b""
 
 
+#: The version in a package's ``_version.py`` (versioneer's, as numba and llvmlite write it).
+_VERSION_TEXT = re.compile(r"""(?:["']version["']\s*:|version_version\s*=)\s*["']([^"']+)["']""")
+
+
+def installed_version(package: str) -> str:
+    """The installed version of ``package`` (numba, llvmlite), read without importing it from its
+    ``_version.py`` (about 30 ms less than :mod:`importlib.metadata`, which is the fallback);
+    ``""`` if it is not installed."""
+    found = _VERSION_TEXT.search(_package_file(package, "_version.py").decode("utf-8", "replace"))
+    if found:
+        return found.group(1)
+    from importlib import metadata
+
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return ""
+
+
+def _major_minor(version: str) -> tuple[int, ...]:
+    return tuple(int(part) for part in re.findall(r"\d+", version)[:2])
+
+
+def untested_versions() -> str:
+    """The line to print when the installed numba or llvmlite is outside the tested range (``""``
+    when both are inside it: then object code is linked as the module's notes say).
+
+    Examples
+    --------
+    >>> untested_versions()
+    ''
+    """
+    for package, (first, last) in (("numba", TESTED_NUMBA), ("llvmlite", TESTED_LLVMLITE)):
+        version = installed_version(package)
+        if version and not first <= _major_minor(version) <= last:
+            tested = f"{first[0]}.{first[1]}-{last[0]}.{last[1]}"
+            return (
+                f"tetherdrag: {package} {version} is outside the tested range {tested}; "
+                "using numba's own compiled code (slower start)"
+            )
+    return ""
+
+
 def _llvm() -> Any:
     import llvmlite.binding as llvm
 
@@ -186,21 +241,12 @@ def _read(path: Path) -> tuple[dict[str, Any], bytes]:
 
 
 def _write(directories: Sequence[Path], name: str, header: dict[str, Any], obj: bytes) -> Path | None:
-    """Write the cache file atomically in the first directory that takes it (None if none)."""
+    """Write the cache file atomically (:func:`~tetherdrag_cli.system.files.write_atomically`,
+    mode 0644 under the usual umask) in the first directory that takes it (None if none)."""
     payload = MAGIC + json.dumps(header, sort_keys=True).encode() + b"\n" + obj
     for directory in directories:
         try:
-            directory.mkdir(parents=True, exist_ok=True)
-            handle, temporary = tempfile.mkstemp(prefix=f".{name}.", dir=directory)
-            try:
-                os.fchmod(handle, 0o644)  # like numba's cache files (mkstemp gives 0600)
-                with os.fdopen(handle, "wb") as stream:
-                    stream.write(payload)
-                os.replace(temporary, directory / name)
-            except BaseException:
-                Path(temporary).unlink(missing_ok=True)
-                raise
-            return directory / name
+            return write_atomically(directory / name, payload)
         except OSError:
             continue
     return None
@@ -303,11 +349,30 @@ def _remove_stale(directory: Path, name: str, keep: str) -> None:
             old.unlink(missing_ok=True)
 
 
+def _numba_only(spec: KernelSpec) -> LoadedKernel:
+    """``spec``'s kernel as numba compiles it, without its object code cached or linked here (an
+    untested numba or llvmlite); says so on stderr, once per process."""
+    if not _WARNED:
+        _WARNED.append(True)
+        sys.stderr.write(untested_versions() + "\n")
+        sys.stderr.flush()
+    compiled = compile_kernel(spec)
+    function = ctypes.CFUNCTYPE(None, *spec.argtypes)(compiled.address)
+    return LoadedKernel(function, "numba", None, compiled)
+
+
+_WARNED: list[bool] = []
+
+
 def load(spec: KernelSpec) -> LoadedKernel:
     """``spec``'s kernel: from the cache file by llvmlite if there is one (numba not imported),
-    else compiled by numba and cached. Raises ``ImportError`` if numba is needed and missing."""
+    else compiled by numba and cached; with an untested numba or llvmlite, numba's own compiled
+    code. Raises ``ImportError`` if numba is needed and missing."""
     with _LOCK:
         if spec.name in _LOADED:
+            return _LOADED[spec.name]
+        if untested_versions():
+            _LOADED[spec.name] = _numba_only(spec)
             return _LOADED[spec.name]
         try:
             key = cache_key(spec)
