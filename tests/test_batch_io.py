@@ -26,7 +26,7 @@ from conftest import CASES, random_states
 from test_batch import read_results, sample_states, write_states
 
 from tetherdrag_cli.errors import InputError
-from tetherdrag_cli.io import hdf5io
+from tetherdrag_cli.io import hdf5_codec, hdf5io
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.io.hdf5io import AtomicWriter, DatasetSpec, NoSpaceError, StateReader
 from tetherdrag_cli.studies.batch import options_for, run_batch, write_example
@@ -67,14 +67,14 @@ def test_compiled_shuffle_is_numpys_transpose(dtype: str, n: int) -> None:
     # Oracle: HDF5's shuffle filter is the transpose of the (elements, bytes) matrix, written
     # here in numpy; the compiled loops (8-byte elements through uint64 shifts, others byte by
     # byte) must give the same bytes and invert each other.
-    assert hdf5io.use_compiled_shuffle()
+    assert hdf5_codec.use_compiled_shuffle()
     rng = np.random.default_rng(n)
     block = rng.integers(0, 256, n * np.dtype(dtype).itemsize, dtype=np.uint8).view(dtype)
     raw = block.view(np.uint8)
     expected = np.ascontiguousarray(raw.reshape(-1, block.dtype.itemsize).T).reshape(-1)
-    shuffled = hdf5io.shuffle_bytes(block)
+    shuffled = hdf5_codec.shuffle_bytes(block)
     assert shuffled.tobytes() == expected.tobytes()
-    back = hdf5io.unshuffle_bytes(expected.tobytes(), block.dtype)
+    back = hdf5_codec.unshuffle_bytes(expected.tobytes(), block.dtype)
     assert back.dtype == block.dtype and back.tobytes() == raw.tobytes()
 
 
@@ -95,9 +95,9 @@ def test_plane_deflate_is_a_standard_zlib_stream(planes: int, kind: str, n: int)
         data = np.concatenate([rng.integers(0, 256, n, dtype=np.uint8) if k % 2 else np.full(n, 0x40, np.uint8)
                                for k in range(planes)])  # fmt: skip
     else:
-        data = hdf5io.shuffle_bytes(rng.normal(size=size // 8 + 1)).reshape(-1)[:size].copy()
-    stream = hdf5io.deflate_planes(data, planes)
-    assert stream[:2] == hdf5io.ZLIB_HEADER
+        data = hdf5_codec.shuffle_bytes(rng.normal(size=size // 8 + 1)).reshape(-1)[:size].copy()
+    stream = hdf5_codec.deflate_planes(data, planes)
+    assert stream[:2] == hdf5_codec.ZLIB_HEADER
     assert zlib.decompress(stream) == data.tobytes()
     if kind == "zeros" and size > 1000:
         assert len(stream) < size / 50  # deflated, not stored
@@ -109,9 +109,9 @@ def test_plane_deflate_is_no_larger_than_whole_deflate_by_much() -> None:
     # The doubles of a result: whole-chunk ISA-L deflate is the yardstick (the previous writer).
     rng = np.random.default_rng(3)
     block = rng.normal(size=(32_768, 3)) * np.array([1e3, 1e2, 1e1])
-    data = hdf5io.shuffle_bytes(block)
-    planes = hdf5io.deflate_planes(data, 8)
-    whole = hdf5io._DEFLATE(data, hdf5io.ISAL_LEVEL)
+    data = hdf5_codec.shuffle_bytes(block)
+    planes = hdf5_codec.deflate_planes(data, 8)
+    whole = hdf5_codec._DEFLATE(data, hdf5_codec.ISAL_LEVEL)
     assert zlib.decompress(planes) == zlib.decompress(whole) == data.tobytes()
     assert len(planes) < 1.05 * len(whole)
 
@@ -282,10 +282,10 @@ def test_sequential_reads_are_the_bytes_h5py_reads(
     # of 1000 rows), every row must be the bytes h5py's filters give, -0.0 and subnormal
     # values included, with the compiled and with numpy's unshuffle.
     if shuffle == "compiled":
-        if not hdf5io.use_compiled_shuffle():
+        if not hdf5_codec.use_compiled_shuffle():
             pytest.skip("numba not installed")
     else:
-        monkeypatch.setitem(hdf5io._COMPILED_SHUFFLE, "module", None)
+        monkeypatch.setitem(hdf5_codec._COMPILED_SHUFFLE, "module", None)
     rng = np.random.default_rng(17)
     m = 5003
     data = {
@@ -618,15 +618,15 @@ def test_a_plane_plan_is_reused_then_sampled_again() -> None:
     # PLAN_CHUNKS chunks, then the planes are sampled again, so a dataset whose values change
     # from random to constant gets its constant planes deflated after at most that many chunks.
     rng = np.random.default_rng(8)
-    plan = hdf5io.PlanePlan()
+    plan = hdf5_codec.PlanePlan()
     noisy = rng.normal(size=(8192, 3))
-    for _ in range(hdf5io.PLAN_CHUNKS - 1):
-        stream = hdf5io.encode_chunk(noisy, True, plan)
-        assert zlib.decompress(stream) == hdf5io.shuffle_bytes(noisy).tobytes()
-    assert plan.planes is not None and not all(plan.planes) and plan.uses == hdf5io.PLAN_CHUNKS - 1
+    for _ in range(hdf5_codec.PLAN_CHUNKS - 1):
+        stream = hdf5_codec.encode_chunk(noisy, True, plan)
+        assert zlib.decompress(stream) == hdf5_codec.shuffle_bytes(noisy).tobytes()
+    assert plan.planes is not None and not all(plan.planes) and plan.uses == hdf5_codec.PLAN_CHUNKS - 1
     constant = np.full((8192, 3), 2.5)
-    stored = hdf5io.encode_chunk(constant, True, plan)  # the old plan: random planes stored
-    assert zlib.decompress(stored) == hdf5io.shuffle_bytes(constant).tobytes()
-    resampled = hdf5io.encode_chunk(constant, True, plan)
-    assert zlib.decompress(resampled) == hdf5io.shuffle_bytes(constant).tobytes()
+    stored = hdf5_codec.encode_chunk(constant, True, plan)  # the old plan: random planes stored
+    assert zlib.decompress(stored) == hdf5_codec.shuffle_bytes(constant).tobytes()
+    resampled = hdf5_codec.encode_chunk(constant, True, plan)
+    assert zlib.decompress(resampled) == hdf5_codec.shuffle_bytes(constant).tobytes()
     assert plan.planes == (True,) * 8 and len(resampled) < len(stored) / 10

@@ -162,8 +162,8 @@ def test_export_without_casadi_says_how_to_install(tmp_path, monkeypatch) -> Non
 def test_export_bad_input(tmp_path) -> None:
     pytest.importorskip("casadi")
     case = str(CASES / "crosswind-main-tether.toml")
+    # (a missing directory of --out is created, as for every output: tests/test_outputs.py)
     for args, words in (
-        (["--out", str(tmp_path / "no" / "f.casadi")], "--out"),
         (["--out", str(tmp_path / "f.casadi"), "--rule", "document"], "document"),
         (["--out", str(tmp_path / "f.casadi"), "--format", "onnx"], "--format"),
         (["--out", str(tmp_path / "f.casadi"), "-q", "simpson"], "--quadrature"),
@@ -172,3 +172,29 @@ def test_export_bad_input(tmp_path) -> None:
         assert result.exit_code == 2, result.output
         assert words in result.output and "Traceback" not in result.output
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_file_is_what_casadi_saves(tmp_path) -> None:
+    # The oracle: casadi.Function.save itself; export writes the same bytes, made in memory so
+    # that a failed write (a full disk) is seen, which CasADi's own writer does not report.
+    casadi = pytest.importorskip("casadi")
+    from tetherdrag_cli.physics.symbolic import casadi_segment_function
+    from tetherdrag_cli.studies.export import casadi_file_bytes
+
+    case = load_case(CASES / "crosswind-main-tether.toml")
+    function = casadi_segment_function(
+        case.environment,
+        float(case.states.diameter[0]),
+        case.epsilon,
+        "midpoint",
+        5,
+        "equivalent",
+        case.states,
+    )
+    function.save(str(tmp_path / "saved.casadi"))
+    assert casadi_file_bytes(function) == (tmp_path / "saved.casadi").read_bytes()
+    out = tmp_path / "exported.casadi"
+    result = CliRunner().invoke(cli, ["export", str(CASES / "crosswind-main-tether.toml"), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.read_bytes() == (tmp_path / "saved.casadi").read_bytes()
+    assert casadi.Function.load(str(out)).name() == function.name()

@@ -29,7 +29,7 @@ from tetherdrag_cli.system import compiled as native
 from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
 from tetherdrag_cli.physics.segment import SegmentStates
-from tetherdrag_cli.io import hdf5io
+from tetherdrag_cli.io import hdf5_codec
 env = Environment(PowerWind(10.0, 10.0, 0.15), UniformAir(1.225), ConstantDragCoefficient(1.0))
 rng = np.random.default_rng(7)
 m = 301  # not a multiple of the block of 64 states
@@ -43,11 +43,11 @@ plain = fast.numpy_model_forces(s, env, 10, 1e-6, "equivalent", ("split", "singl
 worst = max(
     float(np.max(np.abs(fused[k].get(q) - plain[k].get(q))) / np.max(np.abs(plain[k].total)))
     for k in fused for q in ("total", "moment", "upper", "lower"))
-assert hdf5io.use_compiled_shuffle()
+assert hdf5_codec.use_compiled_shuffle()
 data = rng.normal(size=1001)
-shuffled = hdf5io.shuffle_bytes(data)
+shuffled = hdf5_codec.shuffle_bytes(data)
 same_shuffle = bool(np.array_equal(shuffled, data.view(np.uint8).reshape(-1, 8).T.reshape(-1))
-    and np.array_equal(hdf5io.unshuffle_bytes(shuffled, data.dtype), data))
+    and np.array_equal(hdf5_codec.unshuffle_bytes(shuffled, data.dtype), data))
 loaded = native._LOADED
 print(json.dumps({
     "fused": loaded["fused-loop"].source, "shuffle": loaded["byte-shuffle"].source,
@@ -214,3 +214,81 @@ def test_read_refuses_what_is_not_a_regular_file(tmp_path: Path) -> None:
         native._read(fifo)
     with pytest.raises(native.NativeError, match="regular file"):
         native._read(tmp_path)
+
+
+# Runs in a fresh process: with argv[1] (a numba version) the loader sees that version; prints
+# where the kernels came from and the bits of the forces and of a shuffle on a few states.
+VERSIONED = r"""
+import json, sys
+import numpy as np
+from tetherdrag_cli.system import compiled
+real_version = compiled.installed_version
+if sys.argv[1]:
+    compiled.installed_version = lambda package: sys.argv[1] if package == "numba" else real_version(package)
+from tetherdrag_cli.physics import fast
+from tetherdrag_cli.physics.environment import Environment, LogWind, UniformAir
+from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+from tetherdrag_cli.physics.segment import SegmentStates
+from tetherdrag_cli.io import hdf5_codec
+env = Environment(LogWind(8.0, 100.0, 0.1), UniformAir(1.225), ConstantDragCoefficient(1.1))
+rng = np.random.default_rng(3)
+m = 5
+s = SegmentStates.from_arrays(
+    rng.normal(size=(m, 3)) * 20 + [100, 0, 300], np.zeros((m, 3)), rng.normal(size=(m, 3)) * 30,
+    np.zeros((m, 3)), 0.01)
+forces = fast.model_forces(s, env, 12)
+assert hdf5_codec.use_compiled_shuffle()
+shuffled = hdf5_codec.shuffle_bytes(rng.normal(size=99))
+print(json.dumps({
+    "fused": compiled._LOADED["fused-loop"].source, "shuffle": compiled._LOADED["byte-shuffle"].source,
+    "forces": {k: [np.asarray(forces[k].get(q)).tobytes().hex() for q in ("total", "moment", "upper", "lower")]
+               for k in sorted(forces)},
+    "shuffled": shuffled.tobytes().hex()}))
+"""
+
+
+def _versioned(cache: Path, numba_version: str) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, TETHERDRAG_CACHE_DIR=str(cache))
+    env.pop("TETHERDRAG_NO_NUMBA", None)
+    command = [sys.executable, "-c", VERSIONED, numba_version]
+    return subprocess.run(command, capture_output=True, text=True, env=env, timeout=600)
+
+
+def test_an_untested_numba_falls_back_to_numba_with_one_line_and_the_same_bits(
+    filled: tuple[Path, dict[str, object], dict[str, object]], tmp_path: Path
+) -> None:
+    # The oracle: the normal path (the object code linked from the cache the fixture filled);
+    # numba's own machine code of the same kernels must give the same bits.
+    cache, _, _ = filled
+    normal = _versioned(cache, "")
+    assert normal.returncode == 0 and normal.stderr == "", normal.stderr
+    untested = _versioned(tmp_path, "0.70.0")
+    assert untested.returncode == 0, untested.stderr
+    # The range is TESTED_NUMBA's first and last (major, minor): 0.59 and 0.68.
+    assert untested.stderr.splitlines() == [
+        "tetherdrag: numba 0.70.0 is outside the tested range 0.59-0.68; "
+        "using numba's own compiled code (slower start)"
+    ]
+    seen, expected = json.loads(untested.stdout), json.loads(normal.stdout)
+    assert expected["fused"] == "cache" and expected["shuffle"] == "cache"
+    assert seen["fused"] == "numba" and seen["shuffle"] == "numba"
+    assert seen["forces"] == expected["forces"] and seen["shuffled"] == expected["shuffled"]
+    assert list(tmp_path.iterdir()) == []  # no object code taken from numba, none cached
+
+
+def test_the_tested_range_is_read_without_importing_numba(monkeypatch: pytest.MonkeyPatch) -> None:
+    from importlib import metadata
+
+    # The oracle: the installed distributions' metadata.
+    assert native.installed_version("numba") == metadata.version("numba")
+    assert native.installed_version("llvmlite") == metadata.version("llvmlite")
+    assert native.installed_version("no_such_package_here") == ""
+    assert native.untested_versions() == ""  # the versions installed here are the tested ones
+    versions = {"numba": "0.68.9", "llvmlite": "0.51.0rc1"}
+    monkeypatch.setattr(native, "installed_version", lambda package: versions[package])
+    assert native.untested_versions() == (
+        "tetherdrag: llvmlite 0.51.0rc1 is outside the tested range 0.42-0.50; "
+        "using numba's own compiled code (slower start)"
+    )
+    versions["numba"] = "0.58.1"
+    assert native.untested_versions().startswith("tetherdrag: numba 0.58.1 is outside")

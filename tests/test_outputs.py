@@ -19,11 +19,14 @@ import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
 
+import click
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from tetherdrag_cli.cli import cli
+from tetherdrag_cli.commands.group import cli as group
+from tetherdrag_cli.commands.interrupts import OUTPUT_PARAMETERS
 from tetherdrag_cli.io.outputs import (
     OutputError,
     Transaction,
@@ -246,6 +249,7 @@ FULL_DISK = {
     "trajectory --plot-dir": (["trajectory", EXPORT, "--case", TEMPLATE, "--plot-dir", "."], 20_000),
     "validate --junit": (["validate", CASE, "--junit", "good.png"], 500),
     "cd --plot": (["cd", "--plot", "good.png"], 20_000),
+    "export --out": (["export", CASE, "--out", "good.png"], 10_000),  # the function: about 34 kB
 }
 
 
@@ -359,6 +363,7 @@ def test_missing_directories_are_created_for_every_output(tmp_path: Path) -> Non
         ["trajectory", EXPORT, "--case", TEMPLATE, "--out", "g/o.h5", "--plot-dir", "g/figs"],
         ["batch", "--example", "h/s.h5", "--states", "100", "-q"],
         ["batch", "h/s.h5", "--case", CASE, "--out", "i/r.h5", "-q"],
+        ["export", CASE, "--out", "j/k/drag.casadi"],
     ]
     for args in runs:
         result = tetherdrag(*args, cwd=tmp_path)
@@ -377,32 +382,68 @@ def test_missing_directories_are_created_for_every_output(tmp_path: Path) -> Non
         "g/o.h5",
         "h/s.h5",
         "i/r.h5",
+        "j/k/drag.casadi",
     ]
 
 
-def test_every_written_file_is_0644_under_umask_022_and_announced(tmp_path: Path) -> None:
+# Every command of the CLI group, and for each of its outputs (its parameters named in
+# OUTPUT_PARAMETERS) a run that writes it: parameter -> (the file or folder written, the
+# arguments, what stderr announces). A command of the group without an entry, or an output
+# without a run, fails the test, so that a new command or a new output cannot be left out.
+WRITTEN_BY: dict[str, dict[str, tuple[str, list[str | Path], str]]] = {
+    "evaluate": {},
+    "check": {},
+    "cd": {"plot_path": ("cd.png", ["cd", "--plot", "cd.png"], "wrote cd.png")},
+    "convergence": {
+        "csv_path": ("c.csv", ["convergence", CASE, "--sweep", "1..4", "--csv", "c.csv"], "wrote c.csv"),
+        "plot_path": (
+            "c.png",
+            ["convergence", CASE, "--sweep", "1..4", "--plot", "c.png", "--json"],
+            "wrote c.png",
+        ),
+        "plot_dir": (
+            "cfigs",
+            ["convergence", CASE, "--sweep", "1..4", "--plot-dir", "cfigs", "--json"],
+            "wrote 1 figure to cfigs",
+        ),
+    },
+    "validate": {"junit": ("r.xml", ["validate", CASE, "--junit", "r.xml", "--json"], "wrote r.xml")},
+    "trajectory": {
+        "out": ("o.h5", ["trajectory", EXPORT, "--case", TEMPLATE, "--out", "o.h5"], "wrote o.h5"),
+        "plot_dir": (
+            "figs",
+            ["trajectory", EXPORT, "--case", TEMPLATE, "--plot-dir", "figs"],
+            "wrote 4 figures to figs",
+        ),
+    },
+    "batch": {  # in this order: the state file first
+        "example": ("s.h5", ["batch", "--example", "s.h5", "--states", "100"], "wrote s.h5"),
+        "out": ("r.h5", ["batch", "s.h5", "--case", CASE, "--out", "r.h5"], "wrote r.h5"),
+    },
+    "export": {"out": ("drag.casadi", ["export", CASE, "--out", "drag.casadi"], "wrote drag.casadi")},
+}
+
+
+def test_every_output_of_every_command_is_0644_under_umask_022_and_announced(tmp_path: Path) -> None:
     def umask_022() -> None:
         os.umask(0o022)
 
-    runs = {
-        "cd.png": ["cd", "--plot", "cd.png"],
-        "c.csv": ["convergence", CASE, "--sweep", "1..4", "--csv", "c.csv"],
-        "c.png": ["convergence", CASE, "--sweep", "1..4", "--plot", "c.png", "--json"],
-        "r.xml": ["validate", CASE, "--junit", "r.xml", "--json"],
-        "o.h5": ["trajectory", EXPORT, "--case", TEMPLATE, "--out", "o.h5"],
-        "s.h5": ["batch", "--example", "s.h5", "--states", "100"],
-        "r.h5": ["batch", "s.h5", "--case", CASE, "--out", "r.h5"],
-    }
-    for name, args in runs.items():
-        result = tetherdrag(*args, cwd=tmp_path, preexec=umask_022)
-        assert result.returncode == 0, result.stderr
-        assert f"wrote {name}" in result.stderr, (name, result.stderr)
-        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644, name
-    result = tetherdrag(
-        "trajectory", EXPORT, "--case", TEMPLATE, "--plot-dir", "figs", cwd=tmp_path, preexec=umask_022
-    )
-    assert "wrote 4 figures to figs" in result.stderr
-    assert {stat.S_IMODE(p.stat().st_mode) for p in (tmp_path / "figs").iterdir()} == {0o644}
+    context = click.Context(group)
+    commands = group.list_commands(context)
+    assert sorted(WRITTEN_BY) == sorted(commands), "a command of the group has no entry in WRITTEN_BY"
+    for name in commands:
+        command = group.get_command(context, name)
+        assert command is not None
+        outputs = {p.name for p in command.params if p.name in OUTPUT_PARAMETERS}
+        assert set(WRITTEN_BY[name]) == outputs, (name, outputs)
+        for written, args, announced in WRITTEN_BY[name].values():
+            result = tetherdrag(*args, cwd=tmp_path, preexec=umask_022)
+            assert result.returncode == 0, (args, result.stderr)
+            assert announced in result.stderr, (args, result.stderr)
+            path = tmp_path / written
+            files = sorted(path.iterdir()) if path.is_dir() else [path]
+            modes = {p.name: oct(stat.S_IMODE(p.stat().st_mode)) for p in files}
+            assert files and set(modes.values()) == {oct(0o644)}, (name, modes)
 
 
 def test_the_mode_follows_the_umask(tmp_path: Path) -> None:

@@ -1,6 +1,6 @@
 """HDF5's byte shuffle, compiled (imports numba; used by :mod:`.hdf5io` where numba is loaded).
 
-The same bytes as numpy's transpose in :func:`tetherdrag_cli.io.hdf5io.shuffle_bytes`. Every
+The same bytes as numpy's transpose in :func:`tetherdrag_cli.io.hdf5_codec.shuffle_bytes`. Every
 loop runs over the elements with the byte index outside, so that it reads or writes one
 stream at a time and LLVM vectorises it; 8-byte elements are loaded whole and split with
 shifts (about 5 GB/s one way and 4 GB/s back on this machine, against 0.5 GB/s for the loop

@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 from .. import __version__
 from ..errors import InputError, TetherDragError
 from ..io.case import Case
+from ..io.hdf5_codec import use_compiled_shuffle
 from ..io.hdf5io import (
     DEFAULT_COMPRESSION,
     AtomicWriter,
@@ -46,7 +47,6 @@ from ..io.hdf5io import (
     same_file,
     state_arrays,
     state_specs,
-    use_compiled_shuffle,
 )
 from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
 from ..physics.elements import element_midpoints, reynolds_numbers

@@ -2,19 +2,23 @@
 
 :func:`export_case` builds the CasADi function of :mod:`tetherdrag_cli.physics.symbolic` from
 a case (its wind, air, drag law, C_D, epsilon and tether diameter, with the quadrature, N and
-split rule of the case or of the overrides) and writes it with ``casadi.Function.save``, under a
-temporary name renamed into place: a failed export leaves nothing under the requested name.
+split rule of the case or of the overrides) and writes it through
+:func:`~tetherdrag_cli.io.outputs.atomic_file`, as every output (``docs/outputs.md``): a temporary
+file renamed into place (a failed export leaves nothing under the requested name and the old
+file as it was), mode 0644 under the usual umask, missing directories created. The bytes are
+those ``casadi.Function.save`` writes, serialised in memory (:func:`casadi_file_bytes`): CasADi's
+own writer does not report a failed write, so a full disk left a truncated file behind.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import InputError
 from ..io.case import Case
+from ..io.outputs import atomic_file
 from ..physics.quadrature import evaluations
 from ..physics.symbolic import INPUTS, OUTPUTS, UnsupportedExport, casadi_segment_function
 
@@ -46,6 +50,16 @@ class ExportSummary:
         )
 
 
+def casadi_file_bytes(function: Any) -> bytes:
+    """The bytes ``function.save(path)`` writes (CasADi's serialised function, ``Function.load``
+    reads them), made in memory so that a failed write is seen (a test holds the two equal)."""
+    import casadi
+
+    serializer = casadi.StringSerializer()
+    serializer.pack(function)
+    return str(serializer.encode()).encode("ascii")
+
+
 def export_case(
     case: Case,
     out: str | Path,
@@ -59,8 +73,11 @@ def export_case(
     Raises
     ------
     InputError
-        An unknown format, a case without ``[segment]`` (its diameter is baked in), a model the
-        export does not cover, or an output directory that does not exist.
+        An unknown format, a case without ``[segment]`` (its diameter is baked in), or a model the
+        export does not cover.
+    OutputError
+        ``out`` cannot be written (an ``InputError`` too: "no space left writing OUT", "cannot
+        write OUT (reason)").
     MissingDependency
         The format's package is not installed (the message says how to install it).
     """
@@ -78,9 +95,6 @@ def export_case(
             "[segment]",
             "missing: export bakes in the tether diameter (and, for 'graded', the layout)",
         )
-    target = Path(out)
-    if not target.resolve().parent.is_dir():
-        raise InputError(str(out), "--out", "the directory does not exist")
     quad = quadrature if quadrature is not None else case.quadrature
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
@@ -90,13 +104,8 @@ def export_case(
         )
     except UnsupportedExport as exc:
         raise InputError(case.path, "", f"cannot export: {exc}") from None
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.resolve().parent)
-    os.close(fd)
-    try:
-        function.save(tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    data = casadi_file_bytes(function)
+    with atomic_file(out, "wb", "--out") as handle:
+        handle.write(data)
     law = getattr(case.environment.law, "name", type(case.environment.law).__name__)
     return ExportSummary(str(out), function.name(), quad, n, evaluations(quad, n), used_rule, law)
