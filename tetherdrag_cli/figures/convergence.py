@@ -80,7 +80,6 @@ FLOOR_DECADES = 1.0
 
 def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, small: bool) -> None:
     from matplotlib.lines import Line2D
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     fs = 7 if small else 8
     sweep, fit = result.sweep, result.fit
@@ -88,6 +87,29 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
     if fit.fit_range is not None:
         ax.axvspan(*fit.fit_range, color="0.94", zorder=0, lw=0)
     near = np.isin(sweep.status, ("near floor", "at floor"))
+    data, fits = _draw_errors(ax, result, n, near, small)
+    # Tolerances, and a marker at each answer on its line.
+    answers = [float(e.n_elements) for e in result.needed if e.n_elements is not None]
+    extra = _draw_error_models(ax, result, n, answers)
+    _draw_tolerances(ax, result, fs)
+    floors = [extra] if extra is not None else []
+    if fits:
+        floors.insert(
+            0,
+            Line2D([], [], color="0.4", ls=(0, (4, 2.5)), lw=1.2, alpha=0.6, label="least-squares power law"),
+        )
+    low, high = _error_range(result)
+    floor_handles, bottom = _draw_floors(ax, result, n, near, low / 10.0**FLOOR_DECADES)
+    _format_axes(ax, n, answers, bottom, high, subtitle, small)
+    _draw_key(key, result, data + floors + floor_handles, fs)
+
+
+def _draw_errors(
+    ax: Axes, result: Convergence, n: Any, near: Any, small: bool
+) -> tuple[list[Any], list[Any]]:
+    """The measured error of each quantity against ``N_E`` (hollow markers ``near`` the floor) and
+    its least-squares power law over the fit range: the lines of both."""
+    sweep, fit = result.sweep, result.fit
     data, fits = [], []
     for q in QUANTITIES:
         colour, marker = _STYLE[q]
@@ -132,8 +154,14 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
                 zorder=2,
             )
             fits.append(dashed)
-    # Tolerances, and a marker at each answer on its line.
-    answers = [float(e.n_elements) for e in result.needed if e.n_elements is not None]
+    return data, fits
+
+
+def _draw_error_models(ax: Axes, result: Convergence, n: Any, answers: list[float]) -> Any:
+    """The error models beyond the sweep, up to the largest answer; their legend handle (``None``
+    when every answer is in the sweep)."""
+    from matplotlib.lines import Line2D
+
     beyond = max([n[-1], *answers])
     if beyond > n[-1]:
         x = np.geomspace(n[-1], beyond * 1.3, 40)
@@ -162,6 +190,11 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
         )
     else:
         extra = None
+    return extra
+
+
+def _draw_tolerances(ax: Axes, result: Convergence, fs: int) -> None:
+    """A horizontal line at each tolerance and a marker (open: beyond the sweep) at its answer."""
     for need in result.needed:
         ax.axhline(
             need.tolerance, color="0.5", lw=0.7, ls=(0, (1, 2)), zorder=1, gid=f"tolerance:{need.tolerance:g}"
@@ -189,20 +222,29 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
                 color="0.2",
                 zorder=7,
             )
-    floors = [extra] if extra is not None else []
-    if fits:
-        floors.insert(
-            0,
-            Line2D([], [], color="0.4", ls=(0, (4, 2.5)), lw=1.2, alpha=0.6, label="least-squares power law"),
-        )
-    estimate = result.reference.error_estimate
+
+
+def _error_range(result: Convergence) -> tuple[float, float]:
+    """The smallest and largest positive error of the sweep and the tolerances [-]."""
+    sweep = result.sweep
     finite = np.concatenate(
         [sweep.error[q][np.isfinite(sweep.error[q]) & (sweep.error[q] > 0)] for q in QUANTITIES]
     )
     tols = [e.tolerance for e in result.needed]
     low = float(min(finite.min(), *tols)) if finite.size else 1e-16
     high = float(max(finite.max(), *tols)) if finite.size else 1.0
-    bottom = low / 10.0**FLOOR_DECADES
+    return low, high
+
+
+def _draw_floors(ax: Axes, result: Convergence, n: Any, near: Any, bottom: float) -> tuple[list[Any], float]:
+    """The reference's estimate and the smoothing bias as floors, and the legend entries of the
+    hollow markers and the tolerances; the handles and the y axis' bottom (lowered to show the
+    estimate)."""
+    from matplotlib.lines import Line2D
+
+    sweep = result.sweep
+    floors: list[Any] = []
+    estimate = result.reference.error_estimate
     if estimate > 0.0 and math.isfinite(estimate):
         if estimate >= bottom:
             floors.append(
@@ -267,6 +309,17 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
                 label="tolerance, N_E needed (open: beyond the sweep)",
             )
         )
+    return floors, bottom
+
+
+def _format_axes(
+    ax: Axes, n: Any, answers: list[float], bottom: float, high: float, subtitle: str, small: bool
+) -> None:
+    """Log scales (N_E in powers of two, room for the answers beyond the sweep), limits from
+    ``bottom`` to above ``high``, labels, the subtitle and the grid."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    fs = 7 if small else 8
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     right = max([n[-1], *answers])
@@ -283,7 +336,11 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
     # The conditions in a smaller subtitle over the plot (the title is the panel's suptitle).
     ax.set_title(subtitle, fontsize=fs, loc="left", color="0.25")
     ax.grid(True, which="major", color="0.88", lw=0.5)
-    # The legend column (or row, at column width): quantity | its slopes, then the floors.
+
+
+def _draw_key(key: Axes, result: Convergence, handles: list[Any], fs: int) -> None:
+    """The legend column (or row, at column width): quantity | its slopes, then the floors."""
+    fit = result.fit
     key.axis("off")
     if fit.fit_range is None:
         heading = "no order fitted"
@@ -292,7 +349,7 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
         if not fit.stable:
             heading += "\n" + ("the error oscillates" if result.is_oscillating else "the local slopes drift")
     key.legend(
-        handles=data + floors,
+        handles=handles,
         ncol=1,
         fontsize=fs,
         loc="upper left",
