@@ -13,7 +13,8 @@ With ``workers = W > 1`` the chunks are computed by ``W`` processes
 state (the kernel loops over states; the reference refines each state's intervals on its own),
 so the results are bit-identical for any chunk size and any number of workers.
 
-No printing and no click here: progress is reported through a callback.
+No printing and no click here: progress is reported through a callback. The options and the
+input tally live in :mod:`~tetherdrag_cli.studies.batch_inputs` (importable from here too).
 """
 
 from __future__ import annotations
@@ -49,32 +50,24 @@ from ..io.hdf5io import (
     use_compiled_shuffle,
 )
 from ..io.synthetic import CrosswindOrbit, orbit_states, sample_times
-from ..physics.elements import element_midpoints, reynolds_numbers
 from ..physics.environment import Environment
 from ..physics.finite import require_finite
 from ..physics.models import (
-    MODEL_NAMES,
     QUANTITIES,
-    REFERENCE_REYNOLDS_SAMPLES,
     NodeForces,
-    check_reynolds,
     node_forces,
     normalised_errors,
 )
-from ..physics.plausibility import Implausible, find_implausible, merge_findings, with_total
-from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES, evaluations, quadrature_rule
-from ..physics.reference import DEFAULT_RTOL, reference_load
+from ..physics.quadrature import evaluations, quadrature_rule
+from ..physics.reference import reference_load
 from ..physics.segment import SegmentStates
-from ..physics.split import FRAME_RULES, FRAME_TOLERANCE, SPLIT_RULES
+from ..physics.split import FRAME_RULES, FRAME_TOLERANCE
+from .batch_inputs import DEFAULT_CHUNK_SIZE, BatchOptions, InputTally, template_diameter
+from .batch_inputs import options_for as options_for
 
 if TYPE_CHECKING:  # imported where used: only --workers > 1 needs processes (6 ms of start)
     from concurrent.futures import ProcessPoolExecutor
 
-#: Rows read, computed and written at a time unless told otherwise: one HDF5 chunk of the result
-#: file (``hdf5io.CHUNK_ROWS``). Fresh memory is dear on a virtual machine (a page touched for
-#: the first time is a fault the host serves): with 65,536 a run peaked at 230 MB and took 1.33 s
-#: after a pause of 4 s, with 32,768 178 MB and 0.92 s (medians of 5, docs/performance.md).
-DEFAULT_CHUNK_SIZE = 32768
 #: States per call of the reference quadrature (its temporaries grow with the states and their
 #: intervals; this size was the fastest measured, see docs/performance.md).
 REFERENCE_STATES_PER_CALL = 512
@@ -116,60 +109,6 @@ def _never() -> bool:
 
 
 @dataclass(frozen=True)
-class BatchOptions:
-    """What to compute, and how.
-
-    Parameters
-    ----------
-    n_elements : int
-        ``N_E`` of 'multi'.
-    rule : str
-        Split rule of 'single' and 'multi'.
-    epsilon : float
-        Smooth-norm parameter [m/s, m].
-    models : tuple of str
-        Which of 'split', 'single', 'multi'.
-    reference : bool
-        Whether to compute the reference and the errors against it.
-    rtol : float
-        Relative tolerance of the reference [-].
-    chunk_size : int
-        Rows per chunk.
-    workers : int
-        Processes computing chunks (1: in this process).
-    compression : str
-        Compression of the output datasets (a key of ``hdf5io.COMPRESSION``).
-    quadrature : str
-        Quadrature rule of 'multi' (a key of ``QUADRATURES``), built for each chunk's states.
-    """
-
-    n_elements: int
-    rule: str
-    epsilon: float
-    models: tuple[str, ...] = MODEL_NAMES
-    reference: bool = False
-    rtol: float = DEFAULT_RTOL
-    chunk_size: int = DEFAULT_CHUNK_SIZE
-    workers: int = 1
-    compression: str = DEFAULT_COMPRESSION
-    quadrature: str = DEFAULT_QUADRATURE
-
-    def __post_init__(self) -> None:
-        if self.n_elements < 1:
-            raise ValueError(f"n_elements must be >= 1, got {self.n_elements}")
-        if self.rule not in SPLIT_RULES:
-            raise ValueError(f"unknown split rule {self.rule!r}")
-        if self.quadrature not in QUADRATURES:
-            raise ValueError(f"unknown quadrature rule {self.quadrature!r}")
-        if not self.models or any(m not in MODEL_NAMES for m in self.models):
-            raise ValueError(f"models must be a non-empty subset of {MODEL_NAMES}, got {self.models}")
-        if len(set(self.models)) != len(self.models):
-            raise ValueError(f"models repeated: {self.models}")
-        if self.chunk_size < 1 or self.workers < 1:
-            raise ValueError("chunk_size and workers must be >= 1")
-
-
-@dataclass(frozen=True)
 class BatchSummary:
     """What a finished batch did.
 
@@ -199,100 +138,6 @@ class BatchSummary:
     not_converged: int | None
     worst_estimate: float | None
     warnings: tuple[str, ...] = ()
-
-
-class InputTally:
-    """What the commands warn about, tallied chunk by chunk over a state file.
-
-    The rules of :mod:`~tetherdrag_cli.physics.plausibility`, and the Reynolds numbers of every
-    model asked for (at its element midpoints) and of the reference (at its sample points)
-    outside the correlation's range, in the words of
-    :func:`~tetherdrag_cli.physics.models.reynolds_warnings`.
-    """
-
-    def __init__(self, environment: Environment, options: BatchOptions) -> None:
-        self.environment = environment
-        self.options = options
-        self.n_states = 0
-        self.findings: list[Implausible] = []
-        self.correlation = environment.drag_coefficient
-        self.valid: tuple[float, float] | None = getattr(self.correlation, "valid_reynolds", None)
-        self.positions: dict[str, NDArray[np.float64]] = {}
-        if self.valid is not None:
-            for name in options.models:
-                self.positions[name] = element_midpoints(options.n_elements if name == "multi" else 1)
-            if options.reference:
-                self.positions["reference"] = np.linspace(0.0, 1.0, REFERENCE_REYNOLDS_SAMPLES)
-        # per name: states with any point outside, most points outside in a state, low, high
-        self.reynolds: dict[str, list[float]] = {n: [0, 0, np.inf, -np.inf] for n in self.positions}
-
-    def add(self, states: SegmentStates) -> None:
-        """Tally one chunk (states beyond what a double holds warn nothing here: the result check
-        of :func:`run_batch` reports them)."""
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            self._add(states)
-
-    def _add(self, states: SegmentStates) -> None:
-        self.n_states += len(states)
-        self.findings = merge_findings(self.findings, find_implausible(states, self.environment))
-        for name, phi in self.positions.items():
-            eps = 0.0 if name == "reference" else self.options.epsilon
-            check = check_reynolds(reynolds_numbers(states, phi, self.environment, eps), self.correlation)
-            bad = check.out_of_range > 0
-            if bad.any():
-                tally = self.reynolds[name]
-                tally[0] += int(bad.sum())
-                tally[1] = max(tally[1], int(check.out_of_range.max()))
-                tally[2] = min(tally[2], float(np.nanmin(check.low[bad])))
-                tally[3] = max(tally[3], float(np.nanmax(check.high[bad])))
-
-    def warnings(self) -> list[str]:
-        """One line per implausible quantity and per model with Reynolds numbers out of range."""
-        messages = [f.message for f in with_total(self.findings, self.n_states)]
-        if self.valid is None:
-            return messages
-        name_of = getattr(self.correlation, "name", "correlation")
-        range_text = f"the range of '{name_of}' ({self.valid[0]:g} to {self.valid[1]:g})"
-        for name, (count, most, low, high) in self.reynolds.items():
-            if not count:
-                continue
-            points = len(self.positions[name])
-            if name == "reference":
-                what = f"the reference: Re leaves {range_text} along part of the segment"
-                detail = f"{int(most)} of {points} sampled points"
-            else:
-                what = f"'{name}': Re outside {range_text}"
-                detail = f"{int(most)} of {points} element{'s' if points > 1 else ''}"
-            values = f"Re = {low:.3g}" if low == high else f"Re from {low:.3g} to {high:.3g}"
-            states = "" if self.n_states == 1 else f" in {int(count):,} of {self.n_states:,} states"
-            messages.append(
-                f"{what}{states} ({detail}, {values}); the correlation is evaluated there all the same"
-            )
-        return messages
-
-
-def options_for(
-    case: Case,
-    elements: int | None = None,
-    rule: str | None = None,
-    quadrature: str | None = None,
-    **kwargs: Any,
-) -> BatchOptions:
-    """:class:`BatchOptions` from a template case, with command-line overrides."""
-    return BatchOptions(
-        n_elements=elements if elements is not None else case.n_elements,
-        rule=rule if rule is not None else case.rule,
-        epsilon=case.epsilon,
-        quadrature=quadrature if quadrature is not None else case.quadrature,
-        **kwargs,
-    )
-
-
-def template_diameter(case: Case) -> float | None:
-    """The template's ``[segment] diameter`` [m], used when a state file has none."""
-    if case.diameter is not None:
-        return case.diameter
-    return None if case.states is None else float(case.states.diameter[0])
 
 
 def result_paths(options: BatchOptions) -> list[str]:
@@ -629,124 +474,192 @@ def run_batch(
     stop = stop or _never
     if same_file(states_path, out_path):
         raise InputError(str(out_path), "", "the output file would overwrite the state file")
-    from ..physics.fast import kernel_name, warm_up
-
-    environment = case.environment
-    # One worker: a thread computes chunks while this one reads and writes (the compiled loop
-    # releases the GIL); it first imports numba and loads the compiled loop, while this thread
-    # opens and reads the input. More: processes, which do the same in parallel. Either way
-    # at most 2 W chunks are in flight, written in order.
-    pool: Executor
-    if options.workers == 1:
-        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tetherdrag-compute")
-        pool.submit(warm_up, environment, quick_start)
-        pool.submit(use_compiled_shuffle)
-        task: Callable[[SegmentStates], dict[str, NDArray[Any]]] = functools.partial(
-            compute_chunk, environment=environment, options=options, should_stop=stop
-        )
-    else:
-        pool = _pool(environment, options, quick_start)
-        task = _worker_chunk
-        # No thread may import anything while workers are forked (a child would inherit a
-        # held import lock): this process shuffles with numpy then.
+    computation = _Computation(case.environment, options, stop, quick_start)
     finished = False
-    tally = InputTally(environment, options)
-    # One worker: the tally runs in a thread of its own, chunk after chunk in order (numpy's
-    # reductions release the GIL), at most TALLY_AHEAD chunks behind the reading. With worker
-    # processes it stays in this thread: no other thread may run while workers are forked.
-    tallier = ThreadPoolExecutor(1, thread_name_prefix="tetherdrag-tally") if options.workers == 1 else None
-    tallies: deque[Future[None]] = deque()
-
-    def check() -> None:
-        if stop():
-            raise BatchInterrupted()
-
-    def result(future: Future[dict[str, NDArray[Any]]]) -> dict[str, NDArray[Any]]:
-        while True:
-            try:
-                return future.result(timeout=POLL_SECONDS)
-            except TimeoutError:
-                check()
-
     try:
-        check()
-        with StateReader(states_path, template_diameter(case)) as reader:
-            m = reader.n_states
-            specs, groups = _specs(options)
-            source = "states" if reader.has_diameter else "template"
-            attrs = _file_attrs(case, str(states_path), options, m, source, command_line)
-            kernel = kernel_name(environment)
-            attrs["kernel"] = kernel
-            with AtomicWriter(out_path, m, specs, attrs, groups, options.compression) as writer:
-                not_converged = 0
-                worst = 0.0
-                if progress is not None:
-                    progress(0, m)
-
-                def store(start: int, chunk: dict[str, NDArray[Any]]) -> None:
-                    nonlocal not_converged, worst
-                    # No result leaves non-finite: the first bad row is an error naming it (the
-                    # errors may be NaN where |D_ref| = 0, documented, and are not checked).
-                    require_finite(str(states_path), _forces_of(chunk), row_offset=start, unit="row")
-                    writer.write(start, chunk)
-                    if options.reference:
-                        not_converged += int(np.count_nonzero(~chunk["results/reference/converged"]))
-                        worst = max(worst, float(np.max(chunk["results/reference/error_estimate"])))
-                    if progress is not None:
-                        rows = len(chunk[f"results/{options.models[0]}/total"])
-                        progress(start + rows, m)
-
-                pending: deque[tuple[int, Future[dict[str, NDArray[Any]]]]] = deque()
-                for start, states in _chunks(reader, options.chunk_size, options.rule):
-                    check()
-                    pending.append((start, pool.submit(task, states)))
-                    if tallier is None:
-                        tally.add(states)  # while the pool computes
-                    else:
-                        tallies.append(tallier.submit(tally.add, states))
-                        while len(tallies) > TALLY_AHEAD:
-                            tallies.popleft().result()
-                    while len(pending) >= 2 * options.workers:
-                        first, future = pending.popleft()
-                        store(first, result(future))
-                while pending:
-                    first, future = pending.popleft()
-                    store(first, result(future))
-                while tallies:
-                    tallies.popleft().result()
-                check()
-                if options.reference:
-                    writer.set_attrs(
-                        {"reference_not_converged": not_converged, "reference_worst_estimate": worst}
-                    )
-                writer.commit()
+        computation.check()
+        m, kernel, sink = _stream(states_path, case, out_path, options, command_line, progress, computation)
         finished = True
     except BrokenExecutor as exc:
-        from concurrent.futures.process import BrokenProcessPool
-
-        if not isinstance(exc, BrokenProcessPool):  # pragma: no cover - the thread pool has no initializer
-            raise
-        raise WorkerDied(
-            f"a worker process ended without returning its chunk (killed, or out of memory); "
-            f"nothing written to {out_path}"
-        ) from None
+        raise _worker_died(exc, out_path) from None
     finally:
-        if tallier is not None:
-            tallier.shutdown(wait=finished, cancel_futures=not finished)
-        if finished:
-            pool.shutdown(wait=True)
-        elif options.workers == 1:  # the thread ends after its current run (it asks stop())
-            pool.shutdown(wait=False, cancel_futures=True)
-        else:
-            _end_workers(pool)
+        computation.close(finished)
     return BatchSummary(
         Path(out_path),
         m,
         time.perf_counter() - began,
         kernel,
-        not_converged if options.reference else None,
-        worst if options.reference else None,
-        tuple(tally.warnings()),
+        sink.not_converged if options.reference else None,
+        sink.worst if options.reference else None,
+        tuple(computation.tally.warnings()),
+    )
+
+
+def _stream(
+    states_path: str | Path,
+    case: Case,
+    out_path: str | Path,
+    options: BatchOptions,
+    command_line: str,
+    progress: ProgressCallback | None,
+    computation: _Computation,
+) -> tuple[int, str, _ResultSink]:
+    """The state file read chunk by chunk, computed and written in order to the result file,
+    committed: the number of states, the kernel's name and the sink's counts."""
+    from ..physics.fast import kernel_name
+
+    with StateReader(states_path, template_diameter(case)) as reader:
+        m = reader.n_states
+        specs, groups = _specs(options)
+        source = "states" if reader.has_diameter else "template"
+        attrs = _file_attrs(case, str(states_path), options, m, source, command_line)
+        kernel = kernel_name(case.environment)
+        attrs["kernel"] = kernel
+        with AtomicWriter(out_path, m, specs, attrs, groups, options.compression) as writer:
+            sink = _ResultSink(writer, str(states_path), options, m, progress)
+            if progress is not None:
+                progress(0, m)
+            computation.run(reader, sink)
+            computation.check()
+            sink.commit()
+    return m, kernel, sink
+
+
+class _Computation:
+    """The computing side of :func:`run_batch`: chunks submitted to a pool, their results taken
+    in order, the inputs tallied beside.
+
+    One worker: a thread computes chunks while this one reads and writes (the compiled loop
+    releases the GIL); it first imports numba and loads the compiled loop, while this thread
+    opens and reads the input. More: processes, which do the same in parallel. Either way
+    at most 2 W chunks are in flight, written in order.
+    """
+
+    def __init__(
+        self, environment: Environment, options: BatchOptions, stop: StopCallback, quick_start: bool
+    ) -> None:
+        from ..physics.fast import warm_up
+
+        self.options = options
+        self.stop = stop
+        self.pool: Executor
+        self.task: Callable[[SegmentStates], dict[str, NDArray[Any]]]
+        if options.workers == 1:
+            self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="tetherdrag-compute")
+            self.pool.submit(warm_up, environment, quick_start)
+            self.pool.submit(use_compiled_shuffle)
+            self.task = functools.partial(
+                compute_chunk, environment=environment, options=options, should_stop=stop
+            )
+        else:
+            self.pool = _pool(environment, options, quick_start)
+            self.task = _worker_chunk
+            # No thread may import anything while workers are forked (a child would inherit a
+            # held import lock): this process shuffles with numpy then.
+        self.tally = InputTally(environment, options)
+        # One worker: the tally runs in a thread of its own, chunk after chunk in order (numpy's
+        # reductions release the GIL), at most TALLY_AHEAD chunks behind the reading. With worker
+        # processes it stays in this thread: no other thread may run while workers are forked.
+        self.tallier = (
+            ThreadPoolExecutor(1, thread_name_prefix="tetherdrag-tally") if options.workers == 1 else None
+        )
+
+    def check(self) -> None:
+        """End the run with :class:`BatchInterrupted` when ``stop()`` says so."""
+        if self.stop():
+            raise BatchInterrupted()
+
+    def result(self, future: Future[dict[str, NDArray[Any]]]) -> dict[str, NDArray[Any]]:
+        """A chunk's results, asking ``stop()`` every :data:`POLL_SECONDS` while waiting."""
+        while True:
+            try:
+                return future.result(timeout=POLL_SECONDS)
+            except TimeoutError:
+                self.check()
+
+    def run(self, reader: StateReader, sink: _ResultSink) -> None:
+        """Every chunk of ``reader`` computed and stored in order; the inputs tallied."""
+        options = self.options
+        tallies: deque[Future[None]] = deque()
+        pending: deque[tuple[int, Future[dict[str, NDArray[Any]]]]] = deque()
+        for start, states in _chunks(reader, options.chunk_size, options.rule):
+            self.check()
+            pending.append((start, self.pool.submit(self.task, states)))
+            if self.tallier is None:
+                self.tally.add(states)  # while the pool computes
+            else:
+                tallies.append(self.tallier.submit(self.tally.add, states))
+                while len(tallies) > TALLY_AHEAD:
+                    tallies.popleft().result()
+            while len(pending) >= 2 * options.workers:
+                first, future = pending.popleft()
+                sink.store(first, self.result(future))
+        while pending:
+            first, future = pending.popleft()
+            sink.store(first, self.result(future))
+        while tallies:
+            tallies.popleft().result()
+
+    def close(self, finished: bool) -> None:
+        """Shut the pools down: wait for them after a finished run, else end them at once."""
+        if self.tallier is not None:
+            self.tallier.shutdown(wait=finished, cancel_futures=not finished)
+        if finished:
+            self.pool.shutdown(wait=True)
+        elif self.options.workers == 1:  # the thread ends after its current run (it asks stop())
+            self.pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            _end_workers(self.pool)
+
+
+class _ResultSink:
+    """The writing side of :func:`run_batch`: each chunk's results checked, written in order and
+    counted (the reference's misses and worst estimate), with the progress reported."""
+
+    def __init__(
+        self,
+        writer: AtomicWriter,
+        states_path: str,
+        options: BatchOptions,
+        n_states: int,
+        progress: ProgressCallback | None,
+    ) -> None:
+        self.writer, self.states_path, self.options = writer, states_path, options
+        self.n_states, self.progress = n_states, progress
+        self.not_converged = 0
+        self.worst = 0.0
+
+    def store(self, start: int, chunk: dict[str, NDArray[Any]]) -> None:
+        """Write the results of the rows from ``start``."""
+        # No result leaves non-finite: the first bad row is an error naming it (the
+        # errors may be NaN where |D_ref| = 0, documented, and are not checked).
+        require_finite(self.states_path, _forces_of(chunk), row_offset=start, unit="row")
+        self.writer.write(start, chunk)
+        if self.options.reference:
+            self.not_converged += int(np.count_nonzero(~chunk["results/reference/converged"]))
+            self.worst = max(self.worst, float(np.max(chunk["results/reference/error_estimate"])))
+        if self.progress is not None:
+            rows = len(chunk[f"results/{self.options.models[0]}/total"])
+            self.progress(start + rows, self.n_states)
+
+    def commit(self) -> None:
+        """Record the reference's counts (with ``--reference``) and commit the result file."""
+        if self.options.reference:
+            self.writer.set_attrs(
+                {"reference_not_converged": self.not_converged, "reference_worst_estimate": self.worst}
+            )
+        self.writer.commit()
+
+
+def _worker_died(exc: BrokenExecutor, out_path: str | Path) -> WorkerDied:
+    """The error of a broken process pool (any other broken executor is raised again)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if not isinstance(exc, BrokenProcessPool):  # pragma: no cover - the thread pool has no initializer
+        raise exc
+    return WorkerDied(
+        f"a worker process ended without returning its chunk (killed, or out of memory); "
+        f"nothing written to {out_path}"
     )
 
 
