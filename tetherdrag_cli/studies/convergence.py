@@ -25,8 +25,8 @@ The reference tightens itself: while the smallest error of the sweep is less tha
 ``NEAR_FLOOR`` times its estimate, it is recomputed with a tolerance a hundred times smaller,
 down to ``MIN_RTOL``.
 
-This module runs the study; the parts live beside it, and every public name of theirs is also
-importable from here: :mod:`~tetherdrag_cli.studies.sweep` (the sweep's data, floors, local
+This module runs the study; its parts live beside it (their names that other modules use are
+importable from here too): :mod:`~tetherdrag_cli.studies.sweep` (the sweep's data, floors, local
 slopes), :mod:`~tetherdrag_cli.studies.fits` (fit ranges, observed orders, oscillations,
 Richardson), :mod:`~tetherdrag_cli.studies.error_model` (the error model behind an extrapolated
 ``N_E``) and :mod:`~tetherdrag_cli.studies.elements_needed` (the search for ``N_E``, evaluated).

@@ -101,9 +101,11 @@ class ErrorEvaluator:
         self.forces: dict[int, NodeForces] = {}
 
     def seed(self, n: int, forces: NodeForces) -> None:
+        """Give the node forces already computed at ``n`` (a sweep point)."""
         self.forces[n] = forces
 
     def errors(self, n: int) -> dict[str, float]:
+        """Normalised errors at ``n`` [-], per quantity and 'all' (the largest)."""
         if n not in self.cache:
             f = self.forces.get(n)
             if f is None:

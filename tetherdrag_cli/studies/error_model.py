@@ -124,7 +124,8 @@ def fit_error_model(
     quantity : str
         Which quantity.
     oscillating : bool
-        Whether the observed error oscillates (:func:`oscillation_count` >= 2).
+        Whether the observed error oscillates
+        (:func:`~tetherdrag_cli.studies.fits.oscillation_count` >= 2).
     bias : ndarray, shape (K,), optional
         The smoothing bias at the sweep points (``Sweep.smoothing_bias[quantity]``); its growth
         ``~ N^2`` from the finest point widens the range of an answer beyond the sweep.
@@ -132,7 +133,9 @@ def fit_error_model(
     Returns
     -------
     ErrorModel
-        With ``_solver`` attached for :func:`find_elements_needed` (not part of the public fields).
+        With ``_solver`` attached for
+        :func:`~tetherdrag_cli.studies.elements_needed.find_elements_needed` (not part of the public
+        fields).
     """
     model, solver = _fit_model(n, deviation, clean, predicted, quantity, oscillating)
     if bias is not None and len(bias) and bias[-1] > 0.0 and solver.candidates:

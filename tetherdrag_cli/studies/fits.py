@@ -179,6 +179,8 @@ def order_fit(
     clean: dict[str, NDArray[np.bool_]],
     defined: NDArray[np.bool_],
 ) -> OrderFit:
+    """The orders ``p`` and coefficients ``C`` fitted over the range :func:`choose_fit_range`
+    picks from the points above the floor (``clean``); NaN where no order can be fitted."""
     nan = {q: math.nan for q in QUANTITIES}
     if not defined.any():
         return OrderFit(nan, nan, None, False, nan, "the errors are undefined (|D_ref| = 0): no order")
@@ -197,6 +199,8 @@ def order_fit(
 def richardson_extrapolation(
     sweep: Sweep, fit: OrderFit, reference: NodeForces, length: float
 ) -> Richardson | None:
+    """:class:`Richardson` from the two finest points of a stable fit range (each quantity with
+    its observed order), against the ``reference``; ``None`` without a stable range."""
     if fit.fit_range is None or not fit.stable:
         return None
     n = sweep.n_elements
