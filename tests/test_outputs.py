@@ -615,7 +615,7 @@ def test_chunked_evaluation_is_the_same_as_one_call(case_name: str) -> None:
     # The oracle: evaluate_states on all states at once; the chunks must give the same bits.
     from tetherdrag_cli.io.awebox_csv import read_awebox_csv
     from tetherdrag_cli.io.case import load_case
-    from tetherdrag_cli.physics.models import evaluate_states
+    from tetherdrag_cli.physics.models import ModelOptions, evaluate_states
     from tetherdrag_cli.studies.memory import evaluate_in_chunks, evaluation_bytes
 
     case = load_case(CASES / case_name, require_segment=False)
@@ -623,7 +623,7 @@ def test_chunked_evaluation_is_the_same_as_one_call(case_name: str) -> None:
     states = traj.states(traj.segments[0])
     whole = evaluate_states(states, case.environment, 30, case.epsilon, case.rule)
     chunked = evaluate_in_chunks(
-        states, case.environment, 30, case.epsilon, case.rule, budget=evaluation_bytes(7, 30)
+        states, case.environment, ModelOptions(30, case.epsilon, case.rule), budget=evaluation_bytes(7, 30)
     )
     if case_name.startswith("cd-table"):
         assert whole.reynolds  # the Reynolds checks are joined too
@@ -637,13 +637,16 @@ def test_chunked_model_forces_are_the_same_as_one_call(case_name: str) -> None:
     from tetherdrag_cli.io.awebox_csv import read_awebox_csv
     from tetherdrag_cli.io.case import load_case
     from tetherdrag_cli.physics.fast import model_forces
+    from tetherdrag_cli.physics.models import ModelOptions
     from tetherdrag_cli.studies.memory import model_forces_in_chunks
 
     case = load_case(CASES / case_name, require_segment=False)
     traj = read_awebox_csv(str(EXPORT))
     states = traj.states(traj.segments[0])
     whole = model_forces(states, case.environment, 40, case.epsilon, case.rule)
-    chunked = model_forces_in_chunks(states, case.environment, 40, case.epsilon, case.rule, per_call=7 * 40)
+    chunked = model_forces_in_chunks(
+        states, case.environment, ModelOptions(40, case.epsilon, case.rule), per_call=7 * 40
+    )
     _same(whole, chunked)
 
 

@@ -248,7 +248,7 @@ def element_drag(
     """
     rule = _rule(n_elements, quadrature)
     f = drag_density(states, rule.nodes, environment, epsilon, rule.length_smoothing(epsilon))
-    if rule.name == "midpoint" and not rule.per_state:
+    if rule.equal_elements:
         return f / rule.n_elements  # the note's D_e = f(phi_e) / N_E, bit for bit
     return f * np.broadcast_to(rule.weights, f.shape[:2])[..., None]
 

@@ -18,9 +18,10 @@ a value other than ``""`` or ``"0"``.
 
 The compiled loop is numba's, built on first use with ``cache=True``: the machine code is
 written beside this module (or, where that is read-only, to numba's user cache) and loaded from
-there by later processes. Split rules other than ``equivalent``, ``lever`` and ``half`` (the
-note's printed ``document`` rule) are applied afterwards to ``D`` and ``M1`` by
-:data:`~tetherdrag_cli.physics.split.SPLIT_RULES` itself.
+there by later processes. The loop applies the split rules whose entry of
+:data:`~tetherdrag_cli.physics.split.SPLIT_RULES` has a ``fused_code`` (``equivalent``, ``lever``
+and ``half``); any other (the note's printed ``document`` rule, a registered one) is applied
+afterwards to ``D`` and ``M1`` by its entry.
 """
 
 from __future__ import annotations
@@ -43,16 +44,14 @@ from . import native
 from .drag_coefficient import ConstantDragCoefficient
 from .elements import SegmentLoad
 from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
-from .models import MODEL_NAMES, NodeForces, evaluate_states
+from .models import MODEL_NAMES, ModelOptions, NodeForces, evaluate_with
 from .native import KernelSpec
-from .quadrature import QuadratureRule, midpoint_rule
+from .quadrature import DEFAULT_QUADRATURE, QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
 
 #: Wind profiles of the compiled loop, by the code it uses for them.
 WIND_CODES: dict[type, int] = {UniformWind: 0, PowerWind: 1, LogWind: 2}
-#: Split rules the compiled loop applies itself, by code; others go through ``SPLIT_RULES``.
-FUSED_RULES = {"equivalent": 0, "lever": 1, "half": 2}
 #: Fields of :class:`Environment` the compiled loop knows; any other means "not supported".
 KNOWN_ENVIRONMENT_FIELDS = frozenset({"wind", "air", "drag_coefficient", "law"})
 #: The drag law the compiled loop implements: the note's eq. (10), by the class and ``name``
@@ -309,23 +308,27 @@ def rule_arrays(quadrature: QuadratureRule) -> tuple[NDArray[np.float64], NDArra
     return nodes, weights
 
 
-def fused_model_forces(
+def fused_forces(
     states: SegmentStates,
     params: KernelParameters,
-    quadrature: QuadratureRule,
-    epsilon: float,
-    rule: str,
-    models: Sequence[str],
+    options: ModelOptions,
     loop: Callable[..., Any],
     status: list[int] | None = None,
 ) -> dict[str, NodeForces]:
-    """The models' node forces by the compiled loop; arguments as :func:`model_forces`.
+    """The models' node forces by the compiled loop; ``options.quadrature`` a built rule, one
+    for all states (:meth:`ModelOptions.with_rule`); ``status`` as :func:`model_forces`.
 
-    ``loop`` is the function :func:`compiled_loop` returns.
+    ``loop`` is the function :func:`compiled_loop` returns. The loop applies a split rule with a
+    ``fused_code`` itself; for any other it returns ``D`` and ``M1``, and the rule's entry of
+    ``SPLIT_RULES`` is applied to them here.
     """
+    quadrature = options.quadrature
+    if not isinstance(quadrature, QuadratureRule):
+        raise TypeError("the compiled loop takes a built quadrature rule (ModelOptions.with_rule)")
     m = len(states)
-    want = np.array([name in models for name in MODEL_NAMES], dtype=np.int64)
-    rule_code = FUSED_RULES.get(rule, -1)
+    want = np.array([name in options.models for name in MODEL_NAMES], dtype=np.int64)
+    split = SPLIT_RULES[options.rule]
+    rule_code = -1 if split.fused_code is None else split.fused_code
     nodes, weights = rule_arrays(quadrature)
     out = np.empty((len(MODEL_NAMES), 4, m, 3))
     first = np.empty((2, m, 3))
@@ -348,7 +351,7 @@ def fused_model_forces(
         params.cd,
         nodes,
         weights,
-        float(epsilon),
+        float(options.epsilon),
         rule_code,
         want,
         out,
@@ -356,13 +359,13 @@ def fused_model_forces(
     )
     result: dict[str, NodeForces] = {}
     axis = states.axis if rule_code < 0 else None
-    for name in models:
+    for name in options.models:
         k = _MODEL_INDEX[name]
         block = out[k]
         if name != "split" and axis is not None:
             source = 0 if name == "single" else 1
             load = SegmentLoad(total=block[0], first_moment=first[source])
-            upper, lower = SPLIT_RULES[rule](load, axis)
+            upper, lower = split(load, axis)
             block[2], block[3] = upper, lower
         result[name] = NodeForces(total=block[0], moment=block[1], upper=block[2], lower=block[3])
     if status is not None:  # the loop counted its own values; a rule applied here is not counted
@@ -370,15 +373,46 @@ def fused_model_forces(
     return result
 
 
-def is_midpoint(quadrature: QuadratureRule) -> bool:
-    """Whether ``quadrature`` is exactly the note's midpoint rule of its ``n_elements``."""
-    reference = midpoint_rule(max(1, int(quadrature.n_elements)))
-    return bool(
-        np.shape(quadrature.nodes) == reference.nodes.shape
-        and np.shape(quadrature.weights) == reference.weights.shape
-        and np.array_equal(quadrature.nodes, reference.nodes)
-        and np.array_equal(quadrature.weights, reference.weights)
-    )
+def fused_model_forces(
+    states: SegmentStates,
+    params: KernelParameters,
+    quadrature: QuadratureRule,
+    epsilon: float,
+    rule: str,
+    models: Sequence[str],
+    loop: Callable[..., Any],
+    status: list[int] | None = None,
+) -> dict[str, NodeForces]:
+    """:func:`fused_forces` with the options spelled out (arguments as :func:`model_forces`)."""
+    options = ModelOptions(quadrature.n_elements, epsilon, rule, tuple(models), quadrature)
+    return fused_forces(states, params, options, loop, status)
+
+
+def numpy_forces(
+    states: SegmentStates, environment: Environment, options: ModelOptions
+) -> dict[str, NodeForces]:
+    """The models' node forces by :func:`~tetherdrag_cli.physics.models.evaluate_with` (numpy).
+
+    The states are taken in runs of about :data:`NUMPY_ELEMENT_BUDGET` element evaluations,
+    which bounds the memory of its (M, N_E, 3) temporaries; every state's result is the same
+    as from a single call. 'multi' is the rule of ``options`` built once for all the states
+    (its nodes per state where it has them, as ``graded``), split by ``options.rule``.
+    """
+    m = len(states)
+    quadrature = options.multi_rule(states, environment)
+    step = max(1, NUMPY_ELEMENT_BUDGET // (quadrature.evaluations + 1))
+    out = {name: [np.empty((m, 3)) for _ in range(4)] for name in options.models}
+    for start in range(0, m, step):
+        part = state_rows(states, start, start + step)
+        stop = start + len(part)
+        ev = evaluate_with(
+            part, environment, options.with_rule(quadrature.take(slice(start, stop))), reference=False
+        )
+        for name in options.models:
+            forces = ev.models[name].forces
+            for q, j in _QUANTITY_INDEX.items():
+                out[name][j][start:stop] = forces.get(q)
+    return {name: NodeForces(*arrays) for name, arrays in out.items()}
 
 
 def numpy_model_forces(
@@ -390,32 +424,9 @@ def numpy_model_forces(
     models: Sequence[str],
     quadrature: QuadratureRule | None = None,
 ) -> dict[str, NodeForces]:
-    """The models' node forces by :func:`~tetherdrag_cli.physics.models.evaluate_states` (numpy).
-
-    The states are taken in runs of about :data:`NUMPY_ELEMENT_BUDGET` element evaluations,
-    which bounds the memory of its (M, N_E, 3) temporaries; every state's result is the same
-    as from a single call. With a ``quadrature``, 'multi' is that rule (its nodes per state where
-    it has them, as ``graded``), evaluated by ``evaluate_states`` and split by ``rule``.
-    """
-    m = len(states)
-    general = quadrature is not None and not is_midpoint(quadrature)
-    evaluations = quadrature.evaluations if quadrature is not None else n_elements
-    step = max(1, NUMPY_ELEMENT_BUDGET // (evaluations + 1))
-    out = {name: [np.empty((m, 3)) for _ in range(4)] for name in models}
-    if quadrature is not None and not general:
-        n_elements = quadrature.n_elements
-    for start in range(0, m, step):
-        part = state_rows(states, start, start + step)
-        stop = start + len(part)
-        quad = quadrature.take(slice(start, stop)) if quadrature is not None else None
-        ev = evaluate_states(
-            part, environment, n_elements, epsilon, rule, models, reference=False, quadrature=quad
-        )
-        for name in models:
-            forces = ev.models[name].forces
-            for q, j in _QUANTITY_INDEX.items():
-                out[name][j][start:stop] = forces.get(q)
-    return {name: NodeForces(*arrays) for name, arrays in out.items()}
+    """:func:`numpy_forces` with the options spelled out (arguments as :func:`model_forces`)."""
+    options = ModelOptions(n_elements, epsilon, rule, tuple(models), quadrature or DEFAULT_QUADRATURE)
+    return numpy_forces(states, environment, options)
 
 
 def model_forces(
@@ -425,7 +436,7 @@ def model_forces(
     epsilon: float = 1e-6,
     rule: str = DEFAULT_RULE,
     models: Sequence[str] = MODEL_NAMES,
-    quadrature: QuadratureRule | None = None,
+    quadrature: str | QuadratureRule | None = None,
     status: list[int] | None = None,
 ) -> dict[str, NodeForces]:
     """Total drag, moment and node forces of the note's models on ``M`` states.
@@ -440,18 +451,18 @@ def model_forces(
     environment : Environment
         Wind, air and drag-coefficient models.
     n_elements : int
-        ``N_E`` of 'multi' (>= 1), used when ``quadrature`` is ``None``.
+        ``N_E`` of 'multi' (>= 1), the ``N`` its rule is built for when ``quadrature`` is a name.
     epsilon : float
         Smooth-norm parameter ``eps`` of eqs. (8) and (9) [m/s, m].
     rule : str
         Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``); 'split' always halves.
     models : sequence of str
         Which of 'split', 'single', 'multi'.
-    quadrature : QuadratureRule, optional
-        The nodes ``phi_i`` and weights ``w_i`` of 'multi'; ``None`` is
-        ``midpoint_rule(n_elements)``, the note's N_E elements. Node ``i``'s perpendicular
-        length is smoothed by ``eps / w_i`` (``N_E eps`` for the midpoint rule). A rule whose nodes differ per
-        state (``graded``, shape (M, K)) runs on the numpy path.
+    quadrature : str or QuadratureRule, optional
+        The nodes ``phi_i`` and weights ``w_i`` of 'multi', by name (a key of ``QUADRATURES``)
+        or built; ``None`` is ``midpoint_rule(n_elements)``, the note's N_E elements. Node
+        ``i``'s perpendicular length is smoothed by ``eps / w_i`` (``N_E eps`` for the midpoint
+        rule). A rule whose nodes differ per state (``graded``, shape (M, K)) runs on the numpy path.
     status : list, optional
         If given, one number is appended: how many of the returned values are not finite
         (NaN or infinite), counted by the compiled loop as it writes them, or -1 where it was
@@ -475,26 +486,23 @@ def model_forces(
     >>> float(f["split"].total[0, 0]), float(f["multi"].total[0, 0])
     (16.0, 21.0)
     """
-    if rule not in SPLIT_RULES:
-        raise ValueError(f"unknown split rule {rule!r}; known: {', '.join(SPLIT_RULES)}")
-    unknown = [name for name in models if name not in _MODEL_INDEX]
-    if unknown:
-        raise ValueError(f"unknown model {unknown[0]!r}; known: {', '.join(MODEL_NAMES)}")
-    if quadrature is None:
-        if n_elements < 1:
-            raise ValueError(f"n_elements must be >= 1, got {n_elements}")
-        rule_of_multi = midpoint_rule(n_elements)
-    elif quadrature.per_state:  # nodes per state (graded): the compiled loop takes one rule for all
-        if status is not None:
-            status.append(-1)
-        return numpy_model_forces(states, environment, n_elements, epsilon, rule, models, quadrature)
-    else:
+    options = ModelOptions(n_elements, epsilon, rule, tuple(models), quadrature or DEFAULT_QUADRATURE)
+    return forces_with(states, environment, options, status)
+
+
+def forces_with(
+    states: SegmentStates, environment: Environment, options: ModelOptions, status: list[int] | None = None
+) -> dict[str, NodeForces]:
+    """:func:`model_forces` with its options in one object (parameters as there)."""
+    quadrature = options.multi_rule(states, environment)
+    options = options.with_rule(quadrature)
+    params = None
+    if not quadrature.per_state:  # nodes per state (graded): the compiled loop takes one rule for all
         rule_arrays(quadrature)
-        rule_of_multi = quadrature
-    params = kernel_parameters(environment)
+        params = kernel_parameters(environment)
     loop = compiled_loop() if params is not None else None
     if params is None or loop is None:
         if status is not None:
             status.append(-1)
-        return numpy_model_forces(states, environment, n_elements, epsilon, rule, models, quadrature)
-    return fused_model_forces(states, params, rule_of_multi, epsilon, rule, models, loop, status)
+        return numpy_forces(states, environment, options)
+    return fused_forces(states, params, options, loop, status)

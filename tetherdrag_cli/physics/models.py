@@ -24,7 +24,7 @@ model uses are checked against the correlation's range of validity (:class:`Reyn
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,7 +39,7 @@ from .elements import (
     reynolds_numbers,
 )
 from .environment import Environment
-from .quadrature import DEFAULT_QUADRATURE, QuadratureRule, quadrature_rule
+from .quadrature import DEFAULT_QUADRATURE, QUADRATURES, QuadratureRule, quadrature_rule
 from .reference import DEFAULT_RTOL, ReferenceResult, reference_load
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES, half_split
@@ -305,6 +305,68 @@ def normalised_errors(
     return out
 
 
+@dataclass(frozen=True)
+class ModelOptions:
+    """How the note's models are evaluated: the options every evaluation shares, checked once.
+
+    Parameters
+    ----------
+    n_elements : int
+        ``N_E`` of 'multi' (>= 1): the ``N`` its quadrature rule is built for.
+    epsilon : float
+        Smooth-norm parameter ``eps`` of eqs. (8) and (9) [m/s, m].
+    rule : str
+        Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``); 'split' always halves.
+    models : tuple of str
+        Which of 'split', 'single', 'multi' (``MODEL_NAMES``), in the order of the results.
+    quadrature : str or QuadratureRule
+        The quadrature rule of 'multi': a name of ``QUADRATURES`` (built for ``n_elements`` and,
+        for a rule that depends on the state, for the states evaluated), or a rule already
+        built for them. Default: the midpoint rule, the note's 'multi'.
+
+    Raises
+    ------
+    ValueError
+        For an unknown split rule, model or quadrature rule, or ``n_elements < 1``.
+
+    Examples
+    --------
+    >>> ModelOptions(4, rule="lever", models=["multi"]).models
+    ('multi',)
+    >>> ModelOptions(4, rule="levr")
+    Traceback (most recent call last):
+    ...
+    ValueError: unknown split rule 'levr'; known: equivalent, document, lever, half, awebox-equivalent
+    """
+
+    n_elements: int
+    epsilon: float = 1e-6
+    rule: str = DEFAULT_RULE
+    models: tuple[str, ...] = MODEL_NAMES
+    quadrature: str | QuadratureRule = DEFAULT_QUADRATURE
+
+    def __post_init__(self) -> None:
+        SPLIT_RULES.known(self.rule)
+        object.__setattr__(self, "models", tuple(self.models))
+        for name in self.models:
+            if name not in MODEL_NAMES:
+                raise ValueError(f"unknown model {name!r}; known: {', '.join(MODEL_NAMES)}")
+        if not isinstance(self.quadrature, QuadratureRule):
+            QUADRATURES.known(self.quadrature)
+        if self.n_elements < 1:
+            raise ValueError(f"n_elements must be >= 1, got {self.n_elements}")
+
+    def multi_rule(self, states: SegmentStates, environment: Environment) -> QuadratureRule:
+        """The quadrature rule of 'multi' for these states (``quadrature`` itself if it is built)."""
+        if isinstance(self.quadrature, QuadratureRule):
+            return self.quadrature
+        return quadrature_rule(self.quadrature, self.n_elements, states, environment)
+
+    def with_rule(self, quadrature: QuadratureRule) -> ModelOptions:
+        """The same options with 'multi' on the rule ``quadrature``, already built."""
+        return replace(self, quadrature=quadrature)
+
+
 def evaluate_states(
     states: SegmentStates,
     environment: Environment,
@@ -325,24 +387,14 @@ def evaluate_states(
         ``M`` segment states.
     environment : Environment
         Wind, air and drag-coefficient models.
-    n_elements : int
-        ``N_E`` of 'multi'.
-    epsilon : float
-        Smooth-norm parameter of the element models [m/s, m].
-    rule : str
-        Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``).
-    models : sequence of str
-        Which of 'split', 'single', 'multi' to evaluate.
+    n_elements, epsilon, rule, models, quadrature
+        As :class:`ModelOptions` (``quadrature=None``: the midpoint rule, the note's 'multi').
     reference : bool
         Whether to compute the reference and the errors against it.
     rtol : float
         Relative tolerance of the reference [-].
     estimates : sequence of str
         Which of ``ESTIMATES`` to evaluate (default: all).
-    quadrature : str or QuadratureRule, optional
-        The quadrature rule of 'multi': a name of ``QUADRATURES`` (built for ``n_elements`` and,
-        for 'graded', these states), or a rule already built for them. Default: the midpoint
-        rule, the note's 'multi'.
 
     Returns
     -------
@@ -358,19 +410,68 @@ def evaluate_states(
     >>> float(ev.models["multi"].forces.total[0, 0]), round(float(ev.models["multi"].error["total"][0]), 6)
     (21.0, 0.015625)
     """
-    if rule not in SPLIT_RULES:
-        raise ValueError(f"unknown split rule {rule!r}; known: {', '.join(SPLIT_RULES)}")
-    if isinstance(quadrature, QuadratureRule):
-        multi_rule = quadrature
-    else:
-        multi_rule = quadrature_rule(quadrature or DEFAULT_QUADRATURE, n_elements, states, environment)
-    single_rule = quadrature_rule(DEFAULT_QUADRATURE, 1)
+    options = ModelOptions(n_elements, epsilon, rule, tuple(models), quadrature or DEFAULT_QUADRATURE)
+    return evaluate_with(states, environment, options, reference, rtol, estimates)
+
+
+def evaluate_with(
+    states: SegmentStates,
+    environment: Environment,
+    options: ModelOptions,
+    reference: bool = True,
+    rtol: float = DEFAULT_RTOL,
+    estimates: Sequence[str] = ESTIMATE_NAMES,
+) -> Evaluation:
+    """:func:`evaluate_states` with its options in one object (parameters as there)."""
+    multi_rule = options.multi_rule(states, environment)
     ref_result = reference_load(states, environment, rtol=rtol) if reference else None
-    ref_forces = node_forces(ref_result.load, states, rule) if ref_result is not None else None
-    length = states.length
-    one = element_load(states, environment, 1, epsilon) if {"split", "single"} & set(models) else None
+    ref_forces = node_forces(ref_result.load, states, options.rule) if ref_result is not None else None
+    results = _model_results(states, environment, options, multi_rule, ref_forces)
+    guesses: dict[str, EstimateResult] = {}
+    for name in estimates:
+        if name not in ESTIMATES:
+            raise ValueError(f"unknown estimate {name!r}; known: {', '.join(ESTIMATES)}")
+        function, formula = ESTIMATES[name]
+        forces = function(states, environment, options.epsilon)
+        error = normalised_errors(forces, ref_forces, states.length) if ref_forces is not None else None
+        guesses[name] = EstimateResult(name, formula, forces, error)
+    correlation = environment.drag_coefficient
+    valid = getattr(correlation, "valid_reynolds", None)
+    checks = (
+        _reynolds_checks(
+            states, environment, options.epsilon, multi_rule, list(results), list(guesses), reference
+        )
+        if valid is not None
+        else {}
+    )
+    return Evaluation(
+        states,
+        results,
+        ref_result,
+        ref_forces,
+        options.rule,
+        options.epsilon,
+        estimates=guesses,
+        reynolds=checks,
+        correlation=getattr(correlation, "name", None) if valid is not None else None,
+        valid_reynolds=valid,
+        law=getattr(environment.law, "name", type(environment.law).__name__),
+    )
+
+
+def _model_results(
+    states: SegmentStates,
+    environment: Environment,
+    options: ModelOptions,
+    multi_rule: QuadratureRule,
+    ref_forces: NodeForces | None,
+) -> dict[str, ModelResult]:
+    """The models of ``options``, 'multi' on ``multi_rule``, with their errors against ``ref_forces``."""
+    single_rule = quadrature_rule(DEFAULT_QUADRATURE, 1)
+    epsilon, rule = options.epsilon, options.rule
+    one = element_load(states, environment, 1, epsilon) if {"split", "single"} & set(options.models) else None
     results: dict[str, ModelResult] = {}
-    for name in models:
+    for name in options.models:
         if name == "split":
             assert one is not None
             axis = states.axis
@@ -380,53 +481,41 @@ def evaluate_states(
         elif name == "single":
             assert one is not None
             forces, n, used = node_forces(one, states, rule), 1, rule
-        elif name == "multi":
-            load = element_load(states, environment, n_elements, epsilon, multi_rule)
-            forces, n, used = node_forces(load, states, rule), n_elements, rule
-        else:
-            raise ValueError(f"unknown model {name!r}; known: {', '.join(MODEL_NAMES)}")
-        error = normalised_errors(forces, ref_forces, length) if ref_forces is not None else None
+        else:  # multi (ModelOptions knows no other)
+            load = element_load(states, environment, options.n_elements, epsilon, multi_rule)
+            forces, n, used = node_forces(load, states, rule), options.n_elements, rule
+        error = normalised_errors(forces, ref_forces, states.length) if ref_forces is not None else None
         quad = multi_rule if name == "multi" else single_rule
         results[name] = ModelResult(name, n, used, forces, error, quad.name, quad.evaluations)
-    guesses: dict[str, EstimateResult] = {}
-    for name in estimates:
-        if name not in ESTIMATES:
-            raise ValueError(f"unknown estimate {name!r}; known: {', '.join(ESTIMATES)}")
-        function, formula = ESTIMATES[name]
-        forces = function(states, environment, epsilon)
-        error = normalised_errors(forces, ref_forces, length) if ref_forces is not None else None
-        guesses[name] = EstimateResult(name, formula, forces, error)
+    return results
+
+
+def _reynolds_checks(
+    states: SegmentStates,
+    environment: Environment,
+    epsilon: float,
+    multi_rule: QuadratureRule,
+    models: list[str],
+    estimates: list[str],
+    reference: bool,
+) -> dict[str, ReynoldsCheck]:
+    """The Reynolds numbers of each model, estimate and the reference, against the correlation."""
     correlation = environment.drag_coefficient
-    valid = getattr(correlation, "valid_reynolds", None)
     checks: dict[str, ReynoldsCheck] = {}
-    if valid is not None:
-        positions = {"split": element_midpoints(1), "single": element_midpoints(1)}
-        positions["multi"] = multi_rule.nodes
-        for name in results:
-            re = reynolds_numbers(states, positions[name], environment, epsilon)
-            checks[name] = check_reynolds(re, correlation)
-        for name in guesses:
-            phi = np.full(1, ESTIMATE_REYNOLDS_AT[name])
-            smoothing = 0.0 if name == "quarter" else epsilon
-            checks[name] = check_reynolds(reynolds_numbers(states, phi, environment, smoothing), correlation)
-        if reference:
-            samples = np.linspace(0.0, 1.0, REFERENCE_REYNOLDS_SAMPLES)
-            checks["reference"] = check_reynolds(
-                reynolds_numbers(states, samples, environment), correlation, sampled=True
-            )
-    return Evaluation(
-        states,
-        results,
-        ref_result,
-        ref_forces,
-        rule,
-        epsilon,
-        estimates=guesses,
-        reynolds=checks,
-        correlation=getattr(correlation, "name", None) if valid is not None else None,
-        valid_reynolds=valid,
-        law=getattr(environment.law, "name", type(environment.law).__name__),
-    )
+    positions = {"split": element_midpoints(1), "single": element_midpoints(1), "multi": multi_rule.nodes}
+    for name in models:
+        re = reynolds_numbers(states, positions[name], environment, epsilon)
+        checks[name] = check_reynolds(re, correlation)
+    for name in estimates:
+        phi = np.full(1, ESTIMATE_REYNOLDS_AT[name])
+        smoothing = 0.0 if name == "quarter" else epsilon
+        checks[name] = check_reynolds(reynolds_numbers(states, phi, environment, smoothing), correlation)
+    if reference:
+        samples = np.linspace(0.0, 1.0, REFERENCE_REYNOLDS_SAMPLES)
+        checks["reference"] = check_reynolds(
+            reynolds_numbers(states, samples, environment), correlation, sampled=True
+        )
+    return checks
 
 
 def reynolds_warnings(ev: Evaluation, state: int | None = None) -> list[str]:

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .environment import LogWind, PowerWind
+from .registry import Registry
 from .segment import SegmentStates
 
 #: Velocity [m/s] below which the point of a segment at the ground counts as at rest in
@@ -99,13 +100,20 @@ class QuadratureRule:
     def length_smoothing(self, epsilon: float) -> float | NDArray[np.float64]:
         """Smoothing of the perpendicular length at each node, ``eps / w_i`` [m].
 
-        ``N_E eps`` (a float, computed as such) for the midpoint rule, as the note's eq. (9)
+        ``N_E eps`` (a float, computed as such) for the midpoint rule (:attr:`equal_elements`), as the note's eq. (9)
         scaled to the whole segment: the element of length ``w_i L`` carries
         ``sqrt((w_i l_perp)^2 + eps^2) = w_i sqrt(l_perp^2 + (eps / w_i)^2)``.
         """
-        if self.name == "midpoint" and not self.per_state:
+        if self.equal_elements:
             return self.n_elements * epsilon
         return epsilon / self.weights
+
+    @property
+    def equal_elements(self) -> bool:
+        """Whether the rule is the note's equal elements (its entry's ``equal_elements``), the
+        same for all states: their drag is computed as the note's ``f(phi_e) / N_E``."""
+        entry = QUADRATURES.get(self.name)
+        return entry is not None and entry.equal_elements and not self.per_state
 
     def take(self, index: Any) -> QuadratureRule:
         """The rule for the states ``index`` (itself for a rule that is the same for all)."""
@@ -401,16 +409,117 @@ def graded_layout(n_elements: int, states: SegmentStates, environment: Any) -> G
     return GradedLayout(edges, lengths, counts, grade_low, grade_high, cut_heights)
 
 
-#: Quadrature rules by their case-file name (``[models] quadrature``):
-#: ``(N, states=None, environment=None) -> QuadratureRule``; only ``graded`` uses the states.
-QUADRATURES: dict[str, Callable[..., QuadratureRule]] = {
-    "midpoint": midpoint_rule,
-    "trapezoid": trapezoid_rule,
-    "gauss": gauss_rule,
-    "graded": graded_rule,
-}
-#: The rules whose nodes depend on the state and the environment.
-STATE_DEPENDENT = frozenset({"graded"})
+def _one_per_element(n_elements: int) -> int:
+    return n_elements
+
+
+def _one_more(n_elements: int) -> int:
+    return n_elements + 1
+
+
+@dataclass(frozen=True)
+class QuadratureEntry:
+    """What the code asks of a quadrature rule (an entry of :data:`QUADRATURES`).
+
+    Parameters
+    ----------
+    build : callable
+        ``build(N, states=None, environment=None) -> QuadratureRule``: the rule for ``N``
+        (``[models] elements``); ``states`` and ``environment`` are given only to a
+        ``state_dependent`` rule (``None`` then asks for a rule that is the same for all states).
+    evaluations : callable, optional
+        ``evaluations(N) -> int``: the drag evaluations per segment of the rule built for ``N``,
+        its number of nodes (default ``N``), known without building it.
+    state_dependent : bool
+        Whether the nodes depend on the state and the environment (shape (M, K)); such a rule
+        runs on the numpy path, and the CasADi export needs its ``symbolic_nodes``.
+    equal_elements : bool
+        Whether the rule is the note's ``N`` equal elements at their midpoints: their drag is
+        then computed as the note writes it, ``f(phi_e) / N`` with the length smoothing
+        ``N eps`` (bit for bit the note's 'multi'), rather than ``w_i f(phi_i)`` with ``eps / w_i``.
+    symbolic_nodes : callable, optional
+        For a ``state_dependent`` rule, ``symbolic_nodes(N, layout_states, environment, z_lower,
+        z_upper) -> (nodes, weights)``: lists of floats or CasADi expressions of the node
+        heights [m], for :mod:`~tetherdrag_cli.physics.symbolic`. A rule the same for all states
+        needs none (its nodes are numbers).
+    description : str
+        One line for the documentation.
+    """
+
+    build: Callable[..., QuadratureRule]
+    evaluations: Callable[[int], int] = _one_per_element
+    state_dependent: bool = False
+    equal_elements: bool = False
+    symbolic_nodes: Callable[..., tuple[list[Any], list[Any]]] | None = None
+    description: str = ""
+
+    @property
+    def exportable(self) -> bool:
+        """Whether the CasADi export covers the rule (fixed nodes, or moving ones it can build)."""
+        return not self.state_dependent or self.symbolic_nodes is not None
+
+    def __call__(
+        self, n_elements: int, states: SegmentStates | None = None, environment: Any = None
+    ) -> QuadratureRule:
+        """The rule for ``N = n_elements`` (and, if it is state dependent, these states)."""
+        if self.state_dependent:
+            return self.build(n_elements, states, environment)
+        return self.build(n_elements)
+
+
+def graded_symbolic_nodes(
+    n_elements: int, layout_states: SegmentStates, environment: Any, z_lower: Any, z_upper: Any
+) -> tuple[list[Any], list[Any]]:
+    """The graded rule's nodes and weights with panel ends that move with the heights [m].
+
+    The panel structure (which kinks of the wind the segment crosses, the node count of each
+    panel, which end is graded) is that of the first state of ``layout_states``; the panel ends
+    are the kink heights' positions ``(h - z_lower) / (z_upper - z_lower)``, so that the nodes
+    follow the state as long as it keeps that structure. ``z_lower``, ``z_upper`` may be
+    numbers or symbolic expressions (CasADi's ``SX``).
+    """
+    layout = graded_layout(n_elements, layout_states.take([0]), environment)
+    dz = z_upper - z_lower
+    # the panel ends: 0, the kinks the layout state crosses (moving with the state), 1
+    edges: list[Any] = [0.0]
+    for h in layout.cut_heights[0]:
+        if np.isfinite(h):
+            edges.append((float(h) - z_lower) / dz)
+    edges.append(1.0)
+    nodes: list[Any] = []
+    weights: list[Any] = []
+    present = [j for j in range(layout.counts.shape[1]) if layout.counts[0, j] > 0]
+    for panel, j in enumerate(present):
+        g, wg = panel_rule(int(layout.counts[0, j]), layout.grade_low[0, j], layout.grade_high[0, j])
+        a, b = edges[panel], edges[panel + 1]
+        width = b - a
+        nodes += [a + width * float(x) for x in np.ravel(g)]
+        weights += [width * float(w) for w in np.ravel(wg)]
+    return nodes, weights
+
+
+#: Quadrature rules by their case-file name (``[models] quadrature``), each a
+#: :class:`QuadratureEntry`; ``QUADRATURES.register(name, QuadratureEntry(...))`` adds one.
+QUADRATURES: Registry[QuadratureEntry] = Registry(
+    "quadrature",
+    {
+        "midpoint": QuadratureEntry(
+            midpoint_rule, equal_elements=True, description="the note's 'multi': N_E equal elements"
+        ),
+        "trapezoid": QuadratureEntry(
+            trapezoid_rule, _one_more, description="N intervals, N + 1 nodes (MoorDyn's node-based drag)"
+        ),
+        "gauss": QuadratureEntry(gauss_rule, description="Gauss-Legendre on [0, 1]"),
+        "graded": QuadratureEntry(
+            graded_rule,
+            state_dependent=True,
+            symbolic_nodes=graded_symbolic_nodes,
+            description="Gauss-Legendre panels split at the wind's kinks, graded towards the ground",
+        ),
+    },
+)
+#: The rules whose nodes depend on the state and the environment (a live view of the entries).
+STATE_DEPENDENT = QUADRATURES.names_where(lambda entry: entry.state_dependent)
 DEFAULT_QUADRATURE = "midpoint"
 
 
@@ -424,11 +533,9 @@ def quadrature_rule(
     >>> [quadrature_rule(q, 4).evaluations for q in ("midpoint", "trapezoid", "gauss")]
     [4, 5, 4]
     """
-    if name not in QUADRATURES:
-        raise ValueError(f"unknown quadrature {name!r}; known: {', '.join(QUADRATURES)}")
-    return QUADRATURES[name](n_elements, states, environment)
+    return QUADRATURES.known(name)(n_elements, states, environment)
 
 
 def evaluations(name: str, n_elements: int) -> int:
     """Drag evaluations per segment of the rule ``name`` built for ``N``: ``N + 1`` for the trapezoid."""
-    return n_elements + 1 if name == "trapezoid" else n_elements
+    return QUADRATURES.known(name).evaluations(n_elements)

@@ -5,9 +5,11 @@ Every rule is a pure function ``rule(load, axis) -> (upper, lower)`` of the segm
 and its vector ``t = q_u - q_l`` [m], all of shape (M, 3); it returns the node forces
 ``F_u``, ``F_l`` [N], shape (M, 3), in the earth frame.
 
-``SPLIT_RULES`` maps the names used in case files and on the command line to the functions,
-and ``RULE_PROMISES`` lists which criteria each rule is meant to satisfy (the check command of
-:mod:`tetherdrag_cli.studies.checks` tests them from first principles).
+``SPLIT_RULES`` maps the names used in case files and on the command line to a
+:class:`SplitEntry` each: the function, the criteria the rule is meant to satisfy (the check
+command of :mod:`tetherdrag_cli.studies.checks` tests them from first principles), whether it
+needs a tether frame, its code in the compiled loop and its CasADi form, if any. A new rule is
+a function and one ``SPLIT_RULES.register(name, SplitEntry(...))``.
 
 With ``tau = t x (M1 - D/2)`` the physical moment about the segment midpoint:
 
@@ -27,13 +29,16 @@ With ``tau = t x (M1 - D/2)`` the physical moment about the segment midpoint:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FrameUndefinedError
 from .elements import SegmentLoad
+from .registry import Registry
 
 Forces = tuple[NDArray[np.float64], NDArray[np.float64]]
 SplitRule = Callable[[SegmentLoad, NDArray[np.float64]], Forces]
@@ -208,26 +213,136 @@ def awebox_equivalent_split(load: SegmentLoad, axis: NDArray[np.float64]) -> For
     return half + offset, half - offset
 
 
-#: Split rules by name (``[models] rule``, ``--rule``).
-SPLIT_RULES: dict[str, SplitRule] = {
-    "equivalent": equivalent_split,
-    "document": document_split,
-    "lever": lever_split,
-    "half": half_split,
-    "awebox-equivalent": awebox_equivalent_split,
-}
+def _equivalent_symbolic(ca: Any, total: Any, first: Any, axis: Any) -> tuple[Any, Any]:
+    """:func:`equivalent_split` on CasADi 3-vectors: ``D/2 +- (tau x e)/L``, ``tau = t x (M1 - D/2)``."""
+    length = ca.sqrt(ca.dot(axis, axis))
+    tau = ca.cross(axis, first - 0.5 * total)
+    offset = ca.cross(tau, axis / length) / length
+    return 0.5 * total + offset, 0.5 * total - offset
 
-#: The criteria each rule is meant to satisfy: force sum, perpendicular moment, equal axial share.
-RULE_PROMISES: dict[str, frozenset[str]] = {
-    "equivalent": frozenset({"force", "moment", "axial"}),
-    "document": frozenset({"force", "moment", "axial"}),
-    "lever": frozenset({"force", "moment"}),
-    "half": frozenset({"force", "axial"}),
-    "awebox-equivalent": frozenset({"force", "moment", "axial"}),
-}
 
-#: The rules that need a tether frame, undefined for a tether parallel to y.
-FRAME_RULES = frozenset({"document", "awebox-equivalent"})
+def _lever_symbolic(ca: Any, total: Any, first: Any, axis: Any) -> tuple[Any, Any]:
+    """:func:`lever_split` on CasADi 3-vectors: ``M1`` and ``D - M1``."""
+    return first, total - first
+
+
+def _half_symbolic(ca: Any, total: Any, first: Any, axis: Any) -> tuple[Any, Any]:
+    """:func:`half_split` on CasADi 3-vectors: ``D/2`` to each node."""
+    return 0.5 * total, 0.5 * total
+
+
+#: The codes of the rules the compiled loop (:mod:`~tetherdrag_cli.physics.fast_kernel`)
+#: applies itself; a :class:`SplitEntry` may name one only if its function is that rule.
+FUSED_CODES = {"equivalent": 0, "lever": 1, "half": 2}
+
+
+@dataclass(frozen=True)
+class SplitEntry:
+    """What the code asks of a split rule (an entry of :data:`SPLIT_RULES`).
+
+    Parameters
+    ----------
+    function : callable
+        ``function(load, axis) -> (upper, lower)`` [N], as the rules of this module.
+    promises : frozenset of str
+        The criteria the rule is meant to satisfy, of ``"force"``, ``"moment"``, ``"axial"``
+        (the check command tests them: :mod:`tetherdrag_cli.studies.checks`).
+    needs_frame : bool
+        Whether the rule needs a tether frame, undefined for a tether parallel to y (it raises
+        :class:`~tetherdrag_cli.errors.FrameUndefinedError` there; batch names the row first).
+    fused_code : int, optional
+        The code of the same rule in the compiled loop (a value of :data:`FUSED_CODES`);
+        ``None``: the loop returns ``D`` and ``M1`` and ``function`` is applied to them.
+    symbolic : callable, optional
+        ``symbolic(ca, total, first_moment, axis) -> (upper, lower)`` on CasADi 3-vectors (``ca``
+        the casadi module), for the CasADi export; ``None``: not exported.
+    unexported_reason : str
+        Why the rule is not exported, added to the export's message.
+    power_match : str
+        When the node forces do the same work as the distributed drag, in words (the check
+        command reports it).
+    description : str
+        One line for the documentation.
+    """
+
+    function: SplitRule
+    promises: frozenset[str]
+    needs_frame: bool = False
+    fused_code: int | None = None
+    symbolic: Callable[..., tuple[Any, Any]] | None = None
+    unexported_reason: str = ""
+    power_match: str = "not stated"
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        unknown = set(self.promises) - {"force", "moment", "axial"}
+        if unknown:
+            raise ValueError(
+                f"a split rule promises force, moment or axial, not {', '.join(sorted(unknown))}"
+            )
+        if self.fused_code is not None and self.fused_code not in FUSED_CODES.values():
+            raise ValueError(f"fused_code {self.fused_code!r} is none of the compiled loop's {FUSED_CODES}")
+
+    @property
+    def exportable(self) -> bool:
+        """Whether the CasADi export covers the rule."""
+        return self.symbolic is not None
+
+    def __call__(self, load: SegmentLoad, axis: NDArray[np.float64]) -> Forces:
+        """The node forces of ``load`` on segments of vector ``axis`` [N]: ``function(load, axis)``."""
+        return self.function(load, axis)
+
+
+_ALL = frozenset({"force", "moment", "axial"})
+
+#: Split rules by name (``[models] rule``, ``--rule``), each a :class:`SplitEntry`;
+#: ``SPLIT_RULES.register(name, SplitEntry(...))`` adds one. ``SPLIT_RULES[name](load, axis)``
+#: applies the rule.
+SPLIT_RULES: Registry[SplitEntry] = Registry(
+    "split rule",
+    {
+        "equivalent": SplitEntry(
+            equivalent_split,
+            _ALL,
+            fused_code=FUSED_CODES["equivalent"],
+            symbolic=_equivalent_symbolic,
+            power_match="only when the segment length is constant, e.(dq_u - dq_l) = 0, or (M1 - D/2).e = 0",
+        ),
+        "document": SplitEntry(
+            document_split,
+            _ALL,
+            needs_frame=True,
+            unexported_reason="the note's eq. 14 verbatim fails the moment check",
+            power_match="not in general (the printed matrix does not reproduce the moment)",
+        ),
+        "lever": SplitEntry(
+            lever_split,
+            frozenset({"force", "moment"}),
+            fused_code=FUSED_CODES["lever"],
+            symbolic=_lever_symbolic,
+            power_match="always: F_u = M1 are the consistent nodal loads of the linear velocity field",
+        ),
+        "half": SplitEntry(
+            half_split,
+            frozenset({"force", "axial"}),
+            fused_code=FUSED_CODES["half"],
+            symbolic=_half_symbolic,
+            power_match="only when M1 = D/2 (N_E = 1, or drag symmetric about the midpoint)",
+        ),
+        "awebox-equivalent": SplitEntry(
+            awebox_equivalent_split,
+            _ALL,
+            needs_frame=True,
+            power_match="not in general (its matrix reverses one component of the moment)",
+        ),
+    },
+)
+
+#: The criteria each rule is meant to satisfy (a live view of the entries' ``promises``).
+RULE_PROMISES: Mapping[str, frozenset[str]] = SPLIT_RULES.attribute("promises")
+
+#: The rules that need a tether frame (a live view of the entries' ``needs_frame``).
+FRAME_RULES = SPLIT_RULES.names_where(lambda entry: entry.needs_frame)
 
 #: The rule used by 'single' and 'multi' unless a case or the command line says otherwise.
 DEFAULT_RULE = "equivalent"

@@ -33,11 +33,12 @@ from ..errors import TetherDragError
 from .drag_coefficient import AWEBOX_PIECES, AweboxPiecewise, ConstantDragCoefficient, TableCorrelation, White
 from .environment import Environment, IsaAir, LogWind, PowerWind, TableWind, UniformAir, UniformWind
 from .laws import CrossflowLaw, NormalLaw, NoteLaw
-from .quadrature import QUADRATURES, graded_layout, panel_rule, quadrature_rule
+from .quadrature import QUADRATURES
 from .segment import SegmentStates
+from .split import SPLIT_RULES
 
-#: The split rules the export offers.
-EXPORT_RULES = ("equivalent", "lever", "half")
+#: The split rules the export offers: those whose entry has a ``symbolic`` form (a live view).
+EXPORT_RULES = SPLIT_RULES.names_where(lambda entry: entry.exportable)
 #: Names of the function's inputs and outputs, in order.
 INPUTS = ("q_upper", "q_lower", "dq_upper", "dq_lower")
 OUTPUTS = ("F_upper", "F_lower")
@@ -163,7 +164,6 @@ def _density_force(
 
 
 def _nodes_and_weights(
-    ca: Any,
     quadrature: str,
     n: int,
     layout_states: SegmentStates | None,
@@ -171,29 +171,17 @@ def _nodes_and_weights(
     zl: Any,
     zu: Any,
 ) -> tuple[list[Any], list[Any], bool]:
-    """Nodes ``phi_i`` and weights ``w_i`` (floats, or SX for 'graded'), and whether midpoint."""
-    if quadrature != "graded":
-        rule = quadrature_rule(quadrature, n)
-        return [float(x) for x in rule.nodes], [float(w) for w in rule.weights], quadrature == "midpoint"
+    """Nodes ``phi_i`` and weights ``w_i`` (floats, or SX for a state-dependent rule), and
+    whether they are the note's equal elements (its entry's ``equal_elements``)."""
+    entry = QUADRATURES[quadrature]
+    if not entry.state_dependent:
+        rule = entry(n)
+        return [float(x) for x in rule.nodes], [float(w) for w in rule.weights], entry.equal_elements
+    if entry.symbolic_nodes is None:
+        raise UnsupportedExport(f"the {quadrature} rule's nodes depend on the state; it is not exported")
     if layout_states is None:
-        raise UnsupportedExport("the graded rule needs the state it is laid out for ([segment])")
-    layout = graded_layout(n, layout_states.take([0]), environment)
-    dz = zu - zl
-    # the panel ends: 0, the kinks the layout state crosses (moving with the state), 1
-    edges: list[Any] = [0.0]
-    for h in layout.cut_heights[0]:
-        if np.isfinite(h):
-            edges.append((float(h) - zl) / dz)
-    edges.append(1.0)
-    nodes: list[Any] = []
-    weights: list[Any] = []
-    present = [j for j in range(layout.counts.shape[1]) if layout.counts[0, j] > 0]
-    for panel, j in enumerate(present):
-        g, wg = panel_rule(int(layout.counts[0, j]), layout.grade_low[0, j], layout.grade_high[0, j])
-        a, b = edges[panel], edges[panel + 1]
-        width = b - a
-        nodes += [a + width * float(x) for x in np.ravel(g)]
-        weights += [width * float(w) for w in np.ravel(wg)]
+        raise UnsupportedExport(f"the {quadrature} rule needs the state it is laid out for ([segment])")
+    nodes, weights = entry.symbolic_nodes(n, layout_states, environment, zl, zu)
     return nodes, weights, False
 
 
@@ -238,17 +226,18 @@ def casadi_segment_function(
     ca = _casadi()
     if quadrature not in QUADRATURES:
         raise UnsupportedExport(f"unknown quadrature rule {quadrature!r}")
-    if rule not in EXPORT_RULES:
+    split = SPLIT_RULES.get(rule)
+    if split is None or split.symbolic is None:
+        reason = f" ({split.unexported_reason})" if split is not None and split.unexported_reason else ""
         raise UnsupportedExport(
-            f"the split rule {rule!r} is not exported; one of {', '.join(EXPORT_RULES)}"
-            + (" (the note's eq. 14 verbatim fails the moment check)" if rule == "document" else "")
+            f"the split rule {rule!r} is not exported; one of {', '.join(EXPORT_RULES)}{reason}"
         )
     cd_model = environment.drag_coefficient
     qu, ql, vu, vl = (ca.SX.sym(s, 3) for s in INPUTS)
     t = qu - ql
     dv = vu - vl
     nodes, weights, midpoint = _nodes_and_weights(
-        ca, quadrature, n_elements, layout_states, environment, ql[2], qu[2]
+        quadrature, n_elements, layout_states, environment, ql[2], qu[2]
     )
     total = ca.SX.zeros(3)
     first = ca.SX.zeros(3)
@@ -265,13 +254,5 @@ def casadi_segment_function(
         drag = f / n_elements if midpoint else f * w
         total = total + drag
         first = first + phi * drag
-    if rule == "lever":
-        upper, lower = first, total - first
-    elif rule == "half":
-        upper, lower = 0.5 * total, 0.5 * total
-    else:  # equivalent: F = D/2 +- (tau x e)/L, tau = t x (M1 - D/2)
-        length = ca.sqrt(ca.dot(t, t))
-        tau = ca.cross(t, first - 0.5 * total)
-        offset = ca.cross(tau, t / length) / length
-        upper, lower = 0.5 * total + offset, 0.5 * total - offset
+    upper, lower = split.symbolic(ca, total, first, t)
     return ca.Function(name, [qu, ql, vu, vl], [upper, lower], list(INPUTS), list(OUTPUTS))

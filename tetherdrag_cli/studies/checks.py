@@ -22,7 +22,8 @@ with ``P_perp`` the projection perpendicular to the tether, ``e = t / L`` the un
 ``phi``, so its norm is largest at a node). All residuals are dimensionless.
 
 Which criteria a rule is meant to satisfy is part of its definition
-(:data:`~tetherdrag_cli.physics.split.RULE_PROMISES`): a rule passes when each criterion it promises is
+(the ``promises`` of its entry of :data:`~tetherdrag_cli.physics.split.SPLIT_RULES`): a rule passes
+when each criterion it promises is
 within its tolerance. No rule promises the power; it is reported, and :data:`POWER_MATCH` says
 when each rule matches it.
 
@@ -57,7 +58,7 @@ misses the moment, which it does not promise:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,7 +71,7 @@ from ..physics.environment import Environment
 from ..physics.finite import require_finite
 from ..physics.quadrature import DEFAULT_QUADRATURE, quadrature_rule
 from ..physics.segment import SegmentStates
-from ..physics.split import RULE_PROMISES, SPLIT_RULES
+from ..physics.split import SPLIT_RULES
 
 #: The criteria a split rule may promise, in the order they are reported.
 CRITERIA = ("force", "moment", "axial")
@@ -79,14 +80,9 @@ CRITERIA = ("force", "moment", "axial")
 #: hundreds of elements; the failures they are meant to catch are of order 1e-3 to 1.
 DEFAULT_TOLERANCE = 1e-9
 
-#: When the node forces of each rule do the same work as the distributed drag (module docstring).
-POWER_MATCH: dict[str, str] = {
-    "equivalent": "only when the segment length is constant, e.(dq_u - dq_l) = 0, or (M1 - D/2).e = 0",
-    "document": "not in general (the printed matrix does not reproduce the moment)",
-    "lever": "always: F_u = M1 are the consistent nodal loads of the linear velocity field",
-    "half": "only when M1 = D/2 (N_E = 1, or drag symmetric about the midpoint)",
-    "awebox-equivalent": "not in general (its matrix reverses one component of the moment)",
-}
+#: When the node forces of each rule do the same work as the distributed drag (module docstring):
+#: a live view of the split rules' ``power_match``.
+POWER_MATCH: Mapping[str, str] = SPLIT_RULES.attribute("power_match")
 
 
 @dataclass(frozen=True)
@@ -199,7 +195,7 @@ class RuleCheck:
     rule : str
         The rule's name (a key of ``SPLIT_RULES``).
     promises : frozenset of str
-        The criteria the rule is meant to satisfy (``RULE_PROMISES``).
+        The criteria the rule is meant to satisfy (its entry's ``promises``).
     upper, lower : ndarray, shape (M, 3)
         Node forces ``F_u``, ``F_l`` [N]; NaN where the rule is undefined.
     force_residual, moment_residual, axial_residual, power_residual : ndarray, shape (M,)
@@ -412,8 +408,7 @@ def check_rule(
     -------
     RuleCheck
     """
-    if rule not in SPLIT_RULES:
-        raise ValueError(f"unknown split rule {rule!r}; known: {', '.join(SPLIT_RULES)}")
+    entry = SPLIT_RULES.known(rule)
     tolerances = tolerances or Tolerances()
     upper, lower, defined, message = _apply(rule, distributed.load, states.axis)
     residuals = node_residuals(states, upper, lower, distributed.total, distributed.moment, distributed.power)
@@ -421,7 +416,7 @@ def check_rule(
     power = np.where(defined, residuals["power"], np.nan)
     return RuleCheck(
         rule=rule,
-        promises=RULE_PROMISES[rule],
+        promises=entry.promises,
         upper=upper,
         lower=lower,
         force_residual=force,
@@ -441,7 +436,7 @@ def check_states(
     n_elements: int,
     epsilon: float = 1e-6,
     tolerances: Tolerances | None = None,
-    rules: Sequence[str] = tuple(SPLIT_RULES),
+    rules: Sequence[str] | None = None,
     quadrature: str = DEFAULT_QUADRATURE,
 ) -> CheckResult:
     """Check every split rule on the same ``N_E``-element drag of ``M`` states.
@@ -458,8 +453,8 @@ def check_states(
         Smooth-norm parameter [m/s, m].
     tolerances : Tolerances, optional
         Pass/fail tolerances [-]; default 1e-9 each.
-    rules : sequence of str
-        The rules to check (keys of ``SPLIT_RULES``); default all.
+    rules : sequence of str, optional
+        The rules to check (keys of ``SPLIT_RULES``); default all, registered ones included.
     quadrature : str
         Quadrature rule of the drag (a key of ``QUADRATURES``); default the midpoint rule.
 
@@ -469,7 +464,8 @@ def check_states(
     """
     tolerances = tolerances or Tolerances()
     distributed = distributed_load(states, environment, n_elements, epsilon, quadrature)
-    checks = {name: check_rule(name, states, distributed, tolerances) for name in rules}
+    names = tuple(SPLIT_RULES) if rules is None else rules
+    checks = {name: check_rule(name, states, distributed, tolerances) for name in names}
     return CheckResult(states, epsilon, distributed, checks, tolerances)
 
 

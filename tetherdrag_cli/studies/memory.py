@@ -11,19 +11,16 @@ line, a request whose single state does not fit :data:`MEMORY_LIMIT`.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from ..errors import InputError
 from ..physics.environment import Environment
-from ..physics.fast import model_forces, state_rows
-from ..physics.models import MODEL_NAMES, Evaluation, NodeForces, evaluate_states
-from ..physics.quadrature import DEFAULT_QUADRATURE, QuadratureRule, quadrature_rule
+from ..physics.fast import forces_with, state_rows
+from ..physics.models import Evaluation, ModelOptions, NodeForces, evaluate_with
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
-from ..physics.split import DEFAULT_RULE
 
 #: Peak bytes per state and element of ``evaluate_states`` (measured with tracemalloc: about
 #: 180 B on numpy 2; rounded up for a margin; tests/test_outputs.py checks it bounds the peak).
@@ -98,91 +95,39 @@ def _join(parts: list[Any]) -> Any:
     return first
 
 
-def _rule(
-    quadrature: str, n_elements: int, states: SegmentStates, environment: Environment
-) -> QuadratureRule | None:
-    """The rule for these states (``None``, the note's midpoint, for the default)."""
-    if quadrature == DEFAULT_QUADRATURE:
-        return None
-    return quadrature_rule(quadrature, n_elements, states, environment)
-
-
-def _chunk_forces(
-    states: SegmentStates,
-    environment: Environment,
-    n_elements: int,
-    epsilon: float,
-    rule: str,
-    models: Sequence[str],
-    quadrature: str,
-) -> dict[str, NodeForces]:
-    """:func:`~tetherdrag_cli.physics.fast.model_forces` on one run of states, its rule built for them."""
-    return model_forces(
-        states,
-        environment,
-        n_elements,
-        epsilon,
-        rule,
-        models,
-        _rule(quadrature, n_elements, states, environment),
-    )
-
-
 def model_forces_in_chunks(
     states: SegmentStates,
     environment: Environment,
-    n_elements: int,
-    epsilon: float = 1e-6,
-    rule: str = DEFAULT_RULE,
-    models: Sequence[str] = MODEL_NAMES,
+    options: ModelOptions,
     per_call: int = ELEMENTS_PER_CALL,
-    quadrature: str = DEFAULT_QUADRATURE,
 ) -> dict[str, NodeForces]:
     """:func:`~tetherdrag_cli.physics.fast.model_forces` in runs of states of about ``per_call``
-    element evaluations each, so that a signal is handled between runs (the same numbers).
+    element evaluations each, so that a signal is handled between runs (the same numbers); the
+    quadrature rule of ``options`` is built for each run.
 
     Raises
     ------
     InputError
         When one state alone would exceed :data:`MEMORY_LIMIT` (:func:`check_memory`).
     """
-    check_memory(n_elements, "elements")
+    check_memory(options.n_elements, "elements")
     m = len(states)
-    step = max(1, per_call // max(n_elements, 1))
+    step = max(1, per_call // max(options.n_elements, 1))
     if step >= m:
-        return model_forces(
-            states,
-            environment,
-            n_elements,
-            epsilon,
-            rule,
-            models,
-            _rule(quadrature, n_elements, states, environment),
-        )
+        return forces_with(states, environment, options)
     parts = [
-        _chunk_forces(
-            state_rows(states, start, start + step),
-            environment,
-            n_elements,
-            epsilon,
-            rule,
-            models,
-            quadrature,
-        )
+        forces_with(state_rows(states, start, start + step), environment, options)
         for start in range(0, m, step)
     ]
-    return {name: _join([p[name] for p in parts]) for name in models}
+    return {name: _join([p[name] for p in parts]) for name in options.models}
 
 
 def evaluate_in_chunks(
     states: SegmentStates,
     environment: Environment,
-    n_elements: int,
-    epsilon: float = 1e-6,
-    rule: str = DEFAULT_RULE,
+    options: ModelOptions,
     rtol: float = DEFAULT_RTOL,
     budget: int = CHUNK_BYTES,
-    quadrature: str = DEFAULT_QUADRATURE,
 ) -> Evaluation:
     """:func:`~tetherdrag_cli.physics.models.evaluate_states` in chunks of states that fit ``budget``.
 
@@ -196,23 +141,13 @@ def evaluate_in_chunks(
     InputError
         When one state alone would exceed :data:`MEMORY_LIMIT` (:func:`check_memory`).
     """
-    check_memory(n_elements, "elements")
+    check_memory(options.n_elements, "elements")
     m = len(states)
-    step = chunk_states(n_elements, budget)
+    step = chunk_states(options.n_elements, budget)
     if step >= m:
-        return evaluate_states(
-            states, environment, n_elements, epsilon, rule, rtol=rtol, quadrature=quadrature
-        )
+        return evaluate_with(states, environment, options, rtol=rtol)
     parts = [
-        evaluate_states(
-            state_rows(states, start, start + step),
-            environment,
-            n_elements,
-            epsilon,
-            rule,
-            rtol=rtol,
-            quadrature=quadrature,
-        )
+        evaluate_with(state_rows(states, start, start + step), environment, options, rtol=rtol)
         for start in range(0, m, step)
     ]
     return dataclasses.replace(_join(parts), states=states)

@@ -22,6 +22,7 @@ from ..physics.models import (
     MODEL_NAMES,
     QUANTITIES,
     Evaluation,
+    ModelOptions,
     NodeForces,
     normalised_errors,
 )
@@ -218,7 +219,7 @@ def _sweep(
     def worst(k: int) -> dict[str, float]:
         if k not in cache:
             forces = model_forces_in_chunks(
-                states, case.environment, k, case.epsilon, rule, ["multi"], quadrature=case.quadrature
+                states, case.environment, ModelOptions(k, case.epsilon, rule, ("multi",), case.quadrature)
             )["multi"]
             err = normalised_errors(forces, reference, states.length)
             out = {q: float(np.nanmax(err[q])) for q in QUANTITIES}
@@ -230,7 +231,7 @@ def _sweep(
     max_error = {q: [worst(k)[q] for k in ns] for q in NEEDED_QUANTITIES}
     # The order predicted at the worst instant of the finest point.
     forces = model_forces_in_chunks(
-        states, case.environment, ns[-1], case.epsilon, rule, ["multi"], quadrature=case.quadrature
+        states, case.environment, ModelOptions(ns[-1], case.epsilon, rule, ("multi",), case.quadrature)
     )["multi"]
     err = normalised_errors(forces, reference, states.length)
     at = int(np.nanargmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
@@ -307,7 +308,10 @@ def analyse_segment(
         # In chunks of instants that fit the memory budget: N_E = 10^6 over 400 instants in one
         # call would need about 95 GiB of temporaries.
         ev = evaluate_in_chunks(
-            states, case.environment, n, case.epsilon, used_rule, rtol=rtol, quadrature=case.quadrature
+            states,
+            case.environment,
+            ModelOptions(n, case.epsilon, used_rule, quadrature=case.quadrature),
+            rtol,
         )
     except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
         raise FrameUndefinedError(f"{where}: {exc}") from None
@@ -328,9 +332,9 @@ def analyse_segment(
         if awebox_rule == "half" or (model == "multi" and used_rule == awebox_rule):
             forces = ev.models[model].forces
         else:
-            forces = model_forces_in_chunks(states, case.environment, n, case.epsilon, awebox_rule, [model])[
-                model
-            ]
+            forces = model_forces_in_chunks(
+                states, case.environment, ModelOptions(n, case.epsilon, awebox_rule, (model,))
+            )[model]
         deviation[awebox_model] = {
             side: float(np.max(np.linalg.norm(forces.get(side) - exported[side], axis=-1) / scale))
             for side in ("upper", "lower")
