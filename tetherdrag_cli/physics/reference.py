@@ -34,6 +34,7 @@ first (``docs/convergence.md``, "Features the reference splits at").
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -294,6 +295,55 @@ def _gauss_kronrod(
     return kronrod, err, absolute
 
 
+def _initial_intervals(
+    states: SegmentStates, environment: Environment
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """The intervals :func:`reference_load` starts from: state ``sid`` (K,), ends ``a``, ``b`` (K,) [-].
+
+    ``INITIAL_INTERVALS`` equal intervals per state, split at every feature the case defines
+    (the wind's kinks, and where Re meets a feature of C_D), built without a loop over states.
+    """
+    m = len(states)
+    kinks = kink_positions(states, environment)
+    fsid, fphi = reynolds_feature_positions(states, environment, kinks)
+    ksid, kphi = np.nonzero(~np.isnan(kinks))
+    equal = np.linspace(0.0, 1.0, INITIAL_INTERVALS + 1)
+    points_sid = np.concatenate([np.repeat(np.arange(m), len(equal)), ksid.astype(np.int64), fsid]).astype(
+        np.int64
+    )
+    points = np.concatenate([np.tile(equal, m), kinks[ksid, kphi], fphi])
+    order = np.lexsort((points, points_sid))
+    points_sid, points = points_sid[order], points[order]
+    pair = (points_sid[1:] == points_sid[:-1]) & (points[1:] > points[:-1])
+    return points_sid[:-1][pair], points[:-1][pair], points[1:][pair]
+
+
+def _bisect(
+    states: SegmentStates,
+    environment: Environment,
+    refine: NDArray[np.bool_],
+    intervals: tuple[NDArray[Any], ...],
+) -> tuple[NDArray[Any], ...]:
+    """The intervals ``(sid, a, b, value, err, absolute)`` with each ``refine`` one halved and
+    its halves evaluated (:func:`_gauss_kronrod`); the others kept, first."""
+    sid, a, b, value, err, absolute = intervals
+    mid = 0.5 * (a[refine] + b[refine])
+    psid = sid[refine]
+    csid = np.concatenate([psid, psid])
+    ca = np.concatenate([a[refine], mid])
+    cb = np.concatenate([mid, b[refine]])
+    cvalue, cerr, cabs = _gauss_kronrod(states, environment, csid, ca, cb)
+    keep = ~refine
+    return (
+        np.concatenate([sid[keep], csid]),
+        np.concatenate([a[keep], ca]),
+        np.concatenate([b[keep], cb]),
+        np.concatenate([value[keep], cvalue]),
+        np.concatenate([err[keep], cerr]),
+        np.concatenate([absolute[keep], cabs]),
+    )
+
+
 def reference_load(
     states: SegmentStates,
     environment: Environment,
@@ -341,22 +391,7 @@ def reference_load(
     (64.0, True)
     """
     m = len(states)
-    # Initial intervals: INITIAL_INTERVALS equal ones, split at every feature the case defines
-    # (the wind's kinks, and where Re meets a feature of C_D), built without a loop over states.
-    kinks = kink_positions(states, environment)
-    fsid, fphi = reynolds_feature_positions(states, environment, kinks)
-    ksid, kphi = np.nonzero(~np.isnan(kinks))
-    equal = np.linspace(0.0, 1.0, INITIAL_INTERVALS + 1)
-    points_sid = np.concatenate([np.repeat(np.arange(m), len(equal)), ksid.astype(np.int64), fsid]).astype(
-        np.int64
-    )
-    points = np.concatenate([np.tile(equal, m), kinks[ksid, kphi], fphi])
-    order = np.lexsort((points, points_sid))
-    points_sid, points = points_sid[order], points[order]
-    pair = (points_sid[1:] == points_sid[:-1]) & (points[1:] > points[:-1])
-    sid = points_sid[:-1][pair]
-    a = points[:-1][pair]
-    b = points[1:][pair]
+    sid, a, b = _initial_intervals(states, environment)
     value, err, absolute = _gauss_kronrod(states, environment, sid, a, b)
 
     done_value = np.zeros((m, 6))
@@ -390,19 +425,9 @@ def reference_load(
             refine = refine[keep]
         if not refine.any():
             break
-        mid = 0.5 * (a[refine] + b[refine])
-        psid = sid[refine]
-        csid = np.concatenate([psid, psid])
-        ca = np.concatenate([a[refine], mid])
-        cb = np.concatenate([mid, b[refine]])
-        cvalue, cerr, cabs = _gauss_kronrod(states, environment, csid, ca, cb)
-        keep = ~refine
-        sid = np.concatenate([sid[keep], csid])
-        a = np.concatenate([a[keep], ca])
-        b = np.concatenate([b[keep], cb])
-        value = np.concatenate([value[keep], cvalue])
-        err = np.concatenate([err[keep], cerr])
-        absolute = np.concatenate([absolute[keep], cabs])
+        sid, a, b, value, err, absolute = _bisect(
+            states, environment, refine, (sid, a, b, value, err, absolute)
+        )
 
     scale = np.linalg.norm(done_value[:, :3], axis=-1)
     with np.errstate(divide="ignore", invalid="ignore"):

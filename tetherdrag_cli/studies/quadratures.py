@@ -100,7 +100,7 @@ def _cheapest(studies: dict[str, Convergence], tolerance: float) -> Cheapest:
 def compare_quadratures(
     states: SegmentStates,
     environment: Environment,
-    quadratures: Sequence[str] = tuple(QUADRATURES),
+    quadratures: Sequence[str] | None = None,
     n_elements: Sequence[int] = COMPARISON_ELEMENTS,
     epsilon: float = 1e-6,
     rule: str = DEFAULT_RULE,
@@ -111,8 +111,8 @@ def compare_quadratures(
     """Sweep ``N`` of every rule in ``quadratures`` on one segment state and compare them.
 
     Parameters as :func:`~tetherdrag_cli.studies.convergence.convergence_study`, with
-    ``quadratures`` the rules (keys of ``QUADRATURES``); ``progress`` is called as
-    ``progress(done, total)`` over all rules' sweeps.
+    ``quadratures`` the rules (keys of ``QUADRATURES``; default all, registered ones included);
+    ``progress`` is called as ``progress(done, total)`` over all rules' sweeps.
 
     Examples
     --------
@@ -128,9 +128,9 @@ def compare_quadratures(
     >>> round(float(c.studies["midpoint"].sweep.error["total"][4]), 12)
     0.01
     """
-    unknown = [q for q in quadratures if q not in QUADRATURES]
-    if unknown:
-        raise ValueError(f"unknown quadrature {unknown[0]!r}; known: {', '.join(QUADRATURES)}")
+    quadratures = tuple(QUADRATURES) if quadratures is None else tuple(quadratures)
+    for name in quadratures:
+        QUADRATURES.known(name)
     ns = sorted({1, *(int(n) for n in n_elements)})
     total = len(ns) * len(quadratures)
     studies: dict[str, Convergence] = {}
