@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import WINDS, make_env, random_states
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
@@ -159,13 +159,11 @@ vec = st.tuples(finite, finite, finite)
 @given(qu=vec, ql=vec, vu=vec, vl=vec, n=st.integers(1, 50))
 def test_invariants_hypothesis(qu, ql, vu, vl, n) -> None:
     t = np.subtract(qu, ql)
-    if np.linalg.norm(t) < 1e-3:
-        return
+    assume(np.linalg.norm(t) >= 1e-3)
     states = SegmentStates.from_arrays(qu, ql, vu, vl, 0.004)
     load = element_load(states, make_env(WINDS["uniform"]), n, 1e-6)
     scale = np.linalg.norm(load.total)
-    if scale < 1e-9:
-        return
+    assume(scale >= 1e-9)
     for name, rule in SPLIT_RULES.items():
         if name == "document":
             continue
