@@ -387,14 +387,24 @@ def evaluate_states(
         ``M`` segment states.
     environment : Environment
         Wind, air and drag-coefficient models.
-    n_elements, epsilon, rule, models, quadrature
-        As :class:`ModelOptions` (``quadrature=None``: the midpoint rule, the note's 'multi').
+    n_elements : int
+        ``N_E`` of 'multi'.
+    epsilon : float
+        Smooth-norm parameter of the element models [m/s, m].
+    rule : str
+        Split rule of 'single' and 'multi' (a key of ``SPLIT_RULES``).
+    models : sequence of str
+        Which of 'split', 'single', 'multi' to evaluate.
     reference : bool
         Whether to compute the reference and the errors against it.
     rtol : float
         Relative tolerance of the reference [-].
     estimates : sequence of str
         Which of ``ESTIMATES`` to evaluate (default: all).
+    quadrature : str or QuadratureRule, optional
+        The quadrature rule of 'multi': a name of ``QUADRATURES`` (built for ``n_elements`` and,
+        for 'graded', these states), or a rule already built for them. Default: the midpoint
+        rule, the note's 'multi'.
 
     Returns
     -------

@@ -18,6 +18,12 @@ the moment and every split rule follow (:mod:`tetherdrag_cli.physics.split`). A 
 
 The length smoothing of node ``i`` (the perpendicular length's smoothing of the note's eq. 9,
 scaled to the whole segment) is ``eps / w_i``: ``N_E eps`` for the midpoint rule, as the note.
+
+Each rule is a :class:`QuadratureEntry` of the registry ``QUADRATURES``: its builder and what
+the rest of the code asks of it (evaluations per ``N``, whether its nodes depend on the state,
+whether it is the note's equal elements, its nodes for the CasADi export). A new rule is a
+function ``N -> QuadratureRule`` and one ``QUADRATURES.register(name, QuadratureEntry(...))``:
+case files, the numpy path, the compiled loop, the checks and the export then take it by name.
 """
 
 from __future__ import annotations
@@ -100,8 +106,8 @@ class QuadratureRule:
     def length_smoothing(self, epsilon: float) -> float | NDArray[np.float64]:
         """Smoothing of the perpendicular length at each node, ``eps / w_i`` [m].
 
-        ``N_E eps`` (a float, computed as such) for the midpoint rule (:attr:`equal_elements`), as the note's eq. (9)
-        scaled to the whole segment: the element of length ``w_i L`` carries
+        ``N_E eps`` (a float, computed as such) for the midpoint rule (:attr:`equal_elements`), as
+        the note's eq. (9) scaled to the whole segment: the element of length ``w_i L`` carries
         ``sqrt((w_i l_perp)^2 + eps^2) = w_i sqrt(l_perp^2 + (eps / w_i)^2)``.
         """
         if self.equal_elements:
@@ -442,8 +448,6 @@ class QuadratureEntry:
         z_upper) -> (nodes, weights)``: lists of floats or CasADi expressions of the node
         heights [m], for :mod:`~tetherdrag_cli.physics.symbolic`. A rule the same for all states
         needs none (its nodes are numbers).
-    description : str
-        One line for the documentation.
     """
 
     build: Callable[..., QuadratureRule]
@@ -451,7 +455,6 @@ class QuadratureEntry:
     state_dependent: bool = False
     equal_elements: bool = False
     symbolic_nodes: Callable[..., tuple[list[Any], list[Any]]] | None = None
-    description: str = ""
 
     @property
     def exportable(self) -> bool:
@@ -503,19 +506,10 @@ def graded_symbolic_nodes(
 QUADRATURES: Registry[QuadratureEntry] = Registry(
     "quadrature",
     {
-        "midpoint": QuadratureEntry(
-            midpoint_rule, equal_elements=True, description="the note's 'multi': N_E equal elements"
-        ),
-        "trapezoid": QuadratureEntry(
-            trapezoid_rule, _one_more, description="N intervals, N + 1 nodes (MoorDyn's node-based drag)"
-        ),
-        "gauss": QuadratureEntry(gauss_rule, description="Gauss-Legendre on [0, 1]"),
-        "graded": QuadratureEntry(
-            graded_rule,
-            state_dependent=True,
-            symbolic_nodes=graded_symbolic_nodes,
-            description="Gauss-Legendre panels split at the wind's kinks, graded towards the ground",
-        ),
+        "midpoint": QuadratureEntry(midpoint_rule, equal_elements=True),
+        "trapezoid": QuadratureEntry(trapezoid_rule, _one_more),
+        "gauss": QuadratureEntry(gauss_rule),
+        "graded": QuadratureEntry(graded_rule, state_dependent=True, symbolic_nodes=graded_symbolic_nodes),
     },
 )
 #: The rules whose nodes depend on the state and the environment (a live view of the entries).

@@ -261,8 +261,6 @@ class SplitEntry:
     power_match : str
         When the node forces do the same work as the distributed drag, in words (the check
         command reports it).
-    description : str
-        One line for the documentation.
     """
 
     function: SplitRule
@@ -272,7 +270,6 @@ class SplitEntry:
     symbolic: Callable[..., tuple[Any, Any]] | None = None
     unexported_reason: str = ""
     power_match: str = "not stated"
-    description: str = ""
 
     def __post_init__(self) -> None:
         unknown = set(self.promises) - {"force", "moment", "axial"}
