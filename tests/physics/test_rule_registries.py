@@ -190,3 +190,27 @@ def test_a_copy_of_the_lever_rule_in_the_compiled_loop_and_the_checks(copied_lev
     assert check.promises == frozenset({"force", "moment"})
     assert [check.status(i) for i in range(len(states))] == ["pass"] * len(states)
     assert_array_equal(check.moment_residual, result.rules["lever"].moment_residual)
+
+
+def test_the_old_names_are_live_views_of_the_entries(simpson: str, copied_lever: str) -> None:
+    # RULE_PROMISES, FRAME_RULES, EXPORT_RULES, POWER_MATCH and STATE_DEPENDENT are read from
+    # the entries on every use: a registered rule appears in them with what its entry says
+    from tetherdrag_cli.physics.quadrature import STATE_DEPENDENT
+    from tetherdrag_cli.physics.split import FRAME_RULES, RULE_PROMISES
+    from tetherdrag_cli.physics.symbolic import EXPORT_RULES, UnsupportedExport, casadi_segment_function
+    from tetherdrag_cli.studies.checks import POWER_MATCH
+
+    assert RULE_PROMISES[copied_lever] == frozenset({"force", "moment"}) and len(RULE_PROMISES) == 6
+    assert POWER_MATCH[copied_lever] == "not stated"
+    assert copied_lever not in FRAME_RULES and set(FRAME_RULES) == {"document", "awebox-equivalent"}
+    assert list(EXPORT_RULES) == ["equivalent", "lever", "half"] and len(EXPORT_RULES) == 3
+    assert list(STATE_DEPENDENT) == ["graded"] and simpson not in STATE_DEPENDENT
+    assert repr(FRAME_RULES) == "{'document', 'awebox-equivalent'}" and "simpson" in repr(QUADRATURES)
+    assert QUADRATURES[simpson].exportable and not SPLIT_RULES[copied_lever].exportable
+    pytest.importorskip("casadi")
+    with pytest.raises(
+        UnsupportedExport, match="'lever-copy' is not exported; one of equivalent, lever, half$"
+    ):
+        casadi_segment_function(ENV, 0.005, 1e-6, simpson, 4, rule=copied_lever)
+    with pytest.raises(ValueError, match="unknown split rule 'lever-cpy'; known: .*, lever-copy"):
+        ModelOptions(4, rule="lever-cpy")
