@@ -4,6 +4,11 @@ Every key, unit, default and range is documented in ``docs/case-format.md``. Val
 strict: an unknown key, a missing key, a wrong type, a vector that is not three finite numbers,
 a value out of range, or a TOML syntax error raises :class:`~tetherdrag_cli.errors.InputError`
 naming the file and the key.
+
+The models' own keys are read by the readers their registries give (``WIND_PROFILES``,
+``AIR_MODELS``, ``CORRELATIONS``, ``DRAG_LAWS`` in :mod:`tetherdrag_cli.physics`), looked up
+when a case is read: :class:`_Table` is the :class:`~tetherdrag_cli.physics.registry.CaseTable`
+they read from, and this module only dispatches.
 """
 
 from __future__ import annotations
@@ -17,30 +22,18 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, did_you_mean
-from ..physics.drag_coefficient import (
-    CORRELATIONS,
-    AweboxPiecewise,
-    ConstantDragCoefficient,
-    DragCoefficientModel,
-    TableCorrelation,
-    White,
-)
+from ..physics.drag_coefficient import read_drag_coefficient
 from ..physics.environment import (
     AIR_MODELS,
+    MAX_ISA_HEIGHT,  # noqa: F401  (named here too: docs/case-format.md, tests)
     WIND_PROFILES,
     AirModel,
-    DragLaw,
     Environment,
-    IsaAir,
-    LogWind,
-    PowerWind,
-    TableWind,
-    UniformAir,
-    UniformWind,
     WindProfile,
 )
-from ..physics.laws import DRAG_LAWS, CrossflowLaw, NormalLaw, NoteLaw
+from ..physics.laws import DRAG_LAWS
 from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES
+from ..physics.registry import non_negative, positive
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 from .inputs import MAX_CASE_BYTES, read_input_text
@@ -83,9 +76,6 @@ MAX_COORDINATE = 1e5
 MAX_SPEED = 1e3
 #: Shortest segment accepted [m].
 MIN_SEGMENT_LENGTH = 1e-3
-#: Highest node with ``[air] model = "isa"`` [m]: the troposphere's temperature falls to 28 K at
-#: 40 km and to zero at 44.3 km, where its density and viscosity stop being numbers.
-MAX_ISA_HEIGHT = 4e4
 
 #: The hard range of every number of a case file, by its key as error messages name it (a value
 #: outside is an error). Vectors: each component; ``[drag] points``: (Re, C_D) by column.
@@ -357,6 +347,24 @@ class _Table:
             values = [float(v) for v in row] if isinstance(row, tuple) else [float(row)]
             self.check_range(key, values, k + 1)
 
+    def increasing(self, key: str, values: list[float], unit: str) -> None:
+        """Raise unless ``values`` (of ``key``, in ``unit``) are strictly increasing."""
+        for k in range(1, len(values)):
+            if not values[k] > values[k - 1]:
+                raise self.error(
+                    key,
+                    f"must be strictly increasing: entry {k + 1} ({values[k]:g} {unit}) "
+                    f"follows {values[k - 1]:g} {unit}",
+                )
+
+    def wind_csv(self, key: str) -> tuple[list[float], list[tuple[float, ...]], bool]:
+        """The wind CSV file named by ``key``, relative to the case file (:func:`read_wind_csv`);
+        the file is remembered as one of the case's inputs."""
+        name = self.string(key)
+        base = Path(self.source).parent
+        self.files.append(str(base / name))
+        return read_wind_csv(base / name, self)
+
     def reject(self, key: str, why: str) -> None:
         """Raise if ``key`` is present: it is not used in this configuration."""
         if key in self.data:
@@ -395,24 +403,6 @@ def _check_list(table: _Table, key: str, value: list[Any], min_length: int) -> N
         bad = [k for k, v in enumerate(value) if not math.isfinite(v)]
         if bad:
             raise table.error(key, f"entry {bad[0] + 1}: must be finite, got {value[bad[0]]}")
-
-
-def _increasing(table: _Table, key: str, values: list[float], unit: str) -> None:
-    for k in range(1, len(values)):
-        if not values[k] > values[k - 1]:
-            raise table.error(
-                key,
-                f"must be strictly increasing: entry {k + 1} ({values[k]:g} {unit}) "
-                f"follows {values[k - 1]:g} {unit}",
-            )
-
-
-def _positive(x: float) -> bool:
-    return x > 0.0
-
-
-def _non_negative(x: float) -> bool:
-    return x >= 0.0
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -461,7 +451,7 @@ def _segment(top: _Table, require_nodes: bool) -> tuple[SegmentStates | None, fl
     seg = top.table("segment", required=False)
     if seg is None:
         return None, None
-    diameter = seg.number("diameter", check=_positive, expect="> 0 (metres)")
+    diameter = seg.number("diameter", check=positive, expect="> 0 (metres)")
     if not require_nodes and not seg.has("upper") and not seg.has("lower"):
         seg.seen.update(("upper", "lower"))  # absent, but what a misspelt key may have meant
         seg.finish()
@@ -477,42 +467,6 @@ def _segment(top: _Table, require_nodes: bool) -> tuple[SegmentStates | None, fl
             "upper", f"segment of length {length:g} m: must be at least {MIN_SEGMENT_LENGTH:g} m long"
         )
     return SegmentStates.from_arrays(qu, ql, vu, vl, diameter), diameter
-
-
-#: Keys of the parametric profiles (uniform, power, log); not used by the table profile.
-_PARAMETRIC_WIND_KEYS = ("speed", "reference_height", "roughness", "exponent")
-#: Keys of the table profile; not used by the others.
-_TABLE_WIND_KEYS = ("heights", "speeds", "velocities", "file")
-
-
-def _direction(wind: _Table) -> tuple[float, float, float]:
-    direction = wind.vector("direction", (1.0, 0.0, 0.0))
-    norm = math.hypot(*direction)
-    if norm == 0.0:
-        raise wind.error("direction", "must not be the zero vector")
-    if abs(direction[2]) > 1e-12 * norm:
-        raise wind.error("direction", f"must be horizontal (z component 0), got {list(direction)}")
-    return (direction[0] / norm, direction[1] / norm, 0.0)
-
-
-def _parametric_wind(wind: _Table, profile: str) -> WindProfile:
-    for key in _TABLE_WIND_KEYS:
-        wind.reject(key, "used only with profile = 'table'")
-    speed = wind.number("speed", check=_non_negative, expect=">= 0 (m/s)")
-    z_ref = wind.number("reference_height", 10.0, _positive, "> 0 (metres)")
-    roughness = wind.number("roughness", 0.1, _positive, "> 0 (metres)")
-    exponent = wind.number("exponent", 0.15, lambda a: 0.0 <= a < 1.0, "in [0, 1)")
-    unit = _direction(wind)
-    if profile == "uniform":
-        return UniformWind(speed, unit)
-    if profile == "power":
-        return PowerWind(speed, z_ref, exponent, unit)
-    if roughness >= z_ref:
-        raise wind.error(
-            "roughness",
-            f"must be below reference_height ({z_ref:g} m) for the log profile, got {roughness:g}",
-        )
-    return LogWind(speed, z_ref, roughness, unit)
 
 
 #: Column headers of a wind-profile CSV file, by what they give.
@@ -582,157 +536,20 @@ def read_wind_csv(path: Path, wind: _Table) -> tuple[list[float], list[tuple[flo
     return heights, rows, header == CSV_VECTOR_HEADER
 
 
-def _table_wind(wind: _Table) -> WindProfile:
-    for key in _PARAMETRIC_WIND_KEYS:
-        wind.reject(key, "not used by the table profile (give heights and speeds or velocities)")
-    given = [key for key in ("speeds", "velocities", "file") if wind.has(key)]
-    if len(given) != 1:
-        raise wind.error(
-            "profile",
-            "the table profile needs exactly one of speeds, velocities or file"
-            + (f", got {' and '.join(given)}" if given else ""),
-        )
-    unit = _direction(wind)
-    if given == ["file"]:
-        wind.reject("heights", "not used with file (the file gives the heights)")
-        name = wind.string("file")
-        base = Path(wind.source).parent
-        wind.files.append(str(base / name))
-        heights, rows, vectors = read_wind_csv(base / name, wind)
-        if vectors:
-            wind.reject("direction", "not used with a file of wind vectors (wind_x, wind_y, wind_z)")
-            return TableWind(tuple(heights), tuple(rows))
-        return TableWind.from_speeds(heights, [r[0] for r in rows], unit)
-    heights = wind.numbers("heights")
-    _increasing(wind, "heights", heights, "m")
-    if given == ["speeds"]:
-        speeds = wind.numbers("speeds")
-        negative = [k for k, v in enumerate(speeds) if v < 0.0]
-        if negative:
-            raise wind.error(
-                "speeds", f"entry {negative[0] + 1}: must be >= 0 (m/s), got {speeds[negative[0]]:g}"
-            )
-        if len(speeds) != len(heights):
-            raise wind.error(
-                "speeds", f"must have one entry per height: {len(heights)} heights, {len(speeds)} speeds"
-            )
-        wind.check_entries("heights", heights)
-        wind.check_entries("speeds", speeds)
-        return TableWind.from_speeds(heights, speeds, unit)
-    wind.reject("direction", "not used with velocities (each is a full wind vector)")
-    velocities = wind.rows("velocities", 3, "a vector of 3 numbers")
-    if len(velocities) != len(heights):
-        raise wind.error(
-            "velocities",
-            f"must have one vector per height: {len(heights)} heights, {len(velocities)} vectors",
-        )
-    wind.check_entries("heights", heights)
-    wind.check_entries("velocities", velocities)
-    return TableWind(tuple(heights), tuple(velocities))
-
-
-#: How each ``[wind] profile`` is read.
-_WIND_READERS: dict[str, Callable[[_Table, str], WindProfile]] = {
-    "uniform": _parametric_wind,
-    "power": _parametric_wind,
-    "log": _parametric_wind,
-    "table": lambda wind, profile: _table_wind(wind),
-}
-
-
 def _wind(top: _Table) -> WindProfile:
     wind = top.table("wind")
     assert wind is not None
-    profile = wind.string("profile", choices=tuple(WIND_PROFILES))
-    model = _WIND_READERS[profile](wind, profile)
+    model: WindProfile = WIND_PROFILES.read(wind, "profile", refuse_others=False)
     wind.finish()
     top.files.extend(wind.files)
     return model
 
 
-def _uniform_air(air: _Table) -> AirModel:
-    density = air.number("density", 1.225, _positive, "> 0 (kg/m^3)")
-    viscosity = air.number("viscosity", 1.789e-5, _positive, "> 0 (Pa s)")
-    return UniformAir(density, viscosity)
-
-
-def _isa_air(air: _Table) -> AirModel:
-    for key in ("density", "viscosity"):
-        air.reject(key, "not used by the isa model (its sea-level values are 1.225 kg/m^3 and 1.789e-5 Pa s)")
-    return IsaAir()
-
-
-#: How each ``[air] model`` is read.
-_AIR_READERS: dict[str, Callable[[_Table], AirModel]] = {"uniform": _uniform_air, "isa": _isa_air}
-
-
 def _air(top: _Table) -> AirModel:
     air = top.table("air", required=False) or _Table(top.source, "air", {})
-    model = air.string("model", "uniform", choices=tuple(AIR_MODELS))
-    result = _AIR_READERS[model](air)
+    result: AirModel = AIR_MODELS.read(air, "model", "uniform", refuse_others=False)
     air.finish()
     return result
-
-
-def _awebox_correlation(drag: _Table) -> DragCoefficientModel:
-    return AweboxPiecewise(drag.number("smoothing", 0.1, _positive, "> 0 (width in log10 Re)"))
-
-
-def _white_correlation(drag: _Table) -> DragCoefficientModel:
-    return White()
-
-
-def _table_correlation(drag: _Table) -> DragCoefficientModel:
-    points = drag.rows("points", 2, "a pair [Re, C_D] of numbers")
-    reynolds = [p[0] for p in points]
-    cd = [p[1] for p in points]
-    for k, (re, c) in enumerate(points):
-        if re <= 0.0 or c <= 0.0:
-            raise drag.error("points", f"entry {k + 1}: Re and C_D must be > 0, got [{re:g}, {c:g}]")
-    _increasing(drag, "points", reynolds, "(Re)")
-    drag.check_entries("points", points)
-    return TableCorrelation(tuple(reynolds), tuple(cd))
-
-
-#: How each ``[drag] correlation`` is read, and the keys only it takes.
-_CORRELATION_READERS: dict[str, tuple[Callable[[_Table], DragCoefficientModel], tuple[str, ...]]] = {
-    "awebox-piecewise": (_awebox_correlation, ("smoothing",)),
-    "white": (_white_correlation, ()),
-    "table": (_table_correlation, ("points",)),
-}
-assert set(_CORRELATION_READERS) == set(CORRELATIONS)
-
-
-def _constant_cd(drag: _Table) -> DragCoefficientModel:
-    for key in ("correlation", "smoothing", "points"):
-        drag.reject(key, "used only with model = 'reynolds'")
-    return ConstantDragCoefficient(drag.number("cd", 1.0, _positive, "> 0"))
-
-
-def _reynolds_cd(drag: _Table) -> DragCoefficientModel:
-    drag.reject("cd", "not used with model = 'reynolds' (the correlation gives C_D)")
-    name = drag.string("correlation", choices=tuple(CORRELATIONS))
-    reader, own = _CORRELATION_READERS[name]
-    for other, (_, keys) in _CORRELATION_READERS.items():
-        for key in keys:
-            if key not in own:
-                drag.reject(key, f"used only with correlation = '{other}'")
-    return reader(drag)
-
-
-#: How each ``[drag] model`` is read.
-_DRAG_READERS: dict[str, Callable[[_Table], DragCoefficientModel]] = {
-    "constant": _constant_cd,
-    "reynolds": _reynolds_cd,
-}
-
-
-def _law(drag: _Table) -> DragLaw:
-    name = drag.string("law", "note", choices=tuple(DRAG_LAWS))
-    if name == "crossflow":
-        return CrossflowLaw(drag.number("ct", 0.0, _non_negative, ">= 0"))
-    drag.reject("ct", "used only with law = 'crossflow'")
-    return NormalLaw() if name == "normal" else NoteLaw()
 
 
 #: The keys and tables of a case file's top level.
@@ -764,10 +581,9 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     if states is None and require_segment:
         raise top.missing("segment", "table")
     drag = top.table("drag", required=False) or _Table(source, "drag", {})
-    cd_model = drag.string("model", "constant", choices=tuple(_DRAG_READERS))
-    drag_coefficient = _DRAG_READERS[cd_model](drag)
-    law = _law(drag)
-    epsilon = drag.number("epsilon", DEFAULT_EPSILON, _non_negative, ">= 0")
+    drag_coefficient = read_drag_coefficient(drag)
+    law = DRAG_LAWS.read(drag, "law", "note")
+    epsilon = drag.number("epsilon", DEFAULT_EPSILON, non_negative, ">= 0")
     drag.finish()
     air = _air(top)
     wind = _wind(top)
@@ -780,14 +596,14 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     if top.has("validate"):
         extra["validate"] = top.raw("validate")
     top.finish()
-    if isinstance(air, IsaAir) and states is not None:
+    limit = getattr(air, "height_limit", None)  # (highest node [m], what represents no more above)
+    if limit is not None and states is not None:
         for node, z in (("upper", states.upper_position[0, 2]), ("lower", states.lower_position[0, 2])):
-            if z > MAX_ISA_HEIGHT:
+            if z > limit[0]:
                 raise InputError(
                     source,
                     f"[segment.{node}] position",
-                    f"height {z:g} m is above {MAX_ISA_HEIGHT:g} m, the highest the ISA troposphere "
-                    "model ([air] model = 'isa') represents (its temperature reaches zero at 44.3 km)",
+                    f"height {z:g} m is above {limit[0]:g} m, the highest {limit[1]}",
                 )
     environment = Environment(wind=wind, air=air, drag_coefficient=drag_coefficient, law=law)
     return Case(

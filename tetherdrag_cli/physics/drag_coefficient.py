@@ -10,19 +10,27 @@ outside that range too (by their own formula, or held constant beyond the ends o
 never clamped silently: :func:`outside_validity` tells which inputs are out of range, and the
 commands report how many elements are and over which Reynolds numbers.
 
-Registries: ``DRAG_COEFFICIENT_MODELS`` maps ``[drag] model = "constant"`` to its class,
-``CORRELATIONS`` maps ``[drag] correlation`` to the correlation classes, and
-``EXPERIMENTAL_DATA`` holds the measured points a correlation's source gives, for plots.
+``CORRELATIONS`` (a :class:`~tetherdrag_cli.physics.registry.Registry` of
+:class:`CorrelationEntry`) maps ``[drag] correlation`` to the correlations: the class, its
+case-file reader and the keys only it takes, the example ``tetherdrag cd`` shows and the
+measured points its source gives (keys of ``EXPERIMENTAL_DATA``, for plots). The rest is asked of
+the model: ``name``, ``source``, ``valid_reynolds``, ``feature_reynolds`` and ``symbolic(ca, re)``
+(its CasADi form, for ``export``). :func:`read_drag_coefficient` reads ``[drag] model`` (constant
+or reynolds) and the correlation; a correlation registered from outside the package works there,
+in ``tetherdrag cd`` and in the validity warnings.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .registry import CaseTable, Entry, Registry, positive
 
 
 class DragCoefficientModel(Protocol):
@@ -84,6 +92,14 @@ class ConstantDragCoefficient:
 
     def __call__(self, reynolds: ArrayLike) -> NDArray[np.float64]:
         return np.full(np.shape(reynolds), float(self.cd))
+
+    def symbolic(self, ca: Any, reynolds: Any) -> Any:
+        """``C_D`` for CasADi (the Reynolds number is not used)."""
+        return float(self.cd)
+
+    def kernel_cd(self) -> float:
+        """``C_D`` [-] of the compiled loop."""
+        return float(self.cd)
 
 
 def _unit_step(x: NDArray[np.float64], width: float) -> NDArray[np.float64]:
@@ -183,6 +199,17 @@ class AweboxPiecewise:
             cd = cd + weight * piece
         return cd
 
+    def symbolic(self, ca: Any, reynolds: Any) -> Any:
+        """``C_D`` at the SX Reynolds number ``reynolds`` (> 0) for CasADi."""
+        lg10 = ca.log10(reynolds)
+        total: Any = 0.0
+        for start, end, slope, offset in AWEBOX_PIECES:
+            piece = offset / reynolds if slope is None else slope * reynolds + offset
+            step_in = ca.atan((lg10 - start) / self.smoothing) / np.pi + 0.5
+            step_out = ca.atan((lg10 - end) / self.smoothing) / np.pi + 0.5
+            total = total + (step_in - step_out) * piece
+        return total
+
 
 @dataclass(frozen=True)
 class White:
@@ -222,6 +249,10 @@ class White:
         """``C_D`` [-] at Reynolds numbers ``reynolds`` [-] > 0."""
         re = np.asarray(reynolds, dtype=float)
         return np.asarray(1.0 + 10.0 * re ** (-2.0 / 3.0), dtype=float)
+
+    def symbolic(self, ca: Any, reynolds: Any) -> Any:
+        """``C_D`` at the SX Reynolds number ``reynolds`` (> 0) for CasADi."""
+        return 1.0 + 10.0 * reynolds ** (-2.0 / 3.0)
 
 
 @dataclass(frozen=True)
@@ -281,6 +312,21 @@ class TableCorrelation:
         x = np.log10(np.asarray(reynolds, dtype=float))
         return np.asarray(np.interp(x, np.log10(self.reynolds), self.cd), dtype=float)
 
+    @property
+    def points(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The table's ``(Re, C_D)`` points [-], which a plot marks."""
+        return np.asarray(self.reynolds, dtype=float), np.asarray(self.cd, dtype=float)
+
+    def symbolic(self, ca: Any, reynolds: Any) -> Any:
+        """``C_D`` at the SX Reynolds number ``reynolds`` (> 0) for CasADi."""
+        x = np.log10(np.asarray(self.reynolds, dtype=float))
+        y = np.asarray(self.cd, dtype=float)
+        lg = ca.log10(reynolds)
+        out: Any = float(y[0])
+        for k in range(len(x) - 1):  # linear in log10(Re) between points, held beyond the ends
+            out = out + (y[k + 1] - y[k]) / (x[k + 1] - x[k]) * (ca.fmin(ca.fmax(lg, x[k]), x[k + 1]) - x[k])
+        return out
+
 
 def outside_validity(correlation: object, reynolds: ArrayLike) -> NDArray[np.bool_]:
     """Which Reynolds numbers lie outside a model's range of validity.
@@ -309,18 +355,6 @@ def outside_validity(correlation: object, reynolds: ArrayLike) -> NDArray[np.boo
         return np.zeros(re.shape, dtype=bool)
     low, high = valid
     return np.asarray(~((re >= low) & (re <= high)))
-
-
-#: Drag-coefficient models by their case-file name (``[drag] model``); ``"reynolds"`` selects
-#: one of ``CORRELATIONS`` by ``[drag] correlation``.
-DRAG_COEFFICIENT_MODELS: dict[str, type] = {"constant": ConstantDragCoefficient}
-
-#: Reynolds-number correlations by their case-file name (``[drag] correlation``).
-CORRELATIONS: dict[str, type] = {
-    "awebox-piecewise": AweboxPiecewise,
-    "white": White,
-    "table": TableCorrelation,
-}
 
 
 @dataclass(frozen=True)
@@ -375,10 +409,95 @@ ACHENBACH_1968 = ExperimentalData(
 )
 # fmt: on
 
-#: Measured points by name, and which of them each correlation's source gives (only those are
-#: drawn next to it; White's book gives a figure, not a table, so none is drawn for 'white').
+#: Measured points by name (``CorrelationEntry.data`` says which of them a correlation's source
+#: gives: only those are drawn next to it).
 EXPERIMENTAL_DATA: dict[str, ExperimentalData] = {"achenbach-1968": ACHENBACH_1968}
-SOURCE_DATA: dict[str, tuple[str, ...]] = {"awebox-piecewise": ("achenbach-1968",)}
+
+
+@dataclass(frozen=True)
+class CorrelationEntry(Entry):
+    """A ``[drag] correlation``: an :class:`~tetherdrag_cli.physics.registry.Entry` and what
+    ``tetherdrag cd`` asks of it.
+
+    Parameters
+    ----------
+    model, read, keys
+        The class, ``read(table) -> correlation`` and the keys only it takes (refused with the
+        other correlations, and with ``model = 'constant'``).
+    example : callable or None
+        ``example(options) -> (label, correlation)``: the correlation ``tetherdrag cd`` shows
+        without a case, from that command's options by name (``smoothing``); ``None`` for one
+        that needs the user's data. Those with an example are shown when none is named.
+    user_data : str
+        What the user must give for one without an example (``"points"``), for the message.
+    data : tuple of str
+        Keys of ``EXPERIMENTAL_DATA`` that the correlation's source gives.
+    """
+
+    example: Callable[[Mapping[str, float]], tuple[str, DragCoefficientModel]] | None = None
+    user_data: str = ""
+    data: tuple[str, ...] = ()
+
+
+def _awebox_correlation(drag: CaseTable) -> DragCoefficientModel:
+    return AweboxPiecewise(drag.number("smoothing", 0.1, positive, "> 0 (width in log10 Re)"))
+
+
+def _table_correlation(drag: CaseTable) -> DragCoefficientModel:
+    points = drag.rows("points", 2, "a pair [Re, C_D] of numbers")
+    reynolds = [p[0] for p in points]
+    cd = [p[1] for p in points]
+    for k, (re, c) in enumerate(points):
+        if re <= 0.0 or c <= 0.0:
+            raise drag.error("points", f"entry {k + 1}: Re and C_D must be > 0, got [{re:g}, {c:g}]")
+    drag.increasing("points", reynolds, "(Re)")
+    drag.check_entries("points", points)
+    return TableCorrelation(tuple(reynolds), tuple(cd))
+
+
+def _awebox_example(options: Mapping[str, float]) -> tuple[str, DragCoefficientModel]:
+    smoothing = float(options.get("smoothing", 0.1))
+    return f"awebox-piecewise (w = {smoothing:g})", AweboxPiecewise(smoothing)
+
+
+#: Reynolds-number correlations by their case-file name (``[drag] correlation``).
+#: ``CORRELATIONS.register(name, CorrelationEntry(...))`` adds one. White's book gives a figure,
+#: not a table, so no measured points are drawn for 'white'.
+CORRELATIONS: Registry[CorrelationEntry] = Registry(
+    "correlation",
+    {
+        "awebox-piecewise": CorrelationEntry(
+            AweboxPiecewise, _awebox_correlation, ("smoothing",), _awebox_example, data=("achenbach-1968",)
+        ),
+        "white": CorrelationEntry(White, lambda drag: White(), (), lambda options: ("white", White())),
+        "table": CorrelationEntry(TableCorrelation, _table_correlation, ("points",), user_data="points"),
+    },
+)
+
+
+def _constant_cd(drag: CaseTable) -> DragCoefficientModel:
+    for key in ("correlation", *(key for entry in CORRELATIONS.values() for key in entry.keys)):
+        drag.reject(key, "used only with model = 'reynolds'")
+    return ConstantDragCoefficient(drag.number("cd", 1.0, positive, "> 0"))
+
+
+def _reynolds_cd(drag: CaseTable) -> DragCoefficientModel:
+    drag.reject("cd", "not used with model = 'reynolds' (the correlation gives C_D)")
+    model: DragCoefficientModel = CORRELATIONS.read(drag, "correlation")
+    return model
+
+
+#: How each ``[drag] model`` is read: a constant ``cd``, or one of ``CORRELATIONS``.
+_DRAG_MODEL_READERS: dict[str, Callable[[CaseTable], DragCoefficientModel]] = {
+    "constant": _constant_cd,
+    "reynolds": _reynolds_cd,
+}
+
+
+def read_drag_coefficient(drag: CaseTable) -> DragCoefficientModel:
+    """The drag-coefficient model of a case's ``[drag]`` table (``model`` and its keys)."""
+    name = drag.string("model", "constant", choices=tuple(_DRAG_MODEL_READERS))
+    return _DRAG_MODEL_READERS[name](drag)
 
 
 @dataclass(frozen=True)
@@ -425,11 +544,8 @@ def correlation_curve(label: str, model: DragCoefficientModel, reynolds: ArrayLi
     ([11.0, 1.001], [True, False])
     """
     re = np.asarray(reynolds, dtype=float)
-    name = getattr(model, "name", "constant")
+    entry = CORRELATIONS.get(getattr(model, "name", "constant"))
     source = getattr(model, "source", None) or f"constant C_D = {getattr(model, 'cd', float('nan')):g}"
-    nodes = None
-    if isinstance(model, TableCorrelation):
-        nodes = (np.asarray(model.reynolds, dtype=float), np.asarray(model.cd, dtype=float))
     return CorrelationCurve(
         label=label,
         source=source,
@@ -437,6 +553,6 @@ def correlation_curve(label: str, model: DragCoefficientModel, reynolds: ArrayLi
         reynolds=re,
         cd=np.asarray(model(re), dtype=float),
         in_range=~outside_validity(model, re),
-        data=SOURCE_DATA.get(name, ()),
-        nodes=nodes,
+        data=entry.data if entry is not None else (),
+        nodes=getattr(model, "points", None),
     )

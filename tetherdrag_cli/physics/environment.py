@@ -12,8 +12,14 @@ Models that are only meant for a range of heights (a table of measured wind, the
 say so through a ``height_warnings(z_low, z_high)`` method; :func:`environment_warnings` collects
 those messages for a set of segments, and the commands print them on stderr.
 
-The registries ``WIND_PROFILES`` and ``AIR_MODELS`` map the case-file names to the classes; new
-models are added there without touching the kernels.
+The registries ``WIND_PROFILES`` and ``AIR_MODELS`` (:class:`~tetherdrag_cli.physics.registry.Registry`)
+map the case-file names (``[wind] profile``, ``[air] model``) to entries: the class, its case-file
+reader and the keys it takes. Everything else is asked of the model itself (the methods of
+:class:`WindProfile` and :class:`AirModel`): a profile's kinks, its non-smooth features as data
+(:class:`PowerLawGround`, :class:`RoughnessLength`, :class:`KinkHeights`) for the graded rule and
+the predicted order, its CasADi form, its compiled-kernel numbers. A profile or an air model
+registered from outside the package works everywhere (without the optional facts: no grading,
+order 2 predicted from its kinks alone, no export, the numpy path).
 
 References
 ----------
@@ -28,20 +34,93 @@ Sutherland's law with S = 110.4 K, see ``tests/test_environment.py`` for the dif
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .drag_coefficient import DragCoefficientModel
 from .laws import NoteLaw
+from .registry import CaseTable, Entry, Registry, non_negative, positive
 
 if TYPE_CHECKING:
     from .segment import SegmentStates
 
 #: Dynamic viscosity of air at sea level in the ISA [Pa s], the default of uniform air.
 SEA_LEVEL_VISCOSITY = 1.789e-5
+#: Highest node with ``[air] model = "isa"`` [m]: the troposphere's temperature falls to 28 K at
+#: 40 km and to zero at 44.3 km, where its density and viscosity stop being numbers.
+MAX_ISA_HEIGHT = 4e4
+
+#: What a wind profile tells the compiled loop (``physics/fast_kernel.py``): its code there
+#: (0 uniform, 1 power law, 2 log law), ``[u_ref, z_ref, alpha or z0, ln(z_ref / z0)]``
+#: [m/s, m, - or m, -] (unused entries 0) and the unit direction [-].
+KernelWind = tuple[int, tuple[float, float, float, float], NDArray[np.float64]]
+
+
+@dataclass(frozen=True)
+class PowerLawGround:
+    """A feature of a wind profile: ``u ~ (z - height)^exponent`` just above ``height``, 0 below.
+
+    The power law's ground. The graded rule grades towards it, and the element models converge
+    with order ``1 + 2 alpha`` (a point there at rest) or ``1 + alpha`` (moving) where a segment
+    touches it (``studies/asymptotics.py``).
+
+    Parameters
+    ----------
+    height : float
+        Where the profile is singular [m].
+    exponent : float
+        ``alpha`` [-].
+    speed : float
+        The profile's reference speed [m/s]: the scale below which a point counts as at rest.
+    """
+
+    kind: ClassVar[str] = "power-law-ground"
+    height: float
+    exponent: float
+    speed: float
+
+
+@dataclass(frozen=True)
+class RoughnessLength:
+    """A feature of a wind profile: zero at and below ``height``, ``ln(z / height)`` above (the
+    log law's ``z0``), varying on the scale ``height`` just above it.
+
+    Parameters
+    ----------
+    height : float
+        ``z0`` [m].
+    """
+
+    kind: ClassVar[str] = "roughness-length"
+    height: float
+
+
+@dataclass(frozen=True)
+class KinkHeights:
+    """A feature of a wind profile: jumps of ``du/dz`` at ``heights`` (a table's heights).
+
+    Parameters
+    ----------
+    heights : tuple of float
+        The heights [m].
+    what : str
+        What they are, in the predicted order's cause (``"N height(s) of {what}"``).
+    tag : str
+        The predicted order's tag for them.
+    """
+
+    kind: ClassVar[str] = "kink-heights"
+    heights: tuple[float, ...]
+    what: str = "the wind table"
+    tag: str = "table-height"
+
+
+#: The kinds of non-smooth features a wind profile may have (``WindProfile.features``).
+WindFeature = PowerLawGround | RoughnessLength | KinkHeights
 
 
 def _unit_direction(direction: ArrayLike) -> NDArray[np.float64]:
@@ -50,7 +129,15 @@ def _unit_direction(direction: ArrayLike) -> NDArray[np.float64]:
 
 
 class WindProfile(Protocol):
-    """What the kernels need of a wind model."""
+    """What the kernels need of a wind model.
+
+    ``kink_heights`` and ``velocity`` are required. Optional (asked with ``getattr``, absent
+    means "none"): ``features`` (tuple of :data:`WindFeature`, the non-smooth features as data;
+    absent: only the kinks are known), ``symbolic(ca, z)`` (the velocity as a CasADi 3-vector at
+    the SX height ``z``, for ``export``), ``kernel_wind()`` (:data:`KernelWind`, for the compiled
+    loop, which trusts it only from the class that defines it, not a subclass) and
+    ``height_warnings(z_low, z_high)`` (messages on heights outside the model's range).
+    """
 
     @property
     def kink_heights(self) -> tuple[float, ...]:
@@ -63,7 +150,13 @@ class WindProfile(Protocol):
 
 
 class AirModel(Protocol):
-    """What the kernels need of an air model."""
+    """What the kernels need of an air model.
+
+    Optional (asked with ``getattr``): ``symbolic_density(ca, z)`` and
+    ``symbolic_viscosity(ca, z)`` (CasADi forms, for ``export``), ``kernel_density()`` (a density
+    the same at every height, for the compiled loop), ``height_limit`` (``(z_max, what)``: the
+    highest node a case may have, and what represents no more above it), ``height_warnings``.
+    """
 
     def density(self, z: ArrayLike) -> NDArray[np.float64]:
         """Air density [kg/m^3] at heights ``z`` [m]."""
@@ -126,6 +219,19 @@ class UniformWind:
         """Wind velocity [m/s], shape ``z.shape + (3,)``."""
         return self.speed_at(z)[..., None] * _unit_direction(self.direction)
 
+    @property
+    def features(self) -> tuple[WindFeature, ...]:
+        """None: the profile is smooth."""
+        return ()
+
+    def symbolic(self, ca: Any, z: Any) -> Any:
+        """The velocity [m/s] as a CasADi 3-vector at the SX height ``z`` [m]."""
+        return float(self.speed) * ca.DM(_unit_direction(self.direction))
+
+    def kernel_wind(self) -> KernelWind:
+        """The compiled loop's code 0 and ``[u_ref, 0, 0, 0]``."""
+        return 0, (float(self.speed), 0.0, 0.0, 0.0), _unit_direction(self.direction)
+
 
 @dataclass(frozen=True)
 class PowerWind:
@@ -163,6 +269,11 @@ class PowerWind:
     def kink_heights(self) -> tuple[float, ...]:
         return (0.0,)
 
+    @property
+    def features(self) -> tuple[WindFeature, ...]:
+        """The ground, where ``u ~ z^alpha``."""
+        return (PowerLawGround(0.0, float(self.exponent), float(self.speed)),)
+
     def speed_at(self, z: ArrayLike) -> NDArray[np.float64]:
         """Wind speed [m/s] at heights ``z`` [m]."""
         z = np.asarray(z, dtype=float)
@@ -174,6 +285,17 @@ class PowerWind:
     def velocity(self, z: ArrayLike) -> NDArray[np.float64]:
         """Wind velocity [m/s], shape ``z.shape + (3,)``."""
         return self.speed_at(z)[..., None] * _unit_direction(self.direction)
+
+    def symbolic(self, ca: Any, z: Any) -> Any:
+        """The velocity [m/s] as a CasADi 3-vector at the SX height ``z`` [m]."""
+        positive = ca.fmax(z, 1e-300)  # the other branch of if_else must stay finite
+        u = ca.if_else(z > 0.0, self.speed * (positive / self.reference_height) ** self.exponent, 0.0)
+        return u * ca.DM(_unit_direction(self.direction))
+
+    def kernel_wind(self) -> KernelWind:
+        """The compiled loop's code 1 and ``[u_ref, z_ref, alpha, 0]``."""
+        numbers = (float(self.speed), float(self.reference_height), float(self.exponent), 0.0)
+        return 1, numbers, _unit_direction(self.direction)
 
 
 @dataclass(frozen=True)
@@ -210,6 +332,11 @@ class LogWind:
     def kink_heights(self) -> tuple[float, ...]:
         return (float(self.roughness),)
 
+    @property
+    def features(self) -> tuple[WindFeature, ...]:
+        """The roughness length ``z0``."""
+        return (RoughnessLength(float(self.roughness)),)
+
     def speed_at(self, z: ArrayLike) -> NDArray[np.float64]:
         """Wind speed [m/s] at heights ``z`` [m]."""
         z = np.asarray(z, dtype=float)
@@ -219,6 +346,19 @@ class LogWind:
     def velocity(self, z: ArrayLike) -> NDArray[np.float64]:
         """Wind velocity [m/s], shape ``z.shape + (3,)``."""
         return self.speed_at(z)[..., None] * _unit_direction(self.direction)
+
+    def symbolic(self, ca: Any, z: Any) -> Any:
+        """The velocity [m/s] as a CasADi 3-vector at the SX height ``z`` [m]."""
+        z0 = float(self.roughness)
+        u = self.speed * ca.log(ca.fmax(z, z0) / z0) / np.log(self.reference_height / z0)
+        return u * ca.DM(_unit_direction(self.direction))
+
+    def kernel_wind(self) -> KernelWind:
+        """The compiled loop's code 2 and ``[u_ref, z_ref, z0, ln(z_ref / z0)]``."""
+        # ln(z_ref / z0): the same expression, on the same numbers, as speed_at
+        log_ratio = float(np.log(self.reference_height / self.roughness))
+        numbers = (float(self.speed), float(self.reference_height), float(self.roughness), log_ratio)
+        return 2, numbers, _unit_direction(self.direction)
 
 
 @dataclass(frozen=True)
@@ -248,6 +388,18 @@ class UniformAir:
     def viscosity(self, z: ArrayLike) -> NDArray[np.float64]:
         """Dynamic viscosity [Pa s] at heights ``z`` [m]."""
         return np.full(np.shape(z), float(self.viscosity_value))
+
+    def symbolic_density(self, ca: Any, z: Any) -> Any:
+        """The density [kg/m^3] at the SX height ``z`` [m], for CasADi."""
+        return float(self.density_value)
+
+    def symbolic_viscosity(self, ca: Any, z: Any) -> Any:
+        """The viscosity [Pa s] at the SX height ``z`` [m], for CasADi."""
+        return float(self.viscosity_value)
+
+    def kernel_density(self) -> float:
+        """The density [kg/m^3] of the compiled loop: the same at every height."""
+        return float(self.density_value)
 
 
 def _in_states(count: int, total: int) -> str:
@@ -311,10 +463,24 @@ class TableWind:
     def kink_heights(self) -> tuple[float, ...]:
         return tuple(float(h) for h in self.heights)
 
+    @property
+    def features(self) -> tuple[WindFeature, ...]:
+        """The table's heights, where ``du/dz`` jumps."""
+        return (KinkHeights(self.kink_heights),)
+
     def velocity(self, z: ArrayLike) -> NDArray[np.float64]:
         """Wind velocity [m/s], shape ``z.shape + (3,)``."""
         z = np.asarray(z, dtype=float)
         return np.stack([np.interp(z, self._h, self._v[:, k]) for k in range(3)], axis=-1)
+
+    def symbolic(self, ca: Any, z: Any) -> Any:
+        """The velocity [m/s] as a CasADi 3-vector at the SX height ``z`` [m]."""
+        h, v = self._h, self._v
+        out = ca.DM(v[0])
+        for k in range(len(h) - 1):  # np.interp: linear between heights, constant beyond the ends
+            slope = (v[k + 1] - v[k]) / (h[k + 1] - h[k])
+            out = out + ca.DM(slope) * (ca.fmin(ca.fmax(z, h[k]), h[k + 1]) - h[k])
+        return out
 
     def speed_at(self, z: ArrayLike) -> NDArray[np.float64]:
         """Wind speed ``|u_inf|`` [m/s] at heights ``z`` [m]."""
@@ -408,6 +574,26 @@ class IsaAir:
         t0, c = self.sea_level_temperature, self.sutherland_constant
         return np.asarray(self.sea_level_viscosity * (t0 + c) / (t + c) * (t / t0) ** 1.5)
 
+    def symbolic_density(self, ca: Any, z: Any) -> Any:
+        """The density [kg/m^3] at the SX height ``z`` [m], for CasADi."""
+        exponent = self.gravity / (self.lapse_rate * self.gas_constant) - 1.0
+        ratio = (self.sea_level_temperature - self.lapse_rate * z) / self.sea_level_temperature
+        return self.sea_level_density * ratio**exponent
+
+    def symbolic_viscosity(self, ca: Any, z: Any) -> Any:
+        """The viscosity [Pa s] at the SX height ``z`` [m], for CasADi."""
+        t = self.sea_level_temperature - self.lapse_rate * z
+        t0, c = self.sea_level_temperature, self.sutherland_constant
+        return self.sea_level_viscosity * (t0 + c) / (t + c) * (t / t0) ** 1.5
+
+    @property
+    def height_limit(self) -> tuple[float, str]:
+        """The highest node [m] a case may have, and what represents no more above it."""
+        return MAX_ISA_HEIGHT, (
+            "the ISA troposphere model ([air] model = 'isa') represents "
+            "(its temperature reaches zero at 44.3 km)"
+        )
+
     def height_warnings(self, z_low: NDArray[np.float64], z_high: NDArray[np.float64]) -> list[str]:
         """Messages for segments spanning ``[z_low, z_high]`` [m] outside the troposphere model."""
         low, high = self.valid_heights
@@ -421,16 +607,125 @@ class IsaAir:
         ]
 
 
-#: Wind profiles by their case-file name (``[wind] profile``).
-WIND_PROFILES: dict[str, type] = {
-    "uniform": UniformWind,
-    "power": PowerWind,
-    "log": LogWind,
-    "table": TableWind,
-}
+#: Keys of the parametric profiles (uniform, power, log); not used by the table profile.
+_PARAMETRIC_WIND_KEYS = ("speed", "reference_height", "roughness", "exponent")
+#: Keys of the table profile; not used by the others.
+_TABLE_WIND_KEYS = ("heights", "speeds", "velocities", "file")
 
-#: Air models by their case-file name (``[air] model``).
-AIR_MODELS: dict[str, type] = {"uniform": UniformAir, "isa": IsaAir}
+
+def read_direction(wind: CaseTable) -> tuple[float, float, float]:
+    """``[wind] direction``: a horizontal vector, normalised [-] (default ``+x``)."""
+    direction = wind.vector("direction", (1.0, 0.0, 0.0))
+    norm = math.hypot(*direction)
+    if norm == 0.0:
+        raise wind.error("direction", "must not be the zero vector")
+    if abs(direction[2]) > 1e-12 * norm:
+        raise wind.error("direction", f"must be horizontal (z component 0), got {list(direction)}")
+    return (direction[0] / norm, direction[1] / norm, 0.0)
+
+
+def _parametric_wind(wind: CaseTable, profile: str) -> WindProfile:
+    """``[wind]`` of the uniform, power and log profiles (each reads the keys of all three)."""
+    for key in _TABLE_WIND_KEYS:
+        wind.reject(key, "used only with profile = 'table'")
+    speed = wind.number("speed", check=non_negative, expect=">= 0 (m/s)")
+    z_ref = wind.number("reference_height", 10.0, positive, "> 0 (metres)")
+    roughness = wind.number("roughness", 0.1, positive, "> 0 (metres)")
+    exponent = wind.number("exponent", 0.15, lambda a: 0.0 <= a < 1.0, "in [0, 1)")
+    unit = read_direction(wind)
+    if profile == "uniform":
+        return UniformWind(speed, unit)
+    if profile == "power":
+        return PowerWind(speed, z_ref, exponent, unit)
+    if roughness >= z_ref:
+        raise wind.error(
+            "roughness",
+            f"must be below reference_height ({z_ref:g} m) for the log profile, got {roughness:g}",
+        )
+    return LogWind(speed, z_ref, roughness, unit)
+
+
+def _table_wind(wind: CaseTable) -> WindProfile:
+    """``[wind]`` of the table profile: heights with speeds or velocities, or a CSV file."""
+    for key in _PARAMETRIC_WIND_KEYS:
+        wind.reject(key, "not used by the table profile (give heights and speeds or velocities)")
+    given = [key for key in ("speeds", "velocities", "file") if wind.has(key)]
+    if len(given) != 1:
+        raise wind.error(
+            "profile",
+            "the table profile needs exactly one of speeds, velocities or file"
+            + (f", got {' and '.join(given)}" if given else ""),
+        )
+    unit = read_direction(wind)
+    if given == ["file"]:
+        wind.reject("heights", "not used with file (the file gives the heights)")
+        heights, rows, vectors = wind.wind_csv("file")
+        if vectors:
+            wind.reject("direction", "not used with a file of wind vectors (wind_x, wind_y, wind_z)")
+            return TableWind(tuple(heights), tuple(rows))
+        return TableWind.from_speeds(heights, [r[0] for r in rows], unit)
+    heights = wind.numbers("heights")
+    wind.increasing("heights", heights, "m")
+    if given == ["speeds"]:
+        speeds = wind.numbers("speeds")
+        negative = [k for k, v in enumerate(speeds) if v < 0.0]
+        if negative:
+            raise wind.error(
+                "speeds", f"entry {negative[0] + 1}: must be >= 0 (m/s), got {speeds[negative[0]]:g}"
+            )
+        if len(speeds) != len(heights):
+            raise wind.error(
+                "speeds", f"must have one entry per height: {len(heights)} heights, {len(speeds)} speeds"
+            )
+        wind.check_entries("heights", heights)
+        wind.check_entries("speeds", speeds)
+        return TableWind.from_speeds(heights, speeds, unit)
+    wind.reject("direction", "not used with velocities (each is a full wind vector)")
+    velocities = wind.rows("velocities", 3, "a vector of 3 numbers")
+    if len(velocities) != len(heights):
+        raise wind.error(
+            "velocities",
+            f"must have one vector per height: {len(heights)} heights, {len(velocities)} vectors",
+        )
+    wind.check_entries("heights", heights)
+    wind.check_entries("velocities", velocities)
+    return TableWind(tuple(heights), tuple(velocities))
+
+
+def _uniform_air(air: CaseTable) -> AirModel:
+    density = air.number("density", 1.225, positive, "> 0 (kg/m^3)")
+    viscosity = air.number("viscosity", SEA_LEVEL_VISCOSITY, positive, "> 0 (Pa s)")
+    return UniformAir(density, viscosity)
+
+
+def _isa_air(air: CaseTable) -> AirModel:
+    for key in ("density", "viscosity"):
+        air.reject(key, "not used by the isa model (its sea-level values are 1.225 kg/m^3 and 1.789e-5 Pa s)")
+    return IsaAir()
+
+
+#: Wind profiles by their case-file name (``[wind] profile``): the class, its reader
+#: (``read(table: CaseTable) -> profile``) and the keys it takes. ``WIND_PROFILES.register(name,
+#: Entry(...))`` adds one; the readers refuse the keys they do not take themselves.
+WIND_PROFILES: Registry[Entry] = Registry(
+    "wind profile",
+    {
+        "uniform": Entry(UniformWind, lambda t: _parametric_wind(t, "uniform"), ("speed", "direction")),
+        "power": Entry(
+            PowerWind, lambda t: _parametric_wind(t, "power"), ("speed", "reference_height", "exponent")
+        ),
+        "log": Entry(
+            LogWind, lambda t: _parametric_wind(t, "log"), ("speed", "reference_height", "roughness")
+        ),
+        "table": Entry(TableWind, _table_wind, _TABLE_WIND_KEYS),
+    },
+)
+
+#: Air models by their case-file name (``[air] model``), as :data:`WIND_PROFILES`.
+AIR_MODELS: Registry[Entry] = Registry(
+    "air model",
+    {"uniform": Entry(UniformAir, _uniform_air, ("density", "viscosity")), "isa": Entry(IsaAir, _isa_air)},
+)
 
 
 @dataclass(frozen=True)

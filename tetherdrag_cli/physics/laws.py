@@ -15,14 +15,27 @@ model (:mod:`tetherdrag_cli.physics.elements`) and the reference evaluate it. ``
 
 with ``theta`` the angle between the tether and the apparent wind. ``docs/environment.md``
 compares them.
+
+``DRAG_LAWS`` is a :class:`~tetherdrag_cli.physics.registry.Registry`: the class, its case-file
+reader and the keys only it takes (``ct``); ``DRAG_LAWS.register(name, Entry(...))`` adds a law.
+A law has a ``name``, ``force_density(...)`` (numpy) and, optionally,
+``symbolic_force(ca, ua, t, cd, rho, d, epsilon, smoothing)``, its CasADi form for ``export``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .registry import CaseTable, Entry, Registry, non_negative
+
+
+def _symbolic_parts(ca: Any, ua: Any, t: Any, epsilon: float) -> tuple[Any, Any, Any]:
+    """``t . t``, ``u_a x t`` and ``|u_a|_eps^2`` as CasADi expressions."""
+    return ca.dot(t, t), ca.cross(ua, t), ca.dot(ua, ua) + epsilon * epsilon
 
 
 @dataclass(frozen=True)
@@ -84,6 +97,20 @@ class NoteLaw:
         scale = cd * 0.5 * density * speed * diameter * l_perp  # the core's expression, in its order
         return scale[..., None] * apparent
 
+    def symbolic_force(
+        self, ca: Any, ua: Any, t: Any, cd: Any, rho: Any, d: float, epsilon: float, smoothing: Any
+    ) -> Any:
+        """The drag density ``f`` [N] at one node as a CasADi 3-vector: ``u_a``, ``t`` [m/s, m]
+        3-vectors, ``C_D``, ``rho``, ``d``, ``eps`` and the length smoothing as :meth:`force_density`."""
+        length_sq, normal, speed_sq = _symbolic_parts(ca, ua, t, epsilon)
+        numerator = ca.dot(normal, normal) + length_sq * (epsilon * epsilon)
+        if epsilon > 0.0:
+            perp_sq = numerator / speed_sq
+        else:
+            perp_sq = ca.if_else(speed_sq > 0.0, numerator / ca.fmax(speed_sq, 1e-300), length_sq)
+        l_perp = ca.sqrt(perp_sq + smoothing * smoothing)
+        return (cd * 0.5 * rho * ca.sqrt(speed_sq) * d * l_perp) * ua
+
 
 @dataclass(frozen=True)
 class CrossflowLaw:
@@ -142,6 +169,22 @@ class CrossflowLaw:
             f = f + (self.ct * np.pi * half * axial_speed * axial)[..., None] * t
         return f
 
+    def symbolic_force(
+        self, ca: Any, ua: Any, t: Any, cd: Any, rho: Any, d: float, epsilon: float, smoothing: Any
+    ) -> Any:
+        """The drag density ``f`` [N] at one node for CasADi; as :meth:`NoteLaw.symbolic_force`."""
+        length_sq, normal, _ = _symbolic_parts(ca, ua, t, epsilon)
+        perpendicular = ca.cross(t, normal) / length_sq
+        half = 0.5 * rho * d
+        length = ca.sqrt(length_sq)
+        perp_speed = ca.sqrt(ca.dot(normal, normal) / length_sq + epsilon * epsilon)
+        f = (cd * half * length * perp_speed) * perpendicular
+        if self.ct != 0.0:
+            axial = ca.dot(ua, t) / length
+            axial_speed = ca.sqrt(axial * axial + epsilon * epsilon)
+            f = f + (self.ct * np.pi * half * axial_speed * axial) * t
+        return f
+
 
 @dataclass(frozen=True)
 class NormalLaw:
@@ -188,6 +231,26 @@ class NormalLaw:
         scale = cd * 0.5 * density * diameter * np.sqrt(length_sq) * np.sqrt(speed_squared)
         return scale[..., None] * perpendicular
 
+    def symbolic_force(
+        self, ca: Any, ua: Any, t: Any, cd: Any, rho: Any, d: float, epsilon: float, smoothing: Any
+    ) -> Any:
+        """The drag density ``f`` [N] at one node for CasADi; as :meth:`NoteLaw.symbolic_force`."""
+        length_sq, normal, speed_sq = _symbolic_parts(ca, ua, t, epsilon)
+        perpendicular = ca.cross(t, normal) / length_sq
+        return (cd * 0.5 * rho * d * ca.sqrt(length_sq) * ca.sqrt(speed_sq)) * perpendicular
 
-#: Drag laws by their case-file name (``[drag] law``).
-DRAG_LAWS: dict[str, type] = {"note": NoteLaw, "crossflow": CrossflowLaw, "normal": NormalLaw}
+
+def _crossflow(drag: CaseTable) -> CrossflowLaw:
+    return CrossflowLaw(drag.number("ct", 0.0, non_negative, ">= 0"))
+
+
+#: Drag laws by their case-file name (``[drag] law``): the class, its reader and the keys only it
+#: takes (refused with the other laws: ``used only with law = 'crossflow'``).
+DRAG_LAWS: Registry[Entry] = Registry(
+    "drag law",
+    {
+        "note": Entry(NoteLaw, lambda drag: NoteLaw()),
+        "crossflow": Entry(CrossflowLaw, _crossflow, ("ct",)),
+        "normal": Entry(NormalLaw, lambda drag: NormalLaw()),
+    },
+)
