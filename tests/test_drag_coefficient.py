@@ -16,7 +16,7 @@ from independent_env import awebox_cd, white_cd
 from numpy.testing import assert_allclose
 
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.commands.cd import CORRELATION_NAMES
+from tetherdrag_cli.commands.cd import correlation_names
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.drag_coefficient import (
     ACHENBACH_1968,
@@ -32,8 +32,8 @@ from tetherdrag_cli.physics.models import evaluate_states
 from tetherdrag_cli.physics.segment import SegmentStates
 
 
-def test_names_repeated_for_the_help_match_the_registry() -> None:
-    assert set(CORRELATION_NAMES) == set(CORRELATIONS)
+def test_names_of_the_help_are_the_registry() -> None:
+    assert set(correlation_names()) == set(CORRELATIONS)
 
 
 # --- awebox-piecewise --------------------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -10,7 +11,7 @@ from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
     FiniteFloatRange,
-    SuggestingChoice,
+    LazyChoice,
     case_inputs,
     emit_json,
     handle_input_errors,
@@ -18,12 +19,84 @@ from .options import (
     plot_option,
 )
 
-#: Correlation names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
-CORRELATION_NAMES = ("awebox-piecewise", "white", "table")
-#: Correlations shown when none is named: those that need no user data.
-DEFAULT_CORRELATIONS = ("awebox-piecewise", "white")
 #: Points of the curves in a plot.
 PLOT_POINTS = 600
+
+
+def correlation_names() -> tuple[str, ...]:
+    """The names of ``CORRELATIONS``, looked up when asked (numpy is imported only then)."""
+    from ..physics.drag_coefficient import CORRELATIONS
+
+    return tuple(CORRELATIONS)
+
+
+def _models(names: tuple[str, ...], smoothing: float, show_default: bool) -> list[tuple[str, Any]]:
+    """``(label, model)`` of the named correlations (by default those with an example)."""
+    from ..physics.drag_coefficient import CORRELATIONS
+
+    for name in names:
+        if CORRELATIONS[name].example is None:
+            raise click.UsageError(
+                f"the {name!r} correlation has no built-in {CORRELATIONS[name].user_data or 'values'}: "
+                f"give a case with [drag] correlation = {name!r} via --case"
+            )
+    if not names and show_default:
+        names = tuple(name for name, entry in CORRELATIONS.items() if entry.example is not None)
+    options = {"smoothing": smoothing}
+    return [example(options) for example in (CORRELATIONS[name].example for name in names) if example]
+
+
+def _document(table_re: Any, table: list[Any]) -> dict[str, Any]:
+    """The JSON document of ``tetherdrag cd --json``."""
+    from ..physics.drag_coefficient import EXPERIMENTAL_DATA
+    from .report import finite_or_none
+
+    return {
+        "reynolds": [float(r) for r in table_re],
+        "correlations": [
+            {
+                "label": c.label,
+                "source": c.source,
+                "valid": list(c.valid) if c.valid is not None else None,
+                "cd": [finite_or_none(v) for v in c.cd],
+                "in_range": [bool(v) for v in c.in_range],
+                "data": list(c.data),
+            }
+            for c in table
+        ],
+        "data": {
+            key: {
+                "label": EXPERIMENTAL_DATA[key].label,
+                "citation": EXPERIMENTAL_DATA[key].citation,
+                "reynolds": list(EXPERIMENTAL_DATA[key].reynolds),
+                "cd": list(EXPERIMENTAL_DATA[key].cd),
+            }
+            for key in sorted({k for c in table for k in c.data})
+        },
+    }
+
+
+def _print_table(table_re: Any, table: list[Any]) -> None:
+    """The table of ``tetherdrag cd`` on stdout, then each curve's range and source."""
+    from rich.table import Table
+
+    from .console import make_console
+
+    out = make_console()
+    grid = Table(title="Drag coefficient C_D against Re", title_justify="left")
+    grid.add_column("Re", justify="right")
+    for c in table:
+        grid.add_column(c.label, justify="right")
+    for k, re in enumerate(table_re):
+        cells = [f"{v:.4g}" + ("" if ok else " *") for v, ok in ((c.cd[k], c.in_range[k]) for c in table)]
+        grid.add_row(f"{re:.3g}", *cells)
+    notes = ["* outside the correlation's range of validity (evaluated all the same, never clamped)"]
+    for c in table:
+        valid = f"valid {c.valid[0]:g} <= Re <= {c.valid[1]:g}; " if c.valid else ""
+        notes.append(f"{c.label}: {valid}{c.source}")
+    out.print(grid)
+    for note in notes:
+        out.print(note, markup=False, highlight=False)
 
 
 @click.command()
@@ -32,7 +105,7 @@ PLOT_POINTS = 600
     "-c",
     "names",
     multiple=True,
-    type=SuggestingChoice(CORRELATION_NAMES),
+    type=LazyChoice(correlation_names),
     help="A correlation to show (repeatable; default: awebox-piecewise and white). "
     "'table' needs points: give a case with --case.",
 )
@@ -89,34 +162,15 @@ def cd(
 
     from ..io.case import load_cases
     from ..io.outputs import atomic_file, check_output, refuse_aliases
-    from ..physics.drag_coefficient import (
-        EXPERIMENTAL_DATA,
-        AweboxPiecewise,
-        DragCoefficientModel,
-        White,
-        correlation_curve,
-    )
+    from ..physics.drag_coefficient import correlation_curve
     from .console import make_console
-    from .report import finite_or_none
 
     low, high = re_range
     if not low < high:
         raise click.BadParameter(f"LOW must be below HIGH, got {low:g} {high:g}", param_hint="--range")
     if plot_path is not None:  # checked before anything is read or computed
         check_output(plot_path, "--plot", figure=True)
-    if "table" in names:
-        raise click.UsageError(
-            "the 'table' correlation has no built-in points: give a case with "
-            "[drag] correlation = 'table' via --case"
-        )
-    built_in: dict[str, DragCoefficientModel] = {
-        "awebox-piecewise": AweboxPiecewise(smoothing),
-        "white": White(),
-    }
-    models = [
-        (name if name != "awebox-piecewise" else f"awebox-piecewise (w = {smoothing:g})", built_in[name])
-        for name in (names or (DEFAULT_CORRELATIONS if not cases else ()))
-    ]
+    models = _models(names, smoothing, show_default=not cases)
     loaded = load_cases(list(cases), require_segment=False)
     refuse_aliases([("--plot", plot_path)], [("--case", c) for c in cases] + case_inputs("--case", loaded))
     for case in loaded:
@@ -127,49 +181,9 @@ def cd(
     table_re = 10.0 ** (decades / 2)
     table = [correlation_curve(label, model, table_re) for label, model in models]
     if as_json:
-        emit_json(
-            {
-                "reynolds": [float(r) for r in table_re],
-                "correlations": [
-                    {
-                        "label": c.label,
-                        "source": c.source,
-                        "valid": list(c.valid) if c.valid is not None else None,
-                        "cd": [finite_or_none(v) for v in c.cd],
-                        "in_range": [bool(v) for v in c.in_range],
-                        "data": list(c.data),
-                    }
-                    for c in table
-                ],
-                "data": {
-                    key: {
-                        "label": EXPERIMENTAL_DATA[key].label,
-                        "citation": EXPERIMENTAL_DATA[key].citation,
-                        "reynolds": list(EXPERIMENTAL_DATA[key].reynolds),
-                        "cd": list(EXPERIMENTAL_DATA[key].cd),
-                    }
-                    for key in sorted({k for c in table for k in c.data})
-                },
-            }
-        )
+        emit_json(_document(table_re, table))
     else:
-        from rich.table import Table
-
-        out = make_console()
-        grid = Table(title="Drag coefficient C_D against Re", title_justify="left")
-        grid.add_column("Re", justify="right")
-        for c in table:
-            grid.add_column(c.label, justify="right")
-        for k, re in enumerate(table_re):
-            cells = [f"{v:.4g}" + ("" if ok else " *") for v, ok in ((c.cd[k], c.in_range[k]) for c in table)]
-            grid.add_row(f"{re:.3g}", *cells)
-        notes = ["* outside the correlation's range of validity (evaluated all the same, never clamped)"]
-        for c in table:
-            valid = f"valid {c.valid[0]:g} <= Re <= {c.valid[1]:g}; " if c.valid else ""
-            notes.append(f"{c.label}: {valid}{c.source}")
-        out.print(grid)
-        for note in notes:
-            out.print(note, markup=False, highlight=False)
+        _print_table(table_re, table)
     if plot_path is not None:
         from ..figures.drag_coefficient import plot_correlations
 

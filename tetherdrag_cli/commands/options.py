@@ -10,7 +10,7 @@ import functools
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import click
@@ -107,6 +107,30 @@ class SuggestingChoice(click.Choice):  # type: ignore[type-arg]
 
             hint = did_you_mean(str(value), [str(c) for c in self.choices])
             self.fail(exc.message.rstrip(".") + hint, param, ctx)
+
+
+class LazyChoice(SuggestingChoice):
+    """A :class:`SuggestingChoice` whose choices are looked up each time they are used (a
+    registry's names): an entry registered after import is a choice, and nothing is imported
+    for the choices until a command's help or a value needs them.
+
+    Parameters
+    ----------
+    names : callable
+        ``names() -> tuple of str``, the current choices.
+    """
+
+    def __init__(self, names: Callable[[], Sequence[str]]) -> None:
+        self._names = names
+        super().__init__(())
+
+    @property  # type: ignore[override]
+    def choices(self) -> tuple[str, ...]:
+        return tuple(self._names())
+
+    @choices.setter
+    def choices(self, value: Any) -> None:  # click.Choice.__init__ sets them: they are looked up
+        pass
 
 
 def _check_rule(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:

@@ -40,17 +40,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import native
-from .drag_coefficient import ConstantDragCoefficient
 from .elements import SegmentLoad
-from .environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
+from .environment import Environment
 from .models import MODEL_NAMES, NodeForces, evaluate_states
 from .native import KernelSpec
 from .quadrature import QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
 
-#: Wind profiles of the compiled loop, by the code it uses for them.
-WIND_CODES: dict[type, int] = {UniformWind: 0, PowerWind: 1, LogWind: 2}
 #: Split rules the compiled loop applies itself, by code; others go through ``SPLIT_RULES``.
 FUSED_RULES = {"equivalent": 0, "lever": 1, "half": 2}
 #: Fields of :class:`Environment` the compiled loop knows; any other means "not supported".
@@ -80,7 +77,7 @@ class KernelParameters:
     Parameters
     ----------
     wind_code : int
-        0 uniform, 1 power law, 2 log law (:data:`WIND_CODES`).
+        0 uniform, 1 power law, 2 log law (the profile's ``kernel_wind()``).
     wind : ndarray, shape (4,)
         ``[u_ref, z_ref, alpha or z0, ln(z_ref / z0)]`` [m/s, m, - or m, -]; unused entries 0.
     direction : ndarray, shape (3,)
@@ -98,13 +95,21 @@ class KernelParameters:
     cd: float
 
 
+def _own_answer(model: Any, method: str) -> Any:
+    """``model.method()`` if the model's own class defines ``method``, else ``None``: a subclass
+    that does not restate it may behave differently."""
+    return getattr(model, method)() if method in vars(type(model)) else None
+
+
 def kernel_parameters(environment: Environment) -> KernelParameters | None:
     """The compiled loop's parameters of ``environment``, or ``None`` if it is not covered.
 
-    Covered: exactly the classes :class:`UniformWind`, :class:`PowerWind`, :class:`LogWind`,
-    :class:`UniformAir` and :class:`ConstantDragCoefficient` (not subclasses, which may behave
-    differently), no environment fields beyond wind, air, drag coefficient and drag law, and
-    the law, if the environment has one, the note's (class ``NoteLaw``, name ``"note"``).
+    Covered: a wind whose class defines ``kernel_wind()`` (uniform, power and log), an air whose
+    class defines ``kernel_density()`` (uniform) and a drag coefficient whose class defines
+    ``kernel_cd()`` (constant), each answering (not ``None``) and asked of the model's own class
+    (not a subclass, which may behave differently); no environment fields beyond wind, air,
+    drag coefficient and drag law, and the law, if the environment has one, the note's (class
+    ``NoteLaw``, name ``"note"``).
     """
     fields = getattr(type(environment), "__dataclass_fields__", None)
     if fields is None or set(fields) - KNOWN_ENVIRONMENT_FIELDS:
@@ -112,24 +117,17 @@ def kernel_parameters(environment: Environment) -> KernelParameters | None:
     law = getattr(environment, "law", None)
     if law is not None and (type(law).__name__, getattr(law, "name", None)) != NOTE_LAW:
         return None
-    wind: Any = environment.wind
-    air, drag = environment.air, environment.drag_coefficient
-    code = WIND_CODES.get(type(wind))
-    if code is None or type(air) is not UniformAir or type(drag) is not ConstantDragCoefficient:
+    drag = environment.drag_coefficient
+    wind = _own_answer(environment.wind, "kernel_wind")
+    density = _own_answer(environment.air, "kernel_density")
+    cd = _own_answer(drag, "kernel_cd")
+    if wind is None or density is None or cd is None or drag.needs_reynolds:
         return None
-    if drag.needs_reynolds:
-        return None
-    params = np.zeros(4)
-    params[0] = float(wind.speed)
-    if isinstance(wind, PowerWind):
-        params[1], params[2] = float(wind.reference_height), float(wind.exponent)
-    elif isinstance(wind, LogWind):
-        params[1], params[2] = float(wind.reference_height), float(wind.roughness)
-        # The same expression, on the same numbers, as LogWind.speed_at.
-        params[3] = np.log(wind.reference_height / wind.roughness)
-    d = np.asarray(wind.direction, dtype=np.float64).reshape(3)
-    direction = d / np.linalg.norm(d)  # as environment._unit_direction
-    return KernelParameters(code, params, direction, float(air.density_value), float(drag.cd))
+    code, numbers, direction = wind
+    params = np.array(numbers, dtype=np.float64).reshape(4)
+    return KernelParameters(
+        int(code), params, np.asarray(direction, dtype=np.float64), float(density), float(cd)
+    )
 
 
 def state_rows(states: SegmentStates, start: int, stop: int) -> SegmentStates:

@@ -29,7 +29,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .environment import LogWind, PowerWind
 from .segment import SegmentStates
 
 #: Velocity [m/s] below which the point of a segment at the ground counts as at rest in
@@ -187,12 +186,30 @@ def grading_exponent(alpha: float, at_rest: bool) -> float:
     return 2.0 / (1.0 + 2.0 * alpha) if at_rest else 2.0
 
 
-def _singular_height(wind: Any) -> float | None:
-    """The height [m] towards which :func:`graded_rule` grades, or ``None`` (no grading)."""
-    if isinstance(wind, PowerWind):
-        return 0.0
-    if isinstance(wind, LogWind):
-        return float(wind.roughness)
+def _power_law_grading(feature: Any, rest: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Grading exponents towards a power law's ground: :func:`grading_exponent` by rest."""
+    return np.where(rest, grading_exponent(feature.exponent, True), grading_exponent(feature.exponent, False))
+
+
+def _roughness_grading(feature: Any, rest: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Grading exponents towards a log law's ``z0``: ``LOG_GRADING`` (ramped with the nodes)."""
+    return np.full(rest.shape, LOG_GRADING)
+
+
+#: The kinds of wind feature (``WindProfile.features``) the graded rule grades towards: the
+#: grading exponent at the panel ends, from the feature and whether each end is at rest, and
+#: whether it grows with the panel's nodes (a boundary layer that few nodes cannot resolve).
+_GRADED_FEATURES: dict[str, tuple[Callable[[Any, NDArray[np.bool_]], NDArray[np.float64]], bool]] = {
+    "power-law-ground": (_power_law_grading, False),
+    "roughness-length": (_roughness_grading, True),
+}
+
+
+def _singular_feature(wind: Any) -> Any:
+    """The wind's feature towards whose height :func:`graded_rule` grades, or ``None`` (none)."""
+    for feature in getattr(wind, "features", ()):
+        if feature.kind in _GRADED_FEATURES:
+            return feature
     return None
 
 
@@ -374,25 +391,22 @@ def graded_layout(n_elements: int, states: SegmentStates, environment: Any) -> G
     # grading towards the end of a panel that lies on the profile's singular height, above it
     grade_low = np.ones_like(lengths)
     grade_high = np.ones_like(lengths)
-    singular = _singular_height(wind)
-    if singular is not None:
+    feature = _singular_feature(wind)
+    if feature is not None:
+        singular = float(feature.height)
+        grading, ramped = _GRADED_FEATURES[feature.kind]
         z_edges = zl[:, None] + edges * dz[:, None]
         dv = states.upper_velocity - states.lower_velocity
         v_edges = states.lower_velocity[:, None, :] + edges[..., None] * dv[:, None, :]
         rest = np.linalg.norm(v_edges, axis=-1) <= AT_REST_SPEED
-        if isinstance(wind, PowerWind):
-            k_edges = np.where(
-                rest, grading_exponent(wind.exponent, True), grading_exponent(wind.exponent, False)
-            )
-        else:
-            k_edges = np.full(rest.shape, LOG_GRADING)
+        k_edges = grading(feature, rest)
         scale = (np.abs(zl) + np.abs(dz) + abs(singular))[:, None]
         on = np.abs(z_edges - singular) <= 1e-12 * scale
         low = on[:, :-1] & (z_edges[:, 1:] > singular) & (lengths > 0.0)
         high = on[:, 1:] & (z_edges[:, :-1] > singular) & (lengths > 0.0) & ~low
         grade_low = np.where(low, k_edges[:, :-1], 1.0)
         grade_high = np.where(high, k_edges[:, 1:], 1.0)
-        if not isinstance(wind, PowerWind):
+        if ramped:
             # the log law's grading resolves a boundary layer: with few nodes it only starves
             # the rest of the panel, so it grows with the nodes, 1 + (c - 1)/2 up to LOG_GRADING
             ramp = np.minimum(LOG_GRADING, 1.0 + (counts - 1) / 2.0)

@@ -8,12 +8,14 @@ formulas as :mod:`tetherdrag_cli.physics.elements` and :mod:`tetherdrag_cli.phys
 CasADi's symbolic scalars (``SX``), so that CasADi's automatic differentiation gives exact
 Jacobians and Hessians to an NLP solver.
 
-What it covers: winds uniform, power, log and table; air uniform and ISA; the drag
-coefficients constant, ``white``, ``table`` and ``awebox-piecewise`` (from the node's
-Reynolds number); the laws ``note``, ``crossflow`` and ``normal``; every quadrature rule; the split
-rules ``equivalent``, ``lever`` and ``half``. Not covered (an :class:`UnsupportedExport` says
-so): the ``document`` rule (the note's eq. 14
-verbatim, kept to show that it fails the moment check).
+What it covers: every model that gives its CasADi form, asked of the model itself (its
+``symbolic(ca, z)`` for a wind, ``symbolic_density`` and ``symbolic_viscosity`` for an air model,
+``symbolic(ca, re)`` for a drag coefficient, ``symbolic_force`` for a drag law): the winds
+uniform, power, log and table; air uniform and ISA; the drag coefficients constant, ``white``,
+``table`` and ``awebox-piecewise`` (from the node's Reynolds number); the laws ``note``,
+``crossflow`` and ``normal``; every quadrature rule; the split rules ``equivalent``, ``lever``
+and ``half``. Not covered (an :class:`UnsupportedExport` says so): a model without its form, and
+the ``document`` rule (the note's eq. 14 verbatim, kept to show that it fails the moment check).
 
 The ``graded`` rule's nodes depend on the state; the function keeps the panel structure of the
 ``layout_states`` it was built for (which kinks of the wind the segment crosses, how many nodes
@@ -30,9 +32,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import TetherDragError
-from .drag_coefficient import AWEBOX_PIECES, AweboxPiecewise, ConstantDragCoefficient, TableCorrelation, White
-from .environment import Environment, IsaAir, LogWind, PowerWind, TableWind, UniformAir, UniformWind
-from .laws import CrossflowLaw, NormalLaw, NoteLaw
+from .environment import Environment
 from .quadrature import QUADRATURES, graded_layout, panel_rule, quadrature_rule
 from .segment import SegmentStates
 
@@ -53,113 +53,50 @@ def _casadi() -> Any:
     return casadi
 
 
-def _unit(direction: Any) -> np.ndarray:
-    d = np.asarray(direction, dtype=float).reshape(3)
-    return d / np.linalg.norm(d)
+def _form(model: Any, method: str, what: str) -> Any:
+    """The model's CasADi form ``method``, or :class:`UnsupportedExport` naming it."""
+    form = getattr(model, method, None)
+    if form is None:
+        raise UnsupportedExport(
+            f"the {what} {getattr(model, 'name', type(model).__name__)!r} is not exported"
+        )
+    return form
 
 
 def _wind(ca: Any, wind: Any, z: Any) -> Any:
     """The wind velocity [m/s] at height ``z`` (a scalar SX), a 3-vector SX."""
-    if isinstance(wind, UniformWind):
-        return float(wind.speed) * ca.DM(_unit(wind.direction))
-    if isinstance(wind, PowerWind):
-        positive = ca.fmax(z, 1e-300)  # the other branch of if_else must stay finite
-        u = ca.if_else(z > 0.0, wind.speed * (positive / wind.reference_height) ** wind.exponent, 0.0)
-        return u * ca.DM(_unit(wind.direction))
-    if isinstance(wind, LogWind):
-        z0 = float(wind.roughness)
-        u = wind.speed * ca.log(ca.fmax(z, z0) / z0) / np.log(wind.reference_height / z0)
-        return u * ca.DM(_unit(wind.direction))
-    if isinstance(wind, TableWind):
-        h = np.asarray(wind.heights, dtype=float)
-        v = np.asarray(wind.velocities, dtype=float)
-        out = ca.DM(v[0])
-        for k in range(len(h) - 1):  # np.interp: linear between heights, constant beyond the ends
-            slope = (v[k + 1] - v[k]) / (h[k + 1] - h[k])
-            out = out + ca.DM(slope) * (ca.fmin(ca.fmax(z, h[k]), h[k + 1]) - h[k])
-        return out
-    raise UnsupportedExport(f"the wind profile {type(wind).__name__} is not exported")
+    if getattr(wind, "symbolic", None) is None:
+        raise UnsupportedExport(f"the wind profile {type(wind).__name__} is not exported")
+    return wind.symbolic(ca, z)
 
 
 def _density(ca: Any, air: Any, z: Any) -> Any:
-    if isinstance(air, UniformAir):
-        return float(air.density_value)
-    if isinstance(air, IsaAir):
-        exponent = air.gravity / (air.lapse_rate * air.gas_constant) - 1.0
-        ratio = (air.sea_level_temperature - air.lapse_rate * z) / air.sea_level_temperature
-        return air.sea_level_density * ratio**exponent
-    raise UnsupportedExport(f"the air model {type(air).__name__} is not exported")
+    if getattr(air, "symbolic_density", None) is None:
+        raise UnsupportedExport(f"the air model {type(air).__name__} is not exported")
+    return air.symbolic_density(ca, z)
 
 
 def _viscosity(ca: Any, air: Any, z: Any) -> Any:
-    if isinstance(air, UniformAir):
-        return float(air.viscosity_value)
-    if isinstance(air, IsaAir):
-        t = air.sea_level_temperature - air.lapse_rate * z
-        t0, c = air.sea_level_temperature, air.sutherland_constant
-        return air.sea_level_viscosity * (t0 + c) / (t + c) * (t / t0) ** 1.5
-    raise UnsupportedExport(f"the air model {type(air).__name__} is not exported")
+    if getattr(air, "symbolic_viscosity", None) is None:
+        raise UnsupportedExport(f"the air model {type(air).__name__} is not exported")
+    return air.symbolic_viscosity(ca, z)
 
 
 def _drag_coefficient(ca: Any, model: Any, environment: Environment, z: Any, speed: Any, d: float) -> Any:
-    """``C_D`` at one node: constant, White's fit or a table in log10(Re) (``local_coefficients``)."""
-    if isinstance(model, ConstantDragCoefficient):
-        return float(model.cd)
-    if not isinstance(model, (White, TableCorrelation, AweboxPiecewise)):
-        raise UnsupportedExport(
-            f"the drag coefficient {getattr(model, 'name', type(model).__name__)!r} is not exported"
-        )
+    """``C_D`` at one node (``local_coefficients``): the model's form, of the node's Reynolds number."""
+    form = _form(model, "symbolic", "drag coefficient")
+    if not model.needs_reynolds:
+        return form(ca, None)
     reynolds = _density(ca, environment.air, z) * speed * d / _viscosity(ca, environment.air, z)
     re = ca.if_else(reynolds > 0.0, reynolds, 1.0)  # no drag where |u_a| = 0, whatever C_D
-    if isinstance(model, White):
-        return 1.0 + 10.0 * re ** (-2.0 / 3.0)
-    if isinstance(model, AweboxPiecewise):  # awebox's arctan-blended pieces in log10(Re)
-        lg10 = ca.log10(re)
-        total: Any = 0.0
-        for start, end, slope, offset in AWEBOX_PIECES:
-            piece = offset / re if slope is None else slope * re + offset
-            step_in = ca.atan((lg10 - start) / model.smoothing) / np.pi + 0.5
-            step_out = ca.atan((lg10 - end) / model.smoothing) / np.pi + 0.5
-            total = total + (step_in - step_out) * piece
-        return total
-    x = np.log10(np.asarray(model.reynolds, dtype=float))
-    y = np.asarray(model.cd, dtype=float)
-    lg = ca.log10(re)
-    out: Any = float(y[0])
-    for k in range(len(x) - 1):  # linear in log10(Re) between points, held beyond the ends
-        out = out + (y[k + 1] - y[k]) / (x[k + 1] - x[k]) * (ca.fmin(ca.fmax(lg, x[k]), x[k + 1]) - x[k])
-    return out
+    return form(ca, re)
 
 
 def _density_force(
     ca: Any, law: Any, ua: Any, t: Any, cd: Any, rho: Any, d: float, epsilon: float, smoothing: Any
 ) -> Any:
-    """The drag density ``f`` [N] of the law at one node: the formulas of physics/laws.py."""
-    length_sq = ca.dot(t, t)
-    normal = ca.cross(ua, t)
-    speed_sq = ca.dot(ua, ua) + epsilon * epsilon
-    if isinstance(law, NoteLaw):
-        numerator = ca.dot(normal, normal) + length_sq * (epsilon * epsilon)
-        if epsilon > 0.0:
-            perp_sq = numerator / speed_sq
-        else:
-            perp_sq = ca.if_else(speed_sq > 0.0, numerator / ca.fmax(speed_sq, 1e-300), length_sq)
-        l_perp = ca.sqrt(perp_sq + smoothing * smoothing)
-        return (cd * 0.5 * rho * ca.sqrt(speed_sq) * d * l_perp) * ua
-    perpendicular = ca.cross(t, normal) / length_sq
-    if isinstance(law, NormalLaw):
-        return (cd * 0.5 * rho * d * ca.sqrt(length_sq) * ca.sqrt(speed_sq)) * perpendicular
-    if isinstance(law, CrossflowLaw):
-        half = 0.5 * rho * d
-        length = ca.sqrt(length_sq)
-        perp_speed = ca.sqrt(ca.dot(normal, normal) / length_sq + epsilon * epsilon)
-        f = (cd * half * length * perp_speed) * perpendicular
-        if law.ct != 0.0:
-            axial = ca.dot(ua, t) / length
-            axial_speed = ca.sqrt(axial * axial + epsilon * epsilon)
-            f = f + (law.ct * np.pi * half * axial_speed * axial) * t
-        return f
-    raise UnsupportedExport(f"the drag law {getattr(law, 'name', type(law).__name__)!r} is not exported")
+    """The drag density ``f`` [N] of the law at one node: the law's form (physics/laws.py)."""
+    return _form(law, "symbolic_force", "drag law")(ca, ua, t, cd, rho, d, epsilon, smoothing)
 
 
 def _nodes_and_weights(

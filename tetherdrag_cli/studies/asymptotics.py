@@ -19,6 +19,10 @@ apparent wind through zero inside            jump of f''            2
 tether parallel to the apparent wind inside  kink of ``l_perp``     2, oscillating
 ==========================================  =====================  ==========================
 
+The features come from the wind profile as data (``WindProfile.features``: a power law's ground,
+a log law's ``z0``, a table's heights), each kind handled by its own function
+(``FEATURE_ORDERS``); the apparent wind and the tether's direction are looked at directly.
+
 A singular term at ``phi_s`` enters a node force or the moment with that quantity's weight
 there (1 for ``D``; ``phi_s`` and ``1 - phi_s`` mixed by the split rule for the node forces;
 ``phi_s - 1/2`` for the moment). Where the weight of a quantity vanishes (e.g. the upper node
@@ -29,14 +33,15 @@ its singular term is one order higher, so that quantity keeps order ``min(2, p +
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..physics.drag_coefficient import ConstantDragCoefficient
 from ..physics.elements import SegmentLoad, drag_density
-from ..physics.environment import Environment, LogWind, PowerWind, TableWind
+from ..physics.environment import Environment, KinkHeights
 from ..physics.models import QUANTITIES
 from ..physics.segment import SegmentStates
 from ..physics.split import SPLIT_RULES
@@ -156,6 +161,204 @@ def _measured_exponent(
     return float(math.log(g2 / g1) / math.log(d2 / d1)), f[2] - f[0]
 
 
+@dataclass
+class _Prediction:
+    """What :func:`predict_order` finds on one segment state, as it finds it."""
+
+    states: SegmentStates
+    environment: Environment
+    rule: str
+    value: dict[str, float] = field(default_factory=lambda: dict.fromkeys(QUANTITIES, 2.0))
+    causes: list[str] = field(default_factory=list)
+    features: list[str] = field(default_factory=list)
+    singular: float | None = None
+    terms: tuple[float, ...] = ()
+    oscillating: bool = False
+    preasymptotic: bool = False
+    asymptotic_from: float | None = None
+
+    @property
+    def dz(self) -> float:
+        """``z_u - z_l`` [m]."""
+        return float(self.states.upper_position[0, 2] - self.states.lower_position[0, 2])
+
+    def crossing(self, height: float) -> float | None:
+        """``phi`` where the segment is at ``height`` [m], nodes included; None if it is not."""
+        zl, zu, dz = float(self.states.lower_position[0, 2]), float(self.states.upper_position[0, 2]), self.dz
+        scale = AT_HEIGHT * max(float(self.states.length[0]), 1.0)
+        if abs(zl - height) <= scale:
+            return 0.0
+        if abs(zu - height) <= scale:
+            return 1.0
+        if dz != 0.0 and 0.0 < (height - zl) / dz < 1.0:
+            return (height - zl) / dz
+        return None
+
+    def speed_at(self, phi: float) -> float:
+        """The segment's speed [m/s] at ``phi``."""
+        vl, vu = self.states.lower_velocity[0], self.states.upper_velocity[0]
+        return float(np.linalg.norm(vl + phi * (vu - vl)))
+
+    def apply(self, phi_s: float, p: float) -> None:
+        """A singular term of order ``p`` at ``phi_s``, in every quantity that weighs it."""
+        _, c = _measured_exponent(self.states, self.environment, phi_s)
+        if np.linalg.norm(c) > 0:
+            w = _weights(self.states, self.rule, phi_s, c)
+        else:
+            w = dict.fromkeys(QUANTITIES, 1.0)
+        for q in QUANTITIES:
+            self.value[q] = min(self.value[q], p if w[q] > NO_WEIGHT else min(2.0, p + 1.0))
+
+
+_WHERE = {0.0: "the lower node", 1.0: "the upper node"}
+
+
+def _power_law_ground(found: _Prediction, feature: Any) -> None:
+    """A power law's ground touched by the segment: ``f ~ phi^(2 alpha)`` or ``f0 + c phi^alpha``."""
+    phi_s = found.crossing(float(feature.height))
+    # Wind only on one side of the ground crossing, and a segment that is not flat on it.
+    if feature.exponent <= 0.0 or phi_s is None or found.dz == 0.0:
+        return
+    alpha = float(feature.exponent)
+    at_rest = found.speed_at(phi_s) <= 1e-12 * max(1.0, feature.speed)
+    beta = 2.0 * alpha if at_rest else alpha
+    tag = "ground-power-rest" if at_rest else "ground-power-moving"
+    text = (
+        f"{_WHERE.get(phi_s, f'phi = {phi_s:.4g}')} is on the ground in a power-law wind (alpha = {alpha:g})"
+    )
+    if at_rest:
+        text += f", at rest: f ~ phi^(2 alpha), order 1 + 2 alpha = {1 + beta:.3g}"
+    else:
+        text += f", moving: f ~ f0 + c phi^alpha, order 1 + alpha = {1 + beta:.3g}"
+    if found.environment.drag_coefficient.needs_reynolds:
+        measured, _ = _measured_exponent(found.states, found.environment, phi_s)
+        if math.isfinite(measured):
+            beta = measured
+            text += f"; with C_D(Re) the exponent measured from the density is {beta:.3g}"
+            found.features.append("measured")
+    if beta < 1.0:
+        found.singular = singular = 1.0 + beta
+        found.apply(phi_s, singular)
+        # At rest |u_a| u_a ~ c phi^(2 alpha) + c' phi^(1 + alpha) + ...: one singular term
+        # below order 2. Moving, f = g(u_w) with g smooth at u_a(0) = -v_l != 0 expands in
+        # powers of u_w ~ phi^alpha: f0 + c1 phi^alpha + c2 phi^(2 alpha) + ..., every
+        # N^-(1 + k alpha) below N^-2.
+        if at_rest or "measured" in found.features:
+            found.terms = (singular,)
+        else:
+            found.terms = tuple(1.0 + k * alpha for k in range(1, 64) if 1.0 + k * alpha < 2.0 - 1e-9)
+    found.causes.append(text)
+    found.features.append(tag)
+
+
+def _roughness_length(found: _Prediction, feature: Any) -> None:
+    """A log law's ``z0`` at a node or inside: order 2 only once the elements resolve ``z0``."""
+    z0 = float(feature.height)
+    phi_s = found.crossing(z0)
+    if phi_s is None or found.dz == 0.0:
+        return
+    # ln(z / z0) is linear near z0, on the height scale z0: the density varies on the
+    # scale z0 / |dz| of phi. Beyond N_E ~ |dz| / z0 the elements resolve it (order 2);
+    # below, the density looks like ln^2(phi) to them: a local slope near 1.
+    found.preasymptotic = True
+    found.asymptotic_from = asymptotic_from = abs(found.dz) / z0
+    if phi_s in (0.0, 1.0):
+        text = (
+            f"{_WHERE[phi_s]} is at the log wind's z0 = {z0:g} m: one-sided, order 2, but only for "
+            f"N_E >> dz / z0 = {asymptotic_from:.3g}; below, the elements see f ~ ln^2(phi) and "
+            "the local slope is near 1"
+        )
+        found.features.append("log-z0-node")
+    else:
+        kink = found.speed_at(phi_s) > 1e-12
+        found.oscillating = found.oscillating or kink
+        text = (
+            f"the log wind's z0 = {z0:g} m is inside the segment (phi = {phi_s:.3g}; the wind is "
+            "zero below): "
+            + (
+                "a kink of f (the apparent wind is not zero there), order 2 with an oscillating part"
+                if kink
+                else "a jump of f'' there (at rest), order 2"
+            )
+            + f", reached for N_E >> dz / z0 = {asymptotic_from:.3g}; below, the local slope can "
+            "be less than 2 (f ~ ln^2 seen from the elements), by as much as the drag near z0 weighs"
+        )
+        found.features.append("log-z0-inside")
+    found.causes.append(text)
+
+
+def _kink_heights(found: _Prediction, feature: Any) -> None:
+    """Kinks of the wind inside the segment: order 2, oscillating."""
+    inside = [h for h in feature.heights if (p := found.crossing(h)) is not None and 0.0 < p < 1.0]
+    if inside:
+        found.oscillating = True
+        found.causes.append(
+            f"{len(inside)} height(s) of {feature.what} inside the segment: kinks of f, where the "
+            "midpoint rule's error depends on where the kink falls in its element: order 2, oscillating"
+        )
+        found.features.append(feature.tag)
+
+
+#: How each kind of wind feature (``WindProfile.features``) changes the predicted order.
+FEATURE_ORDERS: dict[str, Callable[[_Prediction, Any], None]] = {
+    "power-law-ground": _power_law_ground,
+    "roughness-length": _roughness_length,
+    "kink-heights": _kink_heights,
+}
+
+
+def _wind_features(wind: Any) -> tuple[Any, ...]:
+    """The profile's features; for a profile that does not give them, its kinks."""
+    features = getattr(wind, "features", None)
+    if features is not None:
+        return tuple(features)
+    kinks = tuple(float(h) for h in getattr(wind, "kink_heights", ()))
+    return (KinkHeights(kinks, "the wind profile's kinks", "wind-kink"),) if kinks else ()
+
+
+def _apparent_wind_features(found: _Prediction) -> None:
+    """The apparent wind passing through zero, and the tether parallel to it, inside the segment."""
+    states, environment = found.states, found.environment
+    phi = np.linspace(0.0, 1.0, SAMPLES)
+    ua = _apparent(states, environment, phi)
+    speed = np.linalg.norm(ua, axis=-1)
+    top = float(speed.max())
+    if top <= 0.0:
+        return
+
+    def rel_speed(x: float) -> float:
+        return float(np.linalg.norm(_apparent(states, environment, np.array([x]))[0])) / top
+
+    x, v = _refine_minimum(rel_speed, phi, speed / top)
+    if v <= ZERO and 1e-6 < x < 1.0 - 1e-6:
+        found.causes.append(
+            f"the apparent wind passes through zero at phi = {x:.4g}: |u_a| u_a has a jump of its "
+            "second derivative there, order 2 (the element containing it adds only N^-3)"
+        )
+        found.features.append("zero-apparent-wind")
+    t = states.upper_position[0] - states.lower_position[0]
+    length = float(states.length[0])
+
+    def sine(x: float) -> float:
+        u = _apparent(states, environment, np.array([x]))[0]
+        n = float(np.linalg.norm(u))
+        return float(np.linalg.norm(np.cross(t, u))) / (length * n) if n > 0 else 1.0
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sines = np.linalg.norm(np.cross(t[None, :], ua), axis=-1) / (
+            length * np.where(speed > 0, speed, np.nan)
+        )
+    sines = np.where(np.isfinite(sines), sines, 1.0)
+    x, v = _refine_minimum(sine, phi, sines)
+    if v <= ZERO and 1e-6 < x < 1.0 - 1e-6:
+        found.oscillating = True
+        found.causes.append(
+            f"the tether is parallel to the apparent wind at phi = {x:.4g}: a kink of l_perp, "
+            "order 2 with an error that oscillates with N_E (the kink's place in its element)"
+        )
+        found.features.append("parallel")
+
+
 def predict_order(states: SegmentStates, environment: Environment, rule: str) -> PredictedOrder:
     """The predicted asymptotic order of the error of 'multi' on one segment state.
 
@@ -176,7 +379,8 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     --------
     A vertical tether at rest from the ground in a power-law wind, alpha = 0.15:
 
-    >>> from tetherdrag_cli.physics.environment import UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+    >>> from tetherdrag_cli.physics.environment import PowerWind, UniformAir
     >>> env = Environment(PowerWind(10.0, 10.0, 0.15), UniformAir(1.2), ConstantDragCoefficient(1.0))
     >>> s = SegmentStates.from_arrays([0, 0, 100], [0, 0, 0], [0, 0, 0], [0, 0, 0], 0.005)
     >>> p = predict_order(s, env, "equivalent")
@@ -185,165 +389,23 @@ def predict_order(states: SegmentStates, environment: Environment, rule: str) ->
     """
     if len(states) != 1:
         raise ValueError(f"predict_order takes one segment state, got {len(states)}")
-    value = dict.fromkeys(QUANTITIES, 2.0)
-    causes: list[str] = []
-    features: list[str] = []
-    singular: float | None = None
-    terms: tuple[float, ...] = ()
-    oscillating = preasymptotic = False
-    asymptotic_from: float | None = None
-    length = float(states.length[0])
-    ql, qu = states.lower_position[0], states.upper_position[0]
-    vl, vu = states.lower_velocity[0], states.upper_velocity[0]
-    zl, zu = float(ql[2]), float(qu[2])
-    dz = zu - zl
-    wind = environment.wind
-    scale = AT_HEIGHT * max(length, 1.0)
-
-    def crossing(height: float) -> float | None:
-        """``phi`` where the segment is at ``height``, nodes included; None if it is not."""
-        if abs(zl - height) <= scale:
-            return 0.0
-        if abs(zu - height) <= scale:
-            return 1.0
-        if dz != 0.0 and 0.0 < (height - zl) / dz < 1.0:
-            return (height - zl) / dz
-        return None
-
-    def speed_at(phi: float) -> float:
-        return float(np.linalg.norm(vl + phi * (vu - vl)))
-
-    def apply(phi_s: float, p: float) -> None:
-        _, c = _measured_exponent(states, environment, phi_s)
-        w = _weights(states, rule, phi_s, c) if np.linalg.norm(c) > 0 else dict.fromkeys(QUANTITIES, 1.0)
-        for q in QUANTITIES:
-            value[q] = min(value[q], p if w[q] > NO_WEIGHT else min(2.0, p + 1.0))
-
-    where = {0.0: "the lower node", 1.0: "the upper node"}
-    if isinstance(wind, PowerWind) and wind.exponent > 0.0:
-        phi_s = crossing(0.0)
-        # Wind only on one side of the ground crossing, and a segment that is not flat on it.
-        if phi_s is not None and dz != 0.0:
-            alpha = float(wind.exponent)
-            at_rest = speed_at(phi_s) <= 1e-12 * max(1.0, wind.speed)
-            beta = 2.0 * alpha if at_rest else alpha
-            tag = "ground-power-rest" if at_rest else "ground-power-moving"
-            text = (
-                f"{where.get(phi_s, f'phi = {phi_s:.4g}')} is on the ground in a power-law wind "
-                f"(alpha = {alpha:g})"
-            )
-            if at_rest:
-                text += f", at rest: f ~ phi^(2 alpha), order 1 + 2 alpha = {1 + beta:.3g}"
-            else:
-                text += f", moving: f ~ f0 + c phi^alpha, order 1 + alpha = {1 + beta:.3g}"
-            if not isinstance(environment.drag_coefficient, ConstantDragCoefficient):
-                measured, _ = _measured_exponent(states, environment, phi_s)
-                if math.isfinite(measured):
-                    beta = measured
-                    text += f"; with C_D(Re) the exponent measured from the density is {beta:.3g}"
-                    features.append("measured")
-            if beta < 1.0:
-                singular = 1.0 + beta
-                apply(phi_s, singular)
-                # At rest |u_a| u_a ~ c phi^(2 alpha) + c' phi^(1 + alpha) + ...: one singular term
-                # below order 2. Moving, f = g(u_w) with g smooth at u_a(0) = -v_l != 0 expands in
-                # powers of u_w ~ phi^alpha: f0 + c1 phi^alpha + c2 phi^(2 alpha) + ..., every
-                # N^-(1 + k alpha) below N^-2.
-                if at_rest or "measured" in features:
-                    terms = (singular,)
-                else:
-                    terms = tuple(1.0 + k * alpha for k in range(1, 64) if 1.0 + k * alpha < 2.0 - 1e-9)
-            causes.append(text)
-            features.append(tag)
-    if isinstance(wind, LogWind):
-        z0 = float(wind.roughness)
-        phi_s = crossing(z0)
-        if phi_s is not None and dz != 0.0:
-            # ln(z / z0) is linear near z0, on the height scale z0: the density varies on the
-            # scale z0 / |dz| of phi. Beyond N_E ~ |dz| / z0 the elements resolve it (order 2);
-            # below, the density looks like ln^2(phi) to them: a local slope near 1.
-            preasymptotic = True
-            asymptotic_from = abs(dz) / z0
-            if phi_s in (0.0, 1.0):
-                text = (
-                    f"{where[phi_s]} is at the log wind's z0 = {z0:g} m: one-sided, order 2, but only for "
-                    f"N_E >> dz / z0 = {asymptotic_from:.3g}; below, the elements see f ~ ln^2(phi) and "
-                    "the local slope is near 1"
-                )
-                features.append("log-z0-node")
-            else:
-                kink = speed_at(phi_s) > 1e-12
-                oscillating = oscillating or kink
-                text = (
-                    f"the log wind's z0 = {z0:g} m is inside the segment (phi = {phi_s:.3g}; the wind is "
-                    "zero below): "
-                    + (
-                        "a kink of f (the apparent wind is not zero there), order 2 with an oscillating part"
-                        if kink
-                        else "a jump of f'' there (at rest), order 2"
-                    )
-                    + f", reached for N_E >> dz / z0 = {asymptotic_from:.3g}; below, the local slope can "
-                    "be less than 2 (f ~ ln^2 seen from the elements), by as much as the drag near z0 weighs"
-                )
-                features.append("log-z0-inside")
-            causes.append(text)
-    if isinstance(wind, TableWind):
-        inside = [h for h in wind.kink_heights if (p := crossing(h)) is not None and 0.0 < p < 1.0]
-        if inside:
-            oscillating = True
-            causes.append(
-                f"{len(inside)} height(s) of the wind table inside the segment: kinks of f, where the "
-                "midpoint rule's error depends on where the kink falls in its element: order 2, oscillating"
-            )
-            features.append("table-height")
-    # The apparent wind passing through zero, and the tether parallel to it, inside the segment.
-    phi = np.linspace(0.0, 1.0, SAMPLES)
-    ua = _apparent(states, environment, phi)
-    speed = np.linalg.norm(ua, axis=-1)
-    top = float(speed.max())
-    if top > 0.0:
-
-        def rel_speed(x: float) -> float:
-            return float(np.linalg.norm(_apparent(states, environment, np.array([x]))[0])) / top
-
-        x, v = _refine_minimum(rel_speed, phi, speed / top)
-        if v <= ZERO and 1e-6 < x < 1.0 - 1e-6:
-            causes.append(
-                f"the apparent wind passes through zero at phi = {x:.4g}: |u_a| u_a has a jump of its "
-                "second derivative there, order 2 (the element containing it adds only N^-3)"
-            )
-            features.append("zero-apparent-wind")
-        t = qu - ql
-
-        def sine(x: float) -> float:
-            u = _apparent(states, environment, np.array([x]))[0]
-            n = float(np.linalg.norm(u))
-            return float(np.linalg.norm(np.cross(t, u))) / (length * n) if n > 0 else 1.0
-
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sines = np.linalg.norm(np.cross(t[None, :], ua), axis=-1) / (
-                length * np.where(speed > 0, speed, np.nan)
-            )
-        sines = np.where(np.isfinite(sines), sines, 1.0)
-        x, v = _refine_minimum(sine, phi, sines)
-        if v <= ZERO and 1e-6 < x < 1.0 - 1e-6:
-            oscillating = True
-            causes.append(
-                f"the tether is parallel to the apparent wind at phi = {x:.4g}: a kink of l_perp, "
-                "order 2 with an error that oscillates with N_E (the kink's place in its element)"
-            )
-            features.append("parallel")
-    if not causes:
-        causes.append("the drag density is smooth along the segment: order 2 (midpoint rule)")
+    found = _Prediction(states, environment, rule)
+    for feature in _wind_features(environment.wind):
+        handler = FEATURE_ORDERS.get(feature.kind)
+        if handler is not None:
+            handler(found, feature)
+    _apparent_wind_features(found)
+    if not found.causes:
+        found.causes.append("the drag density is smooth along the segment: order 2 (midpoint rule)")
     return PredictedOrder(
-        value,
-        "; ".join(causes),
-        singular,
-        oscillating,
-        preasymptotic,
-        asymptotic_from,
-        tuple(features),
-        terms,
+        found.value,
+        "; ".join(found.causes),
+        found.singular,
+        found.oscillating,
+        found.preasymptotic,
+        found.asymptotic_from,
+        tuple(found.features),
+        found.terms,
     )
 
 
