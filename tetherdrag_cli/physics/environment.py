@@ -44,6 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from .drag_coefficient import DragCoefficientModel
 from .laws import NoteLaw
 from .registry import CaseTable, Entry, Registry, non_negative, positive
+from .wind_features import KernelWind, KinkHeights, PowerLawGround, RoughnessLength, WindFeature
 
 if TYPE_CHECKING:
     from .segment import SegmentStates
@@ -53,74 +54,6 @@ SEA_LEVEL_VISCOSITY = 1.789e-5
 #: Highest node with ``[air] model = "isa"`` [m]: the troposphere's temperature falls to 28 K at
 #: 40 km and to zero at 44.3 km, where its density and viscosity stop being numbers.
 MAX_ISA_HEIGHT = 4e4
-
-#: What a wind profile tells the compiled loop (``physics/fast_kernel.py``): its code there
-#: (0 uniform, 1 power law, 2 log law), ``[u_ref, z_ref, alpha or z0, ln(z_ref / z0)]``
-#: [m/s, m, - or m, -] (unused entries 0) and the unit direction [-].
-KernelWind = tuple[int, tuple[float, float, float, float], NDArray[np.float64]]
-
-
-@dataclass(frozen=True)
-class PowerLawGround:
-    """A feature of a wind profile: ``u ~ (z - height)^exponent`` just above ``height``, 0 below.
-
-    The power law's ground. The graded rule grades towards it, and the element models converge
-    with order ``1 + 2 alpha`` (a point there at rest) or ``1 + alpha`` (moving) where a segment
-    touches it (``studies/asymptotics.py``).
-
-    Parameters
-    ----------
-    height : float
-        Where the profile is singular [m].
-    exponent : float
-        ``alpha`` [-].
-    speed : float
-        The profile's reference speed [m/s]: the scale below which a point counts as at rest.
-    """
-
-    kind: ClassVar[str] = "power-law-ground"
-    height: float
-    exponent: float
-    speed: float
-
-
-@dataclass(frozen=True)
-class RoughnessLength:
-    """A feature of a wind profile: zero at and below ``height``, ``ln(z / height)`` above (the
-    log law's ``z0``), varying on the scale ``height`` just above it.
-
-    Parameters
-    ----------
-    height : float
-        ``z0`` [m].
-    """
-
-    kind: ClassVar[str] = "roughness-length"
-    height: float
-
-
-@dataclass(frozen=True)
-class KinkHeights:
-    """A feature of a wind profile: jumps of ``du/dz`` at ``heights`` (a table's heights).
-
-    Parameters
-    ----------
-    heights : tuple of float
-        The heights [m].
-    what : str
-        What they are, in the predicted order's cause (``"N height(s) of {what}"``).
-    tag : str
-        The predicted order's tag for them.
-    """
-
-    kind: ClassVar[str] = "kink-heights"
-    heights: tuple[float, ...]
-    what: str = "the wind table"
-    tag: str = "table-height"
-
-
-#: The kinds of non-smooth features a wind profile may have (``WindProfile.features``).
-WindFeature = PowerLawGround | RoughnessLength | KinkHeights
 
 
 def _unit_direction(direction: ArrayLike) -> NDArray[np.float64]:
@@ -155,7 +88,8 @@ class AirModel(Protocol):
     Optional (asked with ``getattr``): ``symbolic_density(ca, z)`` and
     ``symbolic_viscosity(ca, z)`` (CasADi forms, for ``export``), ``kernel_density()`` (a density
     the same at every height, for the compiled loop), ``height_limit`` (``(z_max, what)``: the
-    highest node a case may have, and what represents no more above it), ``height_warnings``.
+    highest node a case may have, and what represents no more above it), ``density_profile``
+    (``"constant"`` or ``"monotonic"`` in height, for the plausibility screen), ``height_warnings``.
     """
 
     def density(self, z: ArrayLike) -> NDArray[np.float64]:
@@ -380,6 +314,7 @@ class UniformAir:
 
     density_value: float = 1.225
     viscosity_value: float = SEA_LEVEL_VISCOSITY
+    density_profile: ClassVar[str] = "constant"
 
     def density(self, z: ArrayLike) -> NDArray[np.float64]:
         """Air density [kg/m^3] at heights ``z`` [m]."""
@@ -557,6 +492,7 @@ class IsaAir:
     sea_level_viscosity: float = SEA_LEVEL_VISCOSITY
     sutherland_constant: float = 120.0
     valid_heights: tuple[float, float] = field(default=(-5000.0, 11000.0), init=False, repr=False)
+    density_profile: ClassVar[str] = "monotonic"
 
     def temperature(self, z: ArrayLike) -> NDArray[np.float64]:
         """Temperature ``T = T0 - gamma z`` [K] at heights ``z`` [m]."""

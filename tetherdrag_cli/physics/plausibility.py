@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .environment import Environment, IsaAir, UniformAir, environment_warnings
+from .environment import Environment, environment_warnings
 from .models import Evaluation, reynolds_warnings
 from .segment import SegmentStates
 
@@ -248,10 +248,11 @@ def _surely_plausible(quantity: str, states: SegmentStates, environment: Environ
         return _within(float(cd.min()), float(cd.max()), lowest, highest)
     assert quantity == "density", quantity
     air = environment.air
-    if isinstance(air, UniformAir):  # the same density at every height
+    profile = getattr(air, "density_profile", None)  # what the model says of its density
+    if profile == "constant":  # the same density at every height
         rho = air.density(np.zeros(1))
         return _within(float(rho.min()), float(rho.max()), lowest, highest)
-    if isinstance(air, IsaAir):  # monotonic in height: its extremes are at the extreme heights
+    if profile == "monotonic":  # its extremes are at the extreme heights
         rho = air.density(np.array(_height_range(states)))
         margin = 1.0 - SCREEN_MARGIN
         return _within(float(rho.min()) * margin, float(rho.max()), lowest, highest * margin)

@@ -41,10 +41,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..physics.elements import SegmentLoad, drag_density
-from ..physics.environment import Environment, KinkHeights
+from ..physics.environment import Environment
 from ..physics.models import QUANTITIES
 from ..physics.segment import SegmentStates
 from ..physics.split import SPLIT_RULES
+from ..physics.wind_features import KinkHeights
 
 #: Points sampled along the segment to find a vanishing apparent wind or a parallel tether.
 SAMPLES = 4097
