@@ -142,6 +142,10 @@ def test_evaluate_with_registered_models(registered: Path) -> None:
     np.testing.assert_allclose(out["reference"]["total"], expected, rtol=1e-10)
     # The midpoint rule with 64 elements: error ~ f''/(24 N^2) ~ 1e-5 of the drag.
     np.testing.assert_allclose(out["models"]["multi"]["total"], expected, rtol=1e-4)
+    # The validity check asks the registered correlation: Re = rho |u_a| d / mu ~ 4e3 here, inside.
+    assert out["reynolds"]["correlation"] == "square-root-fit"
+    assert out["reynolds"]["valid"] == [10.0, 1e5]
+    assert out["reynolds"]["models"]["multi"]["out_of_range"] == 0 and out["warnings"] == []
 
 
 def test_convergence_with_registered_models(registered: Path) -> None:

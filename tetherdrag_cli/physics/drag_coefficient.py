@@ -34,7 +34,13 @@ from .registry import CaseTable, Entry, Registry, positive
 
 
 class DragCoefficientModel(Protocol):
-    """What the kernels need of a drag-coefficient model."""
+    """What the kernels need of a drag-coefficient model.
+
+    Optional (asked with ``getattr``): ``symbolic(ca, re)`` (its CasADi form at the SX Reynolds
+    number, ``None`` for a model without ``needs_reynolds``), ``kernel_cd()`` (a constant for the
+    compiled loop, trusted only from the class that defines it), ``points`` (the ``(Re, C_D)``
+    points a plot marks).
+    """
 
     @property
     def needs_reynolds(self) -> bool:

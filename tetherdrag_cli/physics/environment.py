@@ -102,7 +102,10 @@ class AirModel(Protocol):
 
 
 class DragLaw(Protocol):
-    """What the kernels need of a drag law (:mod:`tetherdrag_cli.physics.elements` defines them)."""
+    """What the kernels need of a drag law (:mod:`tetherdrag_cli.physics.laws` defines them).
+
+    Optional: ``symbolic_force(ca, ua, t, cd, rho, d, epsilon, smoothing)``, its CasADi form.
+    """
 
     @property
     def name(self) -> str:

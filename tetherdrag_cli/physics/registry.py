@@ -8,9 +8,12 @@ it takes. The registries live with their models (``environment.WIND_PROFILES``,
 reader (:mod:`tetherdrag_cli.io.case`), ``tetherdrag cd`` and the validity warnings look names up
 there when they run, so that an entry registered from outside the package works everywhere::
 
-    from tetherdrag_cli.physics.environment import WIND_PROFILES, WindEntry
+    from tetherdrag_cli.physics.environment import WIND_PROFILES
+    from tetherdrag_cli.physics.registry import Entry
 
-    WIND_PROFILES.register("shear", WindEntry(ShearWind, read_shear, keys=("speed", "rate")))
+    WIND_PROFILES.register("shear", Entry(ShearWind, read_shear, keys=("speed", "rate")))
+
+(``tests/physics/test_extension_registries.py`` does so for a wind profile and a correlation).
 
 The physics questions (kinks, singularities, the CasADi form, the compiled kernel's numbers)
 are answered by the model objects themselves, through the methods of their protocol
