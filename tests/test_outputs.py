@@ -205,7 +205,8 @@ def test_a_transaction_renames_all_files_or_none(tmp_path: Path) -> None:
 
 def test_a_planted_link_is_never_followed(tmp_path: Path) -> None:
     # The old JUnit writer used ".NAME.<pid>.tmp"; plant links at that name and at the target.
-    from tetherdrag_cli.studies.validation import run_validation, write_junit
+    from tetherdrag_cli.io.junit import write_junit
+    from tetherdrag_cli.studies.validation import run_validation
 
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")

@@ -20,12 +20,12 @@ from conftest import CASES
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.errors import InputError
 from tetherdrag_cli.io.case import load_case
+from tetherdrag_cli.io.junit import write_junit
 from tetherdrag_cli.studies.validation import (
     ValidateTolerances,
     collect_paths,
     run_validation,
     validate_tolerances,
-    write_junit,
 )
 
 EXAMPLE = (CASES / "note-worked-example.toml").read_text()

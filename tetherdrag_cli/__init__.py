@@ -54,7 +54,7 @@ _API = {
     "check_case": "studies.checks",
     "check_states": "studies.checks",
     "run_validation": "studies.validation",
-    "write_junit": "studies.validation",
+    "write_junit": "io.junit",
     "read_awebox_csv": "io.awebox_csv",
     "analyse_trajectory": "studies.trajectory",
     "audit_trajectory": "studies.audit",

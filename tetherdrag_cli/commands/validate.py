@@ -8,8 +8,8 @@ import click
 
 from .interrupts import interruptible
 from .options import (
-    InputFailure,
     emit_json,
+    handle_input_errors,
     json_option,
     print_warnings,
     quadrature_option,
@@ -95,6 +95,7 @@ def _print_summary(report: ValidationReport) -> None:
 @quadrature_option("Quadrature rule of 'multi' for every case, overriding [models] quadrature.")
 @strict_option()
 @interruptible
+@handle_input_errors
 def validate(
     paths: tuple[str, ...],
     junit: str | None,
@@ -119,18 +120,15 @@ def validate(
       tetherdrag validate cases/ --junit report.xml
       tetherdrag validate cases/crosswind-main-tether.toml --json
     """
-    from ..errors import InputError
+    from ..io.junit import write_junit
     from ..io.outputs import Transaction, check_output, refuse_aliases
-    from ..studies.validation import collect_paths, report_json, run_validation, write_junit
+    from ..studies.validation import collect_paths, report_json, run_validation
     from .console import make_console
 
     err = make_console(stderr=True)
     if junit is not None:  # checked before any case runs
-        try:
-            check_output(junit, "--junit")
-            refuse_aliases([("--junit", junit)], [("PATH", p) for p in (*paths, *collect_paths(paths))])
-        except InputError as exc:
-            raise InputFailure(str(exc)) from None
+        check_output(junit, "--junit")
+        refuse_aliases([("--junit", junit)], [("PATH", p) for p in (*paths, *collect_paths(paths))])
 
     def progress(case: Any) -> None:
         # One line per bad case file, naming the file and the key (the first error says it all).
@@ -142,23 +140,18 @@ def validate(
     quad = quadrature[0] if quadrature else None
     report = run_validation(paths, fail_fast=fail_fast, progress=progress, quadrature=quad)
     if junit is not None:  # and the files the cases referred to (a [wind] file)
-        read = [(f"[wind] file of {c.path}", f) for c in report.cases for f in c.files]
-        try:
-            refuse_aliases([("--junit", junit)], read)
-        except InputError as exc:
-            raise InputFailure(str(exc)) from None
+        refuse_aliases(
+            [("--junit", junit)], [(f"[wind] file of {c.path}", f) for c in report.cases for f in c.files]
+        )
     # The report goes to a temporary file first, renamed into place after the summary is
     # printed, so an interrupt or a failure leaves no report.
-    try:
-        with Transaction() as tx:
-            if junit is not None:
-                write_junit(report, junit, tx)
-            if as_json:
-                emit_json(report_json(report))
-            else:
-                _print_summary(report)
-    except InputError as exc:
-        raise InputFailure(str(exc)) from None
+    with Transaction() as tx:
+        if junit is not None:
+            write_junit(report, junit, tx)
+        if as_json:
+            emit_json(report_json(report))
+        else:
+            _print_summary(report)
     if junit is not None:
         err.print(f"wrote {junit}", markup=False, highlight=False)
     n_warnings = sum(len(c.warnings) for c in report.cases)

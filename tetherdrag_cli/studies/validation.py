@@ -16,8 +16,8 @@ Every case file is one test suite, every check one test case (as in JUnit):
 
 A case file that cannot be read or validated (:class:`~tetherdrag_cli.errors.InputError`) is
 one suite with one errored test case, ``load``; the other cases still run. Results are plain
-dataclasses; :func:`report_json` and :func:`junit_tree` turn them into JSON and JUnit XML, and
-:func:`write_junit` writes the XML atomically (a temporary file renamed into place).
+dataclasses; :func:`report_json` turns them into JSON, and
+:func:`tetherdrag_cli.io.junit.write_junit` formats them as JUnit XML and writes it atomically.
 
 Examples
 --------
@@ -31,11 +31,9 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
 import time
-import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,7 +45,6 @@ from ..errors import InputError, TetherDragError
 
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
 from ..io.case import Case, _Table, load_case
-from ..io.outputs import Transaction
 from ..physics.finite import require_finite_evaluation
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
 from ..physics.plausibility import input_warnings
@@ -542,83 +539,3 @@ def report_json(report: ValidationReport) -> dict[str, Any]:
             for c in cases
         ],
     }
-
-
-def _seconds(x: float) -> str:
-    return f"{x:.6f}"
-
-
-def junit_tree(report: ValidationReport) -> ET.ElementTree:
-    """JUnit XML of a report: one ``testsuite`` per case file, one ``testcase`` per check.
-
-    A failed check has a ``<failure message=... type="CheckFailed">``, an errored one an
-    ``<error message=... type=KIND>`` (``InputError`` for a bad case file); the message carries
-    the numbers. Passing checks
-    carry their numbers in ``<system-out>``. The counts on ``testsuites`` and every ``testsuite``
-    are those of the test cases below them.
-    """
-    root = ET.Element(
-        "testsuites",
-        name="tetherdrag validate",
-        tests=str(report.n_tests),
-        failures=str(report.count(FAILED)),
-        errors=str(report.count(ERROR)),
-        time=_seconds(report.seconds),
-    )
-    for case in report.cases:
-        suite = ET.SubElement(
-            root,
-            "testsuite",
-            name=case.path,
-            tests=str(len(case.tests)),
-            failures=str(case.count(FAILED)),
-            errors=str(case.count(ERROR)),
-            skipped="0",
-            time=_seconds(case.seconds),
-            file=case.path,
-        )
-        properties = ET.SubElement(suite, "properties")
-        ET.SubElement(properties, "property", name="case", value=case.name)
-        if case.note:
-            ET.SubElement(properties, "property", name="note", value=case.note)
-        for k, warning in enumerate(case.warnings):
-            ET.SubElement(properties, "property", name=f"warning{k + 1}", value=warning)
-        for test in case.tests:
-            element = ET.SubElement(
-                suite,
-                "testcase",
-                name=test.name,
-                classname=case.path,  # the file: two cases may share a name
-                file=case.path,
-                time=_seconds(test.seconds),
-            )
-            if test.status == FAILED:
-                failure = ET.SubElement(element, "failure", message=test.message, type="CheckFailed")
-                failure.text = test.message
-            elif test.status == ERROR:
-                error = ET.SubElement(element, "error", message=test.message, type=test.kind or "Error")
-                error.text = test.message
-            else:
-                ET.SubElement(element, "system-out").text = test.message
-    ET.indent(root)
-    return ET.ElementTree(root)
-
-
-def write_junit(report: ValidationReport, path: str | Path, transaction: Transaction | None = None) -> None:
-    """Write the JUnit XML of ``report`` to ``path`` atomically (:mod:`tetherdrag_cli.io.outputs`).
-
-    The XML goes to a temporary file of an unpredictable name created exclusively in the
-    target's folder (created if missing), which is then renamed over ``path``: a reader never
-    sees a half-written report, a failure leaves any previous report untouched, and a link
-    planted in the folder is never followed. With ``transaction``, the rename waits for it to
-    commit.
-
-    Raises
-    ------
-    InputError
-        When the folder cannot be created or the file cannot be written (a full disk included).
-    """
-    with contextlib.ExitStack() as stack:
-        tx = transaction if transaction is not None else stack.enter_context(Transaction())
-        with tx.file(path, "wb", "--junit") as handle:
-            junit_tree(report).write(handle, encoding="utf-8", xml_declaration=True)

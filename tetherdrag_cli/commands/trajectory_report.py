@@ -1,0 +1,312 @@
+"""Presentation of ``tetherdrag trajectory``: its JSON, its tables and its messages. No physics here."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from .options import emit_json
+
+if TYPE_CHECKING:
+    from ..studies.runs import TrajectoryRun
+
+
+def trajectory_json(traj: Any, case: Any, analyses: list[Any], companion: str | None) -> dict[str, Any]:
+    """The JSON object of ``trajectory --json``."""
+    from .report import finite_or_none
+
+    period = float(traj.time[-1] - traj.time[0])
+    segments = []
+    for a in analyses:
+        s = a.segment
+        entry: dict[str, Any] = {
+            "segment": s.name,
+            "node": s.node,
+            "parent": s.parent,
+            "kind": s.kind,
+            "diameter": s.diameter,
+            "models": {
+                name: {"n_elements": res.n_elements, "rule": res.rule}
+                for name, res in a.evaluation.models.items()
+            },
+            "errors": {
+                name: {
+                    q: {
+                        "max": finite_or_none(e.max),
+                        "time_of_max": e.time_of_max,
+                        "mean": finite_or_none(e.mean),
+                    }
+                    for q, e in errs.items()
+                }
+                for name, errs in a.errors.items()
+            },
+            "drag_energy": a.drag_energy,
+            "mean_drag_power": {k: v / period for k, v in a.drag_energy.items()},
+            "reference": {
+                "largest_error_estimate": finite_or_none(float(a.evaluation.reference.error_estimate.max())),
+                "converged": bool(a.evaluation.reference.converged.all()),
+            },
+        }
+        if a.awebox_deviation:
+            entry["awebox"] = a.awebox_deviation
+        if a.sweep:
+            entry["sweep"] = a.sweep
+            entry["elements_needed"] = {
+                f"{tol:g}": {
+                    q: {
+                        "n_elements": ans.n_elements,
+                        "exact": ans.exact,
+                        "extrapolated": ans.extrapolated,
+                        "quantity": q,
+                        "predicted": ans.predicted,
+                        "exceeded_again_at": ans.exceeded_again_at,
+                        "note": ans.note,
+                    }
+                    for q, ans in row.items()
+                }
+                for tol, row in a.needed.items()
+            }
+        segments.append(entry)
+    return {
+        "export": traj.path,
+        "awebox_outputs": companion,
+        "template": case.path,
+        "instants": len(traj.time),
+        "period": period,
+        "segments": segments,
+    }
+
+
+def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
+    """Per segment: the errors along the orbit, the drag power and, with a sweep, the N_E needed."""
+    from rich.markup import escape
+    from rich.rule import Rule
+    from rich.table import Table
+
+    period = float(traj.time[-1] - traj.time[0])
+    for a in analyses:
+        s = a.segment
+        head = (
+            f"segment {s.name}: {s.kind} tether from node {s.parent} to node {s.node}, d = {s.diameter * 1e3:.4g} mm, "
+            f"{len(traj.time)} instants over {period:.4g} s"
+        )
+        console.print(Rule(head, align="left"))
+        t = Table(title="error against the reference along the orbit", title_justify="left")
+        for col in ("model", "N_E", "rule", "quantity", "largest", "at t [s]", "cycle mean"):
+            t.add_column(escape(col), justify="left" if col in ("model", "rule", "quantity") else "right")
+        models = a.evaluation.models
+        for k, (name, errs) in enumerate(a.errors.items()):
+            for j, (q, e) in enumerate(errs.items()):
+                t.add_row(
+                    name if j == 0 else "",
+                    str(models[name].n_elements) if j == 0 else "",
+                    models[name].rule if j == 0 else "",
+                    q,
+                    f"{e.max:.3e}",
+                    f"{e.time_of_max:.4f}",
+                    f"{e.mean:.3e}",
+                    end_section=j == len(errs) - 1 and k < len(a.errors) - 1,
+                )
+        ref = a.evaluation.reference
+        t.caption = (
+            "errors: |x - x_ref| / |D_ref| at each instant; cycle mean: time-weighted (trapezoidal)\n"
+            f"reference: largest error estimate {float(ref.error_estimate.max()):.2e}"
+            + ("" if ref.converged.all() else f", NOT CONVERGED at {int((~ref.converged).sum())} instants")
+        )
+        t.caption_justify = "left"
+        console.print(t)
+
+        p = Table(title="drag power dissipated by the tether, -(F_u . v_u + F_l . v_l)", title_justify="left")
+        for col in ("model", "energy over the cycle [kJ]", "mean power [kW]", "vs reference"):
+            p.add_column(escape(col), justify="left" if col == "model" else "right")
+        e_ref = a.drag_energy["reference"]
+        for name in ("reference", *models):
+            e = a.drag_energy[name]
+            rel = "" if name == "reference" or e_ref == 0.0 else f"{(e - e_ref) / e_ref:+.2%}"
+            p.add_row(name, f"{e / 1e3:.4f}", f"{e / period / 1e3:.4f}", rel)
+        console.print(p)
+
+        if a.sweep:
+            n = Table(
+                title="N_E 'multi' needs so that the worst instant of the orbit meets the tolerance",
+                title_justify="left",
+            )
+            n.add_column("tolerance", justify="right")
+            shown = list(next(iter(a.needed.values())).keys()) if a.needed else []
+            for q in shown:
+                n.add_column("all (worst)" if q == "all" else q, justify="right")
+            for tol, row in a.needed.items():
+                cells = []
+                for q in shown:
+                    ans = row[q]
+                    if ans.n_elements is None:
+                        cells.append("n/a")
+                    elif not ans.exact:
+                        cells.append(f"~{ans.n_elements} (model)")
+                    else:
+                        cells.append(f"{ans.n_elements}" + (" (beyond)" if ans.extrapolated else ""))
+                n.add_row(f"{tol:g}", *cells)
+            ns = a.sweep["n_elements"]
+            pred = a.sweep.get("predicted_order", {})
+            n.caption = (
+                f"sweep N_E = {', '.join(str(k) for k in ns)}; each answer evaluated: the smallest N_E of its "
+                "bracket (every N, or bisection); '(beyond)': past the sweep, found from the error model "
+                "then evaluated; '~ (model)': the error model only\n"
+                f"predicted order at the worst instant: {pred.get('cause', '-')}"
+            )
+            n.caption_justify = "left"
+            console.print(n)
+        console.print()
+
+
+def awebox_audit_json(audit: Any) -> list[dict[str, Any]]:
+    """``segments[i].awebox`` of ``trajectory --json``, one dictionary per segment of the audit.
+
+    Each ``{MODEL: {"upper", "lower", "residuals": {"force", "moment", "power"}, "own":
+    {"force", "moment"}, "n_elements", "note"}}`` (``equals`` for 'homotopy'), the largest values
+    over the orbit (:mod:`tetherdrag_cli.studies.audit`); ``None`` where undefined.
+    """
+    from .report import finite_or_none
+
+    def num(x: float | None) -> float | None:
+        return None if x is None else finite_or_none(x)
+
+    out = []
+    for seg in audit.segments:
+        entry: dict[str, Any] = {}
+        for name, m in seg.models.items():
+            entry[name] = {
+                "upper": num(m.upper),
+                "lower": num(m.lower),
+                "residuals": {q: num(v) for q, v in m.residuals.items()},
+                "own": {q: num(v) for q, v in m.own.items()},
+                "n_elements": m.n_elements,
+                "note": m.note or None,
+            }
+            if name == "homotopy":
+                entry[name]["equals"] = m.equals
+        out.append(entry)
+    return out
+
+
+def _verdict(m: Any) -> str:
+    """In words: what the model conserves of its own element drag."""
+    return {
+        ("force", "moment"): "force, moment",
+        ("force",): "force only",
+        ("moment",): "moment only",
+    }.get(m.conserves, "neither")
+
+
+def awebox_audit_tables(audit: Any, console: Any) -> None:
+    """One table per segment: awebox's exported tether forces, reproduced and judged."""
+    from rich.table import Table
+
+    from ..studies.audit import CONSERVED_TOLERANCE, REPRODUCED_TOLERANCE
+
+    def cell(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.2e}"
+
+    if all(not seg.models for seg in audit.segments):
+        console.print(
+            "awebox's own tether forces: none in the export (outputs_tether_aero_*), nothing to audit"
+        )
+        console.print()
+    for seg in audit.segments:
+        if not seg.models:
+            continue
+        s = seg.segment
+        t = Table(
+            title=f"segment {s.name}: awebox's own tether forces on this orbit (largest over the orbit)",
+            title_justify="left",
+        )
+        for col in (
+            "model",
+            "N_E",
+            "reproduced",
+            "own: force",
+            "moment",
+            "conserves",
+            "truth: force",
+            "moment",
+            "power",
+        ):
+            t.add_column(col, justify="left" if col in ("model", "conserves") else "right")
+        notes = []
+        for name, m in seg.models.items():
+            label = name + (" *" if name == audit.in_use else "")
+            if name == "homotopy" and m.equals:
+                label = f"homotopy = {m.equals}"
+            worst = None if m.upper is None or m.lower is None else max(m.upper, m.lower)
+            t.add_row(
+                label,
+                str(m.n_elements),
+                cell(worst),
+                cell(m.own["force"]),
+                cell(m.own["moment"]),
+                _verdict(m),
+                cell(m.residuals["force"]),
+                cell(m.residuals["moment"]),
+                cell(m.residuals["power"]),
+            )
+            if m.note and name != "homotopy":
+                notes.append(f"{name}: not reproduced: {m.note}")
+        missed = [n for n, m in seg.models.items() if m.upper is not None and not m.reproduced]
+        reproduced = [n for n, m in seg.models.items() if m.reproduced]
+        notes.insert(
+            0,
+            f"reproduced: max(upper, lower) of |F_tool - F_awebox| / |D_ref|; to <= {REPRODUCED_TOLERANCE:g}: "
+            + (", ".join(reproduced) or "none")
+            + (f"; DIFFER: {', '.join(missed)}" if missed else ""),
+        )
+        notes.append(
+            "own: the exported forces against the model's own N_E-element drag, truth: against the reference; "
+            "residuals as `check` (force / |D|, moment / (|D| L), power / (|D| |v|max)); conserves: own "
+            f"residual <= {CONSERVED_TOLERANCE:g}"
+        )
+        if audit.in_use:
+            notes.append(f"* in use: '{audit.in_use}' (awebox's 'homotopy' output equals it)")
+        elif "homotopy" in seg.models:
+            notes.append("in use: 'homotopy' equals none of the models exported beside it")
+        if seg.absent:
+            notes.append(f"absent from the export: {', '.join(seg.absent)}")
+        t.caption = "\n".join(notes)
+        t.caption_justify = "left"
+        console.print(t)
+        console.print()
+
+
+def reference_warnings(run: TrajectoryRun, console: Any) -> None:
+    """One line per segment whose reference missed its tolerance at some instants."""
+    for a in run.analyses:
+        ref = a.evaluation.reference
+        assert ref is not None
+        if not ref.converged.all():
+            console.print(
+                f"warning: segment {a.segment.name}: the reference missed its tolerance at "
+                f"{int((~ref.converged).sum())} instants (largest estimate {float(ref.error_estimate.max()):.2e})"
+            )
+
+
+def present(run: TrajectoryRun, companion: str | None, as_json: bool) -> None:
+    """The JSON object on stdout (with ``as_json``), else the tables."""
+    from .console import make_console
+
+    traj, analyses = run.trajectory, run.analyses
+    if as_json:
+        payload = trajectory_json(traj, run.case, analyses, companion)
+        for entry, models in zip(payload["segments"], awebox_audit_json(run.audit), strict=True):
+            entry["awebox"] = models
+        payload["awebox_in_use"], payload["awebox_absent"] = run.audit.in_use, list(run.audit.absent)
+        if run.orbits:
+            from .quadrature_report import orbit_json
+
+            payload["quadratures"] = {name: orbit_json(o) for name, o in run.orbits.items()}
+        emit_json({**payload, "warnings": run.warnings})
+    else:
+        trajectory_tables(traj, analyses, make_console())
+        awebox_audit_tables(run.audit, make_console())
+        if run.orbits:
+            from .quadrature_report import orbit_table
+
+            for name, orbit in run.orbits.items():
+                make_console().print(orbit_table(name, orbit))
