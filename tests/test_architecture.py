@@ -60,6 +60,12 @@ def test_the_tree_keeps_its_contracts(tmp_path: Path) -> None:
         ("physics/split.py", "from .. import api as _bad\n", "never imports"),
         # a circle inside a layer: laws <- environment, and now laws -> environment.
         ("physics/laws.py", "from . import environment as _bad\n", "No circle"),
+        # a file format written outside io: CSV by a command, XML by a study, HDF5 by a figure.
+        ("commands/convergence.py", "import csv as _bad\n", "format libraries"),
+        ("studies/validation.py", "import xml.etree.ElementTree as _bad\n", "format libraries"),
+        ("figures/trajectory.py", "import h5py as _bad\n", "format libraries"),
+        # a study calling the JUnit writer itself instead of handing its report to the command.
+        ("studies/validation.py", "from ..io import junit as _bad\n", "writers of their output files"),
     ],
 )
 def test_an_import_against_the_flow_fails(tmp_path: Path, module: str, line: str, broken: str) -> None:

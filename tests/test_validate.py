@@ -191,7 +191,8 @@ def test_folder_with_failing_passing_and_bad_case(mixed: Path, tmp_path: Path) -
     (error,) = bad.iter("error")
     assert error.get("type") == "InputError" and "spilt" in error.get("message", "")
     assert len(passing.findall("testcase")) == N_BUILT_IN + 2
-    assert not list(junit.parent.glob(".*.tmp"))  # no temporary file left behind
+    # No temporary file left behind, whatever io/outputs.py names it (today ".report.xml.*.part").
+    assert sorted(p.name for p in junit.parent.iterdir()) == ["report.xml"]
 
 
 @pytest.mark.parametrize(
