@@ -278,55 +278,55 @@ def batch(
     if example is not None:
         if states is not None or template is not None or out is not None:
             raise click.UsageError("--example writes a state file; give it without STATES, --case or --out")
-        from ..io.hdf5io import NoSpaceError
-        from ..io.outputs import check_output
-        from ..studies.batch import BatchInterrupted, write_example
-
-        _prepare_output(check_output(example, "--example"))
-        with _Interrupts().installed() as interrupts:
-            try:
-                write_example(
-                    example,
-                    n_states,
-                    compression=compression,
-                    command_line=command_line,
-                    stop=interrupts.stop,
-                )
-            except BatchInterrupted:
-                interrupts.exit(example)
-            except NoSpaceError as exc:
-                _no_space(exc)
-        if not quiet:
-            err().print(
-                f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
-                f"  tetherdrag batch {shlex.quote(example)} --case cases/crosswind-main-tether.toml "
-                "--out results.h5"
-            )
+        _example(example, n_states, compression, command_line, quiet, err)
         return
     missing = [name for name, v in (("STATES", states), ("--case", template), ("--out", out)) if v is None]
     if missing:
         raise click.UsageError(f"missing {', '.join(missing)} (or use --example OUT.h5 --states M)")
     assert states is not None and template is not None and out is not None
-
+    # The options of the run, but for the template's own values (read once it is checked).
+    overrides = {
+        "elements": elements,
+        "rule": rule,
+        "quadrature": quadrature[0] if quadrature else None,
+        "models": models,
+        "reference": reference,
+        "rtol": reference_tolerance,
+        "chunk_size": chunk_size,
+        "workers": workers,
+        "compression": compression,
+    }
     with _Interrupts().installed() as interrupts:
-        _run(
-            states,
-            template,
-            out,
-            elements,
-            rule,
-            quadrature,
-            reference,
-            reference_tolerance,
-            models,
-            chunk_size,
-            workers,
-            compression,
-            quiet,
-            command_line,
-            err,
-            interrupts,
-            strict,
+        _run(states, template, out, overrides, quiet, command_line, err, interrupts, strict)
+
+
+def _example(
+    example: str, n_states: int, compression: str, command_line: str, quiet: bool, err: Callable[[], Any]
+) -> None:
+    """``batch --example FILE``: a synthetic state file of ``n_states`` states."""
+    from ..io.hdf5io import NoSpaceError
+    from ..io.outputs import check_output
+    from ..studies.batch import BatchInterrupted, write_example
+
+    _prepare_output(check_output(example, "--example"))
+    with _Interrupts().installed() as interrupts:
+        try:
+            write_example(
+                example,
+                n_states,
+                compression=compression,
+                command_line=command_line,
+                stop=interrupts.stop,
+            )
+        except BatchInterrupted:
+            interrupts.exit(example)
+        except NoSpaceError as exc:
+            _no_space(exc)
+    if not quiet:
+        err().print(
+            f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
+            f"  tetherdrag batch {shlex.quote(example)} --case cases/crosswind-main-tether.toml "
+            "--out results.h5"
         )
 
 
@@ -334,66 +334,26 @@ def _run(
     states: str,
     template: str,
     out: str,
-    elements: int | None,
-    rule: str | None,
-    quadrature: tuple[str, ...] | None,
-    reference: bool,
-    reference_tolerance: float,
-    models: tuple[str, ...],
-    chunk_size: int,
-    workers: int,
-    compression: str,
+    overrides: dict[str, Any],
     quiet: bool,
     command_line: str,
     err: Callable[[], Any],
     interrupts: _Interrupts,
     strict: bool,
 ) -> None:
+    """The batch itself: inputs checked, :func:`~tetherdrag_cli.studies.batch.run_batch`, summary."""
     from ..io.case import load_case
-    from ..io.hdf5io import NoSpaceError
     from ..io.outputs import check_output, refuse_aliases
-    from ..studies.batch import BatchInterrupted, WorkerDied, options_for, run_batch
-    from .console import stderr_is_terminal
+    from ..studies.batch import options_for
 
     _require_regular(states)
     refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
     target = check_output(out, "--out")
     case = load_case(template, require_segment=False)
     refuse_aliases([("--out", out)], case_inputs("--case", [case]))  # and the files it refers to
-    options = options_for(
-        case,
-        elements,
-        rule,
-        quadrature=quadrature[0] if quadrature else None,
-        models=models,
-        reference=reference,
-        rtol=reference_tolerance,
-        chunk_size=chunk_size,
-        workers=workers,
-        compression=compression,
-    )
-    show = stderr_is_terminal() and not quiet
+    options = options_for(case, **overrides)
     _prepare_output(target)
-    run = functools.partial(
-        run_batch, states, case, out, options, command_line, stop=interrupts.stop, quick_start=True
-    )
-    try:
-        if show:
-            with _progress_bar(err()) as bar:
-                task = bar.add_task("batch", total=None)
-
-                def progress(done: int, total: int) -> None:
-                    bar.update(task, completed=done, total=total, refresh=True)
-
-                summary = run(progress=progress)
-        else:
-            summary = run()
-    except BatchInterrupted:
-        interrupts.exit(out)
-    except WorkerDied as exc:
-        raise click.ClickException(str(exc)) from None
-    except NoSpaceError as exc:
-        _no_space(exc)
+    summary = _compute(states, case, out, options, command_line, not quiet, err, interrupts)
     print_warnings(states, list(summary.warnings))  # implausible states, Reynolds range
     if summary.not_converged:
         err().print(
@@ -412,3 +372,41 @@ def _run(
             soft_wrap=True,
         )
     exit_if_strict(strict, len(summary.warnings))
+
+
+def _compute(
+    states: str,
+    case: Any,
+    out: str,
+    options: Any,
+    command_line: str,
+    progress_bar: bool,
+    err: Callable[[], Any],
+    interrupts: _Interrupts,
+) -> Any:
+    """:func:`~tetherdrag_cli.studies.batch.run_batch` with a progress bar on a terminal; an
+    interrupt, a dead worker or a full disk end the command in one line."""
+    from ..io.hdf5io import NoSpaceError
+    from ..studies.batch import BatchInterrupted, WorkerDied, run_batch
+    from .console import stderr_is_terminal
+
+    show = stderr_is_terminal() and progress_bar
+    run = functools.partial(
+        run_batch, states, case, out, options, command_line, stop=interrupts.stop, quick_start=True
+    )
+    try:
+        if show:
+            with _progress_bar(err()) as bar:
+                task = bar.add_task("batch", total=None)
+
+                def progress(done: int, total: int) -> None:
+                    bar.update(task, completed=done, total=total, refresh=True)
+
+                return run(progress=progress)
+        return run()
+    except BatchInterrupted:
+        interrupts.exit(out)
+    except WorkerDied as exc:
+        raise click.ClickException(str(exc)) from None
+    except NoSpaceError as exc:
+        _no_space(exc)

@@ -148,6 +148,20 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
     return table
 
 
+def _present(cases: list[Case], results: list[CheckResult], warnings: list[list[str]], as_json: bool) -> None:
+    """``check``'s output: the JSON (one object, or a list for several cases), else a table per case."""
+    from .console import make_console
+
+    if as_json:
+        payload = [check_json(c, r, 0, w) for c, r, w in zip(cases, results, warnings, strict=True)]
+        emit_json(payload[0] if len(payload) == 1 else payload)
+    else:
+        out = make_console()
+        for case, result in zip(cases, results, strict=True):
+            out.print(check_table(case, result))
+            out.print()
+
+
 @click.command()
 @click.argument("cases", nargs=-1, required=True, type=INPUT_FILE)
 @elements_option("N_E of the drag the rules are applied to, overriding [models] elements.")
@@ -188,7 +202,6 @@ def check(
     from ..api import case_warnings
     from ..io.case import load_cases
     from ..studies.checks import Tolerances, check_case
-    from .console import make_console
 
     tolerances = Tolerances(force_tolerance, moment_tolerance, axial_tolerance, power_tolerance)
     loaded = load_cases(list(cases))
@@ -202,12 +215,5 @@ def check(
     ]
     for case, messages in zip(loaded, warnings, strict=True):
         print_warnings(case.path, messages)
-    if as_json:
-        payload = [check_json(c, r, 0, w) for c, r, w in zip(loaded, results, warnings, strict=True)]
-        emit_json(payload[0] if len(payload) == 1 else payload)
-    else:
-        out = make_console()
-        for case, result in zip(loaded, results, strict=True):
-            out.print(check_table(case, result))
-            out.print()
+    _present(loaded, results, warnings, as_json)
     exit_if_strict(strict, sum(len(w) for w in warnings), 0 if passed else 1)

@@ -8,11 +8,9 @@ from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
     elements_option,
-    emit_json,
     exit_if_strict,
     handle_input_errors,
     json_option,
-    print_warnings,
     quadrature_option,
     reference_tolerance_option,
     rule_option,
@@ -51,33 +49,13 @@ def evaluate(
       tetherdrag evaluate cases/*.toml --elements 40 --json > results.json
       tetherdrag evaluate cases/crosswind-main-tether.toml -q graded -n 8
     """
-    from ..api import evaluate_case, evaluation_warnings
+    from ..api import evaluate_case
     from ..io.case import load_cases
-    from .console import make_console
-    from .report import evaluation_json, evaluation_table
+    from .report import present_evaluations, warn_evaluations
 
     loaded = load_cases(list(cases))
     quad = quadrature[0] if quadrature else None
     results = [evaluate_case(c, elements, rule, reference_tolerance, quad) for c in loaded]
-    err = make_console(stderr=True)
-    n_warnings = 0
-    for case, ev in zip(loaded, results, strict=True):
-        assert ev.reference is not None
-        if not ev.reference.converged[0]:
-            err.print(
-                f"warning: {case.path}: the reference did not reach its tolerance "
-                f"{reference_tolerance:g} (estimate {ev.reference.error_estimate[0]:.2e})"
-            )
-        # wind table, troposphere, implausible input, Reynolds range
-        messages = evaluation_warnings(case, ev)
-        print_warnings(case.path, messages)
-        n_warnings += len(messages)
-    if as_json:
-        payload = [evaluation_json(c, ev) for c, ev in zip(loaded, results, strict=True)]
-        emit_json(payload[0] if len(payload) == 1 else payload)
-    else:
-        out = make_console()
-        for case, ev in zip(loaded, results, strict=True):
-            out.print(evaluation_table(case, ev))
-            out.print()
+    n_warnings = warn_evaluations(loaded, results, reference_tolerance)
+    present_evaluations(loaded, results, as_json)
     exit_if_strict(strict, n_warnings)

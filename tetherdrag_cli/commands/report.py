@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -176,3 +177,42 @@ def evaluation_table(case: Case, ev: Evaluation, i: int = 0) -> Any:
     table.caption = "\n".join(notes)
     table.caption_justify = "left"
     return table
+
+
+def warn_evaluations(
+    cases: Sequence[Case], evaluations: Sequence[Evaluation], reference_tolerance: float
+) -> int:
+    """On stderr: the cases whose reference missed ``reference_tolerance``, then every case's
+    warnings (wind table, troposphere, implausible input, Reynolds range); their number."""
+    from ..api import evaluation_warnings
+    from .console import make_console
+    from .options import print_warnings
+
+    err = make_console(stderr=True)
+    n_warnings = 0
+    for case, ev in zip(cases, evaluations, strict=True):
+        assert ev.reference is not None
+        if not ev.reference.converged[0]:
+            err.print(
+                f"warning: {case.path}: the reference did not reach its tolerance "
+                f"{reference_tolerance:g} (estimate {ev.reference.error_estimate[0]:.2e})"
+            )
+        messages = evaluation_warnings(case, ev)
+        print_warnings(case.path, messages)
+        n_warnings += len(messages)
+    return n_warnings
+
+
+def present_evaluations(cases: Sequence[Case], evaluations: Sequence[Evaluation], as_json: bool) -> None:
+    """``evaluate``'s output: the JSON (one object, or a list for several cases), else a table per case."""
+    from .console import make_console
+    from .options import emit_json
+
+    if as_json:
+        payload = [evaluation_json(c, ev) for c, ev in zip(cases, evaluations, strict=True)]
+        emit_json(payload[0] if len(payload) == 1 else payload)
+    else:
+        out = make_console()
+        for case, ev in zip(cases, evaluations, strict=True):
+            out.print(evaluation_table(case, ev))
+            out.print()

@@ -1,8 +1,8 @@
 """JUnit XML: a report of test suites and test cases, formatted and written atomically.
 
 The writer behind ``tetherdrag validate --junit``. It formats what a study produced
-(:class:`~tetherdrag_cli.studies.validation.ValidationReport`, read through the structural
-types below, so that this module imports nothing above io) and writes it through
+(:class:`~tetherdrag_cli.studies.validation.ValidationReport`, read by its attributes, so that
+this module imports nothing above io) and writes it through
 :mod:`tetherdrag_cli.io.outputs`: a temporary file renamed into place.
 
 Each case file is one ``testsuite``, each check one ``testcase``. A test whose status is
@@ -16,8 +16,7 @@ from __future__ import annotations
 import contextlib
 import os
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
-from typing import Protocol
+from typing import Any
 
 from .outputs import Transaction
 
@@ -25,56 +24,19 @@ from .outputs import Transaction
 FAILED, ERROR = "failed", "error"
 
 
-class JUnitTest(Protocol):
-    """One test case: a check of a case file."""
-
-    @property
-    def name(self) -> str: ...
-    @property
-    def status(self) -> str: ...
-    @property
-    def message(self) -> str: ...
-    @property
-    def seconds(self) -> float: ...
-    @property
-    def kind(self) -> str: ...
-
-
-class JUnitSuite(Protocol):
-    """One test suite: the checks of one case file."""
-
-    @property
-    def path(self) -> str: ...
-    @property
-    def name(self) -> str: ...
-    @property
-    def seconds(self) -> float: ...
-    @property
-    def note(self) -> str: ...
-    @property
-    def warnings(self) -> Sequence[str]: ...
-    @property
-    def tests(self) -> Sequence[JUnitTest]: ...
-    def count(self, status: str) -> int: ...
-
-
-class JUnitReport(Protocol):
-    """Every suite run, with the counts over all of them."""
-
-    @property
-    def cases(self) -> Sequence[JUnitSuite]: ...
-    @property
-    def seconds(self) -> float: ...
-    @property
-    def n_tests(self) -> int: ...
-    def count(self, status: str) -> int: ...
+#: What :func:`junit_tree` reads of a report (a
+#: :class:`~tetherdrag_cli.studies.validation.ValidationReport`, or anything with its attributes):
+#: ``report.cases``, ``.seconds``, ``.n_tests``, ``.count(status)``; of each case (suite) ``path``,
+#: ``name``, ``seconds``, ``note``, ``warnings``, ``tests``, ``count(status)``; of each test
+#: ``name``, ``status``, ``message``, ``seconds``, ``kind`` (the error's class for ``<error type>``).
+Report = Any
 
 
 def _seconds(x: float) -> str:
     return f"{x:.6f}"
 
 
-def junit_tree(report: JUnitReport) -> ET.ElementTree:
+def junit_tree(report: Report) -> ET.ElementTree:
     """JUnit XML of a report: one ``testsuite`` per case file, one ``testcase`` per check.
 
     A failed check has a ``<failure message=... type="CheckFailed">``, an errored one an
@@ -130,9 +92,7 @@ def junit_tree(report: JUnitReport) -> ET.ElementTree:
     return ET.ElementTree(root)
 
 
-def write_junit(
-    report: JUnitReport, path: str | os.PathLike[str], transaction: Transaction | None = None
-) -> None:
+def write_junit(report: Report, path: str | os.PathLike[str], transaction: Transaction | None = None) -> None:
     """Write the JUnit XML of ``report`` to ``path`` atomically (:mod:`tetherdrag_cli.io.outputs`).
 
     The XML goes to a temporary file of an unpredictable name created exclusively in the
@@ -152,4 +112,4 @@ def write_junit(
             junit_tree(report).write(handle, encoding="utf-8", xml_declaration=True)
 
 
-__all__ = ["JUnitReport", "JUnitSuite", "JUnitTest", "junit_tree", "write_junit"]
+__all__ = ["junit_tree", "write_junit"]
