@@ -144,7 +144,8 @@ def convergence(
     from ..studies.convergence import DEFAULT_TOLERANCES
     from ..studies.runs import convergence_cases
     from .console import make_console, stderr_is_terminal
-    from .convergence_report import LazyProgress, present, reference_warnings
+    from .convergence_report import LazyProgress, convergence_json, present, reference_warnings
+    from .quadrature_report import run_comparison
 
     if elements is not None and sweep is not None:
         raise InputFailure("--elements: give the sweep once, with --sweep (--elements LIST is deprecated)")
@@ -162,17 +163,12 @@ def convergence(
     if elements is not None:  # after every check: bad input stays one line
         click.echo("note: --elements/-n LIST is deprecated in convergence; use --sweep/-s LIST", err=True)
     if quadrature and len(quadrature) > 1:  # several rules: compare them by drag evaluations
-        _compare(
-            loaded,
-            quadrature,
-            ns if (sweep is not None or elements is not None) else None,
-            rule,
-            tols,
-            as_json,
-            csv_path,
-            plot_dir,
-            plot_path,
-        )
+        if csv_path is not None or plot_dir is not None:
+            raise InputFailure(
+                "--csv and --plot-dir: not with several --quadrature rules (use --plot, --json)"
+            )
+        given = ns if (sweep is not None or elements is not None) else None
+        run_comparison(loaded, quadrature, given, rule, tols, as_json, plot_path, convergence_json)
         return
     quad = quadrature[0] if quadrature else None
     with LazyProgress.shown(len(ns) * len(loaded), stderr_is_terminal() and not as_json) as progress:
@@ -214,26 +210,6 @@ def _check_outputs(
         check_output(plot_path, "--plot", figure=True)
     if plot_dir is not None:
         check_directory(plot_dir, "--plot-dir")
-
-
-def _compare(
-    loaded: Sequence[Case],
-    quadratures: Sequence[str],
-    ns: Sequence[int] | None,
-    rule: str | None,
-    tolerances: Sequence[float],
-    as_json: bool,
-    csv_path: str | None,
-    plot_dir: str | None,
-    plot_path: str | None,
-) -> None:
-    """``--quadrature A,B,...``: the rules compared by drag evaluations (no --csv, no --plot-dir)."""
-    from .convergence_report import convergence_json
-    from .quadrature_report import run_comparison
-
-    if csv_path is not None or plot_dir is not None:
-        raise InputFailure("--csv and --plot-dir: not with several --quadrature rules (use --plot, --json)")
-    run_comparison(loaded, quadratures, ns, rule, tolerances, as_json, plot_path, convergence_json)
 
 
 def _require_plottable(results: Sequence[tuple[Case, Convergence]]) -> None:
