@@ -15,11 +15,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/tetherdrag evaluate cases/note-worked-example.toml cases/crosswind-main-tether.toml
 
-# The whole suite with doctests, then the coverage gate: the physics kernels above 95 % of lines.
-KERNELS := tetherdrag_cli/physics/laws.py,tetherdrag_cli/physics/quadrature.py,tetherdrag_cli/physics/symbolic.py,tetherdrag_cli/physics/elements.py,tetherdrag_cli/physics/reference.py,tetherdrag_cli/physics/split.py,tetherdrag_cli/physics/environment.py,tetherdrag_cli/physics/drag_coefficient.py,tetherdrag_cli/physics/models.py,tetherdrag_cli/physics/segment.py,tetherdrag_cli/physics/fast.py,tetherdrag_cli/physics/awebox_models.py,tetherdrag_cli/studies/checks.py,tetherdrag_cli/studies/audit.py,tetherdrag_cli/studies/convergence.py
+# The whole suite with doctests on two workers (pytest-xdist), then the coverage gate of
+# tests/coverage_gate.py: every module of physics, io and studies above 90 % of lines, together
+# above 95 %.
 test: $(STAMP)
-	$(BIN)/python -m pytest --cov=tetherdrag_cli --cov-report=
-	$(BIN)/python -m coverage report --include='$(KERNELS)' --fail-under=95
+	$(BIN)/python -m pytest -n 2 --cov=tetherdrag_cli --cov-report=
+	$(BIN)/python tests/coverage_gate.py
 
 # Every shipped case: built-in checks and [validate] tolerances; JUnit report under out/ (git-ignored).
 validate: $(STAMP)

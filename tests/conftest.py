@@ -1,15 +1,27 @@
-"""Shared fixtures: deterministic console output, random segment states, environments."""
+"""Shared fixtures and helpers of every test folder (physics, io, studies, cli).
+
+Deterministic console output, random segment states, environments, the command line run in
+this process or in a process of its own, and the two paths of the models' node forces. A test
+file at any depth imports them as ``from conftest import ...`` (``pythonpath = ["tests"]`` in
+pyproject.toml); there is no other module named ``conftest`` in the tree.
+"""
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner, Result
 
+from tetherdrag_cli.cli import cli
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
 from tetherdrag_cli.physics.environment import Environment, LogWind, PowerWind, UniformAir, UniformWind
+from tetherdrag_cli.physics.fast import NO_NUMBA_VARIABLE
 from tetherdrag_cli.physics.segment import SegmentStates
 
 os.environ["TETHERDRAG_PLAIN"] = "1"
@@ -45,3 +57,54 @@ WINDS = {
     "power": PowerWind(10.0, 10.0, 0.15, (1.0, 0.0, 0.0)),
     "log": LogWind(5.0, 10.0, 0.1, (0.0, 1.0, 0.0)),
 }
+
+
+def run(*args: str) -> Result:
+    """``tetherdrag ARGS`` in this process, by click's ``CliRunner`` (stdout and stderr apart)."""
+    return CliRunner().invoke(cli, list(args))
+
+
+def run_process(
+    *args: str | Path,
+    cwd: Path | None = None,
+    env: dict[str, str] | None = None,
+    preexec: Callable[[], None] | None = None,
+    timeout: float = 300,
+) -> subprocess.CompletedProcess[str]:
+    """``python -m tetherdrag_cli ARGS`` in a process of its own, as a user runs it.
+
+    For the tests whose subject is the process itself: signals, exit codes, files left on disk,
+    imports and start-up. ``env`` is added to this process's environment (``TETHERDRAG_PLAIN``
+    set, as here).
+    """
+    return subprocess.run(
+        [sys.executable, "-m", "tetherdrag_cli", *map(str, args)],
+        cwd=cwd,
+        env={**os.environ, "TETHERDRAG_PLAIN": "1", **(env or {})},
+        capture_output=True,
+        text=True,
+        preexec_fn=preexec,
+        timeout=timeout,
+    )
+
+
+def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:
+    """A case file ``name`` holding ``text`` in ``tmp_path``; its path as a string."""
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.fixture(params=["numpy", "numba"])
+def kernel_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """The test once on the numpy path and once on the compiled path of ``fast.model_forces``.
+
+    As pvlib's ``NumpySpaTest``/``NumbaSpaTest``: the same assertions on both, the path chosen
+    by ``TETHERDRAG_NO_NUMBA`` (set for "numpy", cleared for "numba", for this test only).
+    """
+    if request.param == "numba":
+        pytest.importorskip("numba")
+        monkeypatch.delenv(NO_NUMBA_VARIABLE, raising=False)
+    else:
+        monkeypatch.setenv(NO_NUMBA_VARIABLE, "1")
+    return str(request.param)

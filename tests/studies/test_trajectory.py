@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from conftest import CASES, ROOT
+from input_files import dual_kite, write_export
 from numpy.testing import assert_allclose
-from test_awebox_csv import _dual_kite, _write_export
 
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.io.awebox_csv import read_awebox_csv
@@ -121,9 +121,9 @@ def test_cycle_mean() -> None:
 
 
 def test_dual_kite_export(tmp_path: Path, rng: np.random.Generator) -> None:
-    cols, truth = _dual_kite(rng)
+    cols, truth = dual_kite(rng)
     path = tmp_path / "dual.csv"
-    _write_export(path, cols)
+    write_export(path, cols)
     traj = read_awebox_csv(path)
     case = load_case(TEMPLATE, require_segment=False)
     analyses = analyse_trajectory(traj, case)

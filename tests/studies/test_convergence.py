@@ -10,11 +10,9 @@ from pathlib import Path
 import mpmath
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, WINDS, make_env, random_states
+from conftest import CASES, WINDS, make_env, random_states, run
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.figures.convergence import convergence_figure
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.environment import PowerWind, UniformWind
@@ -34,10 +32,6 @@ from tetherdrag_cli.studies.convergence import (
 WORKED = str(CASES / "note-worked-example.toml")
 CROSSWIND = str(CASES / "crosswind-main-tether.toml")
 NEAR_PARALLEL = str(CASES / "near-parallel-tether.toml")
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
 
 
 # --- the note's worked example ----------------------------------------------------------------

@@ -21,20 +21,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from conftest import ROOT, run
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.io.case import MAX_ISA_HEIGHT, RANGES, Range
 
-ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "tests" / "data"
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
 
 
 def one_line_error(result, *needles: str) -> str:

@@ -17,17 +17,16 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, random_states
+from conftest import CASES, random_states, run
+from input_files import read_results, sample_states, state_arrays, write_states
 from numpy.testing import assert_allclose, assert_array_equal
 
 import tetherdrag_cli
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.commands.batch import COMPRESSION_CHOICES, MODEL_CHOICES
 from tetherdrag_cli.errors import InputError
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.io.hdf5io import COMPRESSION
-from tetherdrag_cli.io.synthetic import CrosswindOrbit, orbit_states, sample_times
+from tetherdrag_cli.io.synthetic import CrosswindOrbit, orbit_states
 from tetherdrag_cli.physics import fast
 from tetherdrag_cli.physics.models import MODEL_NAMES, QUANTITIES, evaluate_states
 from tetherdrag_cli.physics.segment import SegmentStates
@@ -51,26 +50,6 @@ elements = 6
 CROSSWIND = CASES / "crosswind-main-tether.toml"
 
 
-def write_states(
-    path: Path, states: SegmentStates, with_diameter: bool = True, **override: np.ndarray
-) -> Path:
-    """A state file written with h5py directly (not with the code under test)."""
-    data = {
-        "q_upper": states.upper_position,
-        "q_lower": states.lower_position,
-        "dq_upper": states.upper_velocity,
-        "dq_lower": states.lower_velocity,
-    }
-    if with_diameter:
-        data["diameter"] = states.diameter
-    data.update(override)
-    with h5py.File(path, "w") as f:
-        for name, value in data.items():
-            if value is not None:
-                f[f"states/{name}"] = value
-    return path
-
-
 @pytest.fixture
 def template(tmp_path: Path) -> Path:
     p = tmp_path / "template.toml"
@@ -78,34 +57,8 @@ def template(tmp_path: Path) -> Path:
     return p
 
 
-def sample_states(rng: np.random.Generator, m: int) -> SegmentStates:
-    """Generic 3D states (half of them crossing the ground, where the power law has its kink)
-    followed by instants of the synthetic crosswind orbit (anchored on the ground)."""
-    generic = random_states(rng, m - m // 2, above_ground=bool(rng.integers(2)))
-    orbit = CrosswindOrbit()
-    o = orbit_states(orbit, sample_times(orbit, m // 2))
-    return SegmentStates(*(np.concatenate([a, b]) for a, b in zip(_arrays(generic), _arrays(o), strict=True)))
-
-
-def _arrays(s: SegmentStates) -> tuple[np.ndarray, ...]:
-    return (s.upper_position, s.lower_position, s.upper_velocity, s.lower_velocity, s.diameter)
-
-
-def read_results(path: Path) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
-    with h5py.File(path, "r") as f:
-        f.visititems(
-            lambda name, obj: out.__setitem__(name, obj[()]) if isinstance(obj, h5py.Dataset) else None
-        )
-    return out
-
-
 def leftovers(directory: Path) -> list[str]:
     return sorted(p.name for p in directory.iterdir() if p.name.endswith(".part"))
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
 
 
 # ---- the numbers ------------------------------------------------------------------------
@@ -223,7 +176,7 @@ def test_single_equals_split_and_only_requested_models(tmp_path: Path, template:
 def test_diameter_from_the_template(tmp_path: Path, rng: np.random.Generator) -> None:
     states = sample_states(rng, 20)
     d = load_case(CROSSWIND).states.diameter[0]  # the case's [segment] diameter
-    with_d = write_states(tmp_path / "a.h5", SegmentStates(*_arrays(states)[:4], np.full(20, d)))
+    with_d = write_states(tmp_path / "a.h5", SegmentStates(*state_arrays(states)[:4], np.full(20, d)))
     without = write_states(tmp_path / "b.h5", states, with_diameter=False)
     case = load_case(CROSSWIND, require_segment=False)
     run_batch(with_d, case, tmp_path / "ra.h5", options_for(case))

@@ -23,7 +23,7 @@ import h5py
 import numpy as np
 import pytest
 from conftest import CASES, random_states
-from test_batch import read_results, sample_states, write_states
+from input_files import read_results, sample_states, write_states
 
 from tetherdrag_cli.errors import InputError
 from tetherdrag_cli.io import hdf5io

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import CASES, ROOT
 
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.io.outputs import (
@@ -33,8 +34,6 @@ from tetherdrag_cli.io.outputs import (
     refuse_aliases,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
-CASES = ROOT / "cases"
 DATA = ROOT / "tests" / "data"
 CASE = CASES / "crosswind-main-tether.toml"
 EXPORT = DATA / "awebox-single-kite.csv"

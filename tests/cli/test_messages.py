@@ -11,10 +11,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, ROOT
+from conftest import CASES, ROOT, run, write
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.errors import InputError, did_you_mean
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient, TableCorrelation
@@ -47,16 +45,6 @@ elements = 8
 REYNOLDS = GOOD.replace("cd = 1.0", 'model = "reynolds"\ncorrelation = "white"')
 EXPORT = ROOT / "tests" / "data" / "awebox-single-kite.csv"
 TEMPLATE = CASES / "awebox-single-kite.toml"
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
 
 
 def one_error_line(result) -> str:

@@ -14,10 +14,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-from conftest import CASES
+from conftest import CASES, run
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.errors import InputError
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.studies.validation import (
@@ -40,10 +38,6 @@ N_BUILT_IN = 3  # check[equivalent], split-equals-single, reference
 def _errors(stderr: str) -> list[str]:
     """The lines of stderr besides the warnings (the worked example warns: d = 1 m, rho = 2 kg/m^3)."""
     return [line for line in stderr.strip().splitlines() if not line.startswith("warning:")]
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
 
 
 def write(folder: Path, name: str, text: str) -> Path:

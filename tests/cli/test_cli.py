@@ -9,10 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, ROOT
+from conftest import CASES, ROOT, run, write
 
-from tetherdrag_cli.cli import RULE_NAMES, cli
+from tetherdrag_cli.cli import RULE_NAMES
 from tetherdrag_cli.physics.split import SPLIT_RULES
 
 GOOD = """
@@ -31,16 +30,6 @@ speed = 10.0
 [models]
 elements = 8
 """
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
 
 
 def test_rule_names_match_the_registry() -> None:

@@ -17,12 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, WINDS, make_env, random_states
+from conftest import CASES, WINDS, make_env, random_states, run, write
 from independent import literal_elements
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.environment import UniformWind
 from tetherdrag_cli.physics.segment import SegmentStates
@@ -57,12 +55,6 @@ speed = 0.0
 [models]
 elements = 4
 """
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:
-    path = tmp_path / name
-    path.write_text(text)
-    return str(path)
 
 
 @pytest.fixture(params=sorted(WINDS))
@@ -280,10 +272,6 @@ def test_tolerances() -> None:
 
 
 # ------------------------------------------------------------------------------------ command
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
 
 
 def test_check_json_contract() -> None:

@@ -358,7 +358,7 @@ def test_homotopy_equal_to_no_model(tmp_path: Path) -> None:
 
 def test_equivalent_frame_undefined_on_an_export(tmp_path: Path) -> None:
     # A main tether along y: awebox's frame (y x t = 0) is undefined; the audit says so.
-    from test_awebox_csv import _write_export
+    from input_files import write_export
 
     cols = {"time": ["0", "1"], "theta_diam_t_0": ["0.004", ""]}
     for k, (q, v) in enumerate(zip((0.0, 100.0, 50.0), (0.0, 0.0, 0.0), strict=True)):
@@ -369,7 +369,7 @@ def test_equivalent_frame_undefined_on_an_export(tmp_path: Path) -> None:
         for k in range(3):
             cols[f"outputs_tether_aero_equivalent_{side}1_{k}"] = ["1.0", "1.0"]
     path = tmp_path / "y.csv"
-    _write_export(path, cols)
+    write_export(path, cols)
     case = load_case(CASES / "crosswind-main-tether.toml", require_segment=False)
     audit = audit_trajectory(read_awebox_csv(path), case)
     eq = audit.segments[0].models["equivalent"]

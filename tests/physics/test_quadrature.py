@@ -8,12 +8,10 @@ loop of ``tests/independent.py`` for the note's midpoint elements.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import CASES, make_env, random_states
+from conftest import CASES, ROOT, make_env, random_states
 from independent import literal_elements
 
 from tetherdrag_cli.cli import cli
@@ -242,7 +240,7 @@ def test_graded_goal_on_varied_states() -> None:
     # midpoint rule's median is 4.1e-3.
     import sys
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "benchmarks"))
     from quadrature_states import SEED, varied_states
 
     errors = {"midpoint": [], "graded": []}

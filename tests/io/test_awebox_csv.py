@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import ROOT
+from input_files import dual_kite, write_export
 from numpy.testing import assert_allclose, assert_array_equal
 
 from tetherdrag_cli.errors import InputError
@@ -40,40 +40,10 @@ def test_real_export_architecture_and_diameter() -> None:
     assert traj.awebox_forces[("multi", 1)]["upper"].shape == (400, 3)
 
 
-def _write_export(path: Path, columns: dict[str, list[str]]) -> None:
-    n = max(len(v) for v in columns.values())
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(list(columns))
-        for i in range(n):
-            w.writerow([v[i] if i < len(v) else "" for v in columns.values()])
-
-
-def _dual_kite(rng: np.random.Generator, t: int = 30) -> tuple[dict[str, list[str]], dict]:
-    """A dual-kite export with awebox's column scheme: node 1 (junction, parent 0), kites 2, 3."""
-    time = np.linspace(0.0, 3.0, t)
-    truth = {}
-    cols: dict[str, list[str]] = {"time": [repr(float(x)) for x in time]}
-    for node, parent in ((1, 0), (2, 1), (3, 1)):
-        q = rng.uniform(10, 300, (t, 3))
-        dq = rng.uniform(-50, 50, (t, 3))
-        truth[node] = (q, dq)
-        for k in range(3):
-            cols[f"x_q{node}{parent}_{k}"] = [repr(float(x)) for x in q[:, k]]
-            cols[f"x_dq{node}{parent}_{k}"] = [repr(float(x)) for x in dq[:, k]]
-    cols["theta_diam_t_0"] = ["0.006"]
-    cols["theta_diam_s_0"] = ["0.003"]
-    cols["nodes"] = ["1", "2", "3"]
-    cols["parent"] = ["0", "1", "1"]
-    cols["kites"] = ["2", "3"]
-    cols["z_lambda10_0"] = ["1.0"] * t  # a column the reader does not know: ignored
-    return cols, truth
-
-
 def test_synthetic_dual_kite_round_trip(tmp_path: Path, rng: np.random.Generator) -> None:
-    cols, truth = _dual_kite(rng)
+    cols, truth = dual_kite(rng)
     path = tmp_path / "dual.csv"
-    _write_export(path, cols)
+    write_export(path, cols)
     traj = read_awebox_csv(path)
     assert [(s.name, s.kind, s.diameter) for s in traj.segments] == [
         ("10", "main", 0.006),
@@ -103,10 +73,10 @@ def test_synthetic_dual_kite_round_trip(tmp_path: Path, rng: np.random.Generator
     ],
 )
 def test_bad_exports(tmp_path: Path, rng: np.random.Generator, edit, message: str) -> None:
-    cols, _ = _dual_kite(rng)
+    cols, _ = dual_kite(rng)
     edit(cols)
     path = tmp_path / "bad.csv"
-    _write_export(path, cols)
+    write_export(path, cols)
     with pytest.raises(InputError) as info:
         read_awebox_csv(path)
     assert str(path) in str(info.value) and message in str(info.value)
