@@ -2,7 +2,8 @@
 
 The expected values are those of ``models.evaluate_states`` (``elements.element_load`` followed
 by the split rules of ``split.SPLIT_RULES``), itself tested against a literal implementation of
-the note's equations (test_elements.py) and the note's worked example.
+the note's equations (test_elements.py) and the note's worked example. A test taking the
+``kernel_path`` fixture (conftest.py) runs twice, on the numpy and on the compiled path.
 """
 
 from __future__ import annotations
@@ -132,7 +133,7 @@ def _unsupported_environments() -> dict[str, object]:
 
 
 @pytest.mark.parametrize("label", sorted(_unsupported_environments()))
-def test_unsupported_environment_falls_back(rng: np.random.Generator, label: str) -> None:
+def test_unsupported_environment_falls_back(rng: np.random.Generator, label: str, kernel_path: str) -> None:
     env = _unsupported_environments()[label]
     assert fast.kernel_parameters(env) is None
     assert fast.kernel_name(env) == "numpy"
@@ -144,7 +145,7 @@ def test_unsupported_environment_falls_back(rng: np.random.Generator, label: str
             assert_array_equal(got[name].get(q), expected.models[name].forces.get(q))
 
 
-def test_zero_apparent_velocity() -> None:
+def test_zero_apparent_velocity(kernel_path: str) -> None:
     # Everything moves with a uniform wind and eps = 0: u_a = 0, so D = 0 exactly, and no NaN
     # (the generic path's convention, test_elements.py).
     states = SegmentStates.from_arrays([0, 0, 50], [0, 0, 0], [10, 0, 0], [10, 0, 0], 0.01)
@@ -161,7 +162,7 @@ def test_no_numba_variable(monkeypatch: pytest.MonkeyPatch) -> None:
     assert fast.numba_enabled()
 
 
-def test_bad_arguments() -> None:
+def test_bad_arguments(kernel_path: str) -> None:
     states = SegmentStates.from_arrays([0, 0, 50], [0, 0, 0], [0, 0, 0], [0, 0, 0], 0.01)
     env = make_env()
     with pytest.raises(ValueError, match="unknown split rule"):
@@ -219,7 +220,7 @@ def test_compiled_and_numpy_paths_agree_for_every_rule_shape(
         assert worst <= RTOL, (shape, eps, worst)
 
 
-def test_midpoint_quadrature_is_the_n_elements_path(rng: np.random.Generator) -> None:
+def test_midpoint_quadrature_is_the_n_elements_path(rng: np.random.Generator, kernel_path: str) -> None:
     # quadrature=None means midpoint_rule(n_elements): the same arrays, bit for bit, on either path.
     from tetherdrag_cli.physics.quadrature import midpoint_rule
 
@@ -232,16 +233,10 @@ def test_midpoint_quadrature_is_the_n_elements_path(rng: np.random.Generator) ->
             assert_array_equal(a[name].get(q), b[name].get(q))
 
 
-@pytest.mark.parametrize("kernel", ["numba", "numpy"])
-def test_length_smoothing_is_eps_over_weight(monkeypatch: pytest.MonkeyPatch, kernel: str) -> None:
+def test_length_smoothing_is_eps_over_weight(kernel_path: str) -> None:
     # A vertical tether at rest in a vertical uniform wind: t parallel to u_a, so t x u_a = 0 and
     # node i's |u_a|_eps l_perp,i = sqrt(L^2 eps^2 + (eps / w_i)^2 (u^2 + eps^2)) (eqs. 8-9, its
     # length smoothed by eps / w_i). Closed form: D = C_D (rho/2) d u sum_i w_i sqrt(...).
-    if kernel == "numpy":
-        monkeypatch.setenv(fast.NO_NUMBA_VARIABLE, "1")
-    else:
-        pytest.importorskip("numba")
-        monkeypatch.delenv(fast.NO_NUMBA_VARIABLE, raising=False)
     rule = _graded_rule()
     u, length, d, rho, cd, eps = 7.0, 40.0, 0.01, 1.2, 1.1, 0.05
     env = make_env(UniformWind(u, (0.0, 0.0, 1.0)), density=rho, cd=cd)
@@ -254,7 +249,7 @@ def test_length_smoothing_is_eps_over_weight(monkeypatch: pytest.MonkeyPatch, ke
     assert_allclose(got.total[0], [0.0, 0.0, expected], rtol=1e-14, atol=1e-14 * expected)
 
 
-def test_bad_quadrature_rules() -> None:
+def test_bad_quadrature_rules(kernel_path: str) -> None:
     from tetherdrag_cli.physics.quadrature import QuadratureRule
 
     states = SegmentStates.from_arrays([0, 0, 50], [0, 0, 0], [0, 0, 0], [0, 0, 0], 0.01)

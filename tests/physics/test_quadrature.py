@@ -214,7 +214,7 @@ def test_case_key_and_option(tmp_path) -> None:
         assert result.exit_code in (0, 1), result.output
 
 
-def test_batch_kernel_takes_a_rule(rng) -> None:
+def test_batch_kernel_takes_a_rule(rng, kernel_path: str) -> None:
     # fast.model_forces with a rule other than the midpoint runs the numpy path: the same
     # numbers as evaluate_states with that rule (the midpoint through the compiled loop, whose
     # summation order differs: round-off)
