@@ -74,13 +74,14 @@ def run_process(
     """``python -m tetherdrag_cli ARGS`` in a process of its own, as a user runs it.
 
     For the tests whose subject is the process itself: signals, exit codes, files left on disk,
-    imports and start-up. ``env`` is added to this process's environment (``TETHERDRAG_PLAIN``
-    set, as here).
+    imports and start-up. ``env`` is added to this process's environment, with
+    ``TETHERDRAG_PLAIN`` set (as here) and ``PYTHONDONTWRITEBYTECODE`` (no byte code written
+    beside the sources while the tests look at the files on disk).
     """
     return subprocess.run(
         [sys.executable, "-m", "tetherdrag_cli", *map(str, args)],
         cwd=cwd,
-        env={**os.environ, "TETHERDRAG_PLAIN": "1", **(env or {})},
+        env={**os.environ, "TETHERDRAG_PLAIN": "1", "PYTHONDONTWRITEBYTECODE": "1", **(env or {})},
         capture_output=True,
         text=True,
         preexec_fn=preexec,

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from conftest import CASES, ROOT, run, write
+from conftest import CASES, ROOT, run, run_process, write
 
 from tetherdrag_cli.cli import RULE_NAMES
 from tetherdrag_cli.physics.split import SPLIT_RULES
@@ -99,20 +97,7 @@ def test_multi_converges_with_elements() -> None:
 
 
 def test_python_dash_m() -> None:
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tetherdrag_cli",
-            "evaluate",
-            str(CASES / "note-worked-example.toml"),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        check=False,
-    )
+    proc = run_process("evaluate", CASES / "note-worked-example.toml", "--json", cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["case"] == "note-worked-example"
 

@@ -15,13 +15,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, run
+from conftest import ROOT, run, run_process
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
@@ -243,12 +241,7 @@ def test_fifo_and_dev_zero_do_not_hang(tmp_path: Path) -> None:
     fifo = tmp_path / "case.toml"
     os.mkfifo(fifo)
     for path, kind in ((fifo, "a FIFO"), (Path("/dev/zero"), "a character device")):
-        proc = subprocess.run(
-            [sys.executable, "-m", "tetherdrag_cli", "evaluate", str(path)],
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
+        proc = run_process("evaluate", path, timeout=60)
         assert proc.returncode == 2 and proc.stdout == ""
         (line,) = proc.stderr.strip().splitlines()
         assert f"{path}: not a regular file ({kind})" in line

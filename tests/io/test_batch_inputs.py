@@ -5,26 +5,19 @@ from __future__ import annotations
 
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, run_process
 
 CASE = str(ROOT / "cases" / "crosswind-main-tether.toml")
 
 
-def run(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "tetherdrag_cli", "batch", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "TETHERDRAG_NO_NUMBA": "1"},
-    )
+def batch(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    """``tetherdrag batch ARGS`` in a process of its own, numba off (these inputs never reach it)."""
+    return run_process("batch", *args, cwd=cwd, timeout=120, env={"TETHERDRAG_NO_NUMBA": "1"})
 
 
 def one_line(result: subprocess.CompletedProcess[str], *parts: str) -> None:
@@ -51,7 +44,7 @@ def states_file(path: Path, upper_speed: float = 0.0, bad_row: int = 6, m: int =
 def test_a_fifo_as_the_state_file_is_one_line_and_does_not_hang(tmp_path: Path) -> None:
     fifo = tmp_path / "states.h5"
     os.mkfifo(fifo)
-    one_line(run(str(fifo), "--case", CASE, "--out", "r.h5", cwd=tmp_path), "not a regular file")
+    one_line(batch(str(fifo), "--case", CASE, "--out", "r.h5", cwd=tmp_path), "not a regular file")
     assert not (tmp_path / "r.h5").exists()
 
 
@@ -60,7 +53,7 @@ def test_a_directory_is_one_line(tmp_path: Path, which: str) -> None:
     states = states_file(tmp_path / "s.h5")
     args = {"states": str(states), "case": CASE, "out": str(tmp_path / "r.h5")}
     args[which] = str(tmp_path)
-    result = run(args["states"], "--case", args["case"], "--out", args["out"], cwd=tmp_path)
+    result = batch(args["states"], "--case", args["case"], "--out", args["out"], cwd=tmp_path)
     one_line(result, str(tmp_path), "directory")
 
 
@@ -68,7 +61,7 @@ def test_a_non_finite_result_names_its_row_and_writes_nothing(tmp_path: Path) ->
     # A kite speed of 1e160 m/s is finite in the file, but its square overflows a double, so
     # the drag of row 6 is infinite: the run stops there and no result file is left.
     states = states_file(tmp_path / "s.h5", upper_speed=1e160, bad_row=6)
-    result = run(str(states), "--case", CASE, "--out", "r.h5", cwd=tmp_path)
+    result = batch(str(states), "--case", CASE, "--out", "r.h5", cwd=tmp_path)
     one_line(result, "s.h5", "non-finite result", "row 6")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.h5"]
 
@@ -76,7 +69,7 @@ def test_a_non_finite_result_names_its_row_and_writes_nothing(tmp_path: Path) ->
 def test_the_same_file_without_the_bad_row_runs(tmp_path: Path) -> None:
     # The control of the test above: the same states at rest give finite forces, exit 0.
     states = states_file(tmp_path / "s.h5", upper_speed=0.0)
-    result = run(str(states), "--case", CASE, "--out", "r.h5", "--quiet", cwd=tmp_path)
+    result = batch(str(states), "--case", CASE, "--out", "r.h5", "--quiet", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     with h5py.File(tmp_path / "r.h5") as f:
         assert np.isfinite(f["results/multi/total"][()]).all()

@@ -17,12 +17,13 @@ import subprocess
 import sys
 import time
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import CASES, random_states
+from conftest import CASES, random_states, run_process
 from input_files import read_results, sample_states, write_states
 
 from tetherdrag_cli.errors import InputError
@@ -449,9 +450,11 @@ def _command(states: Path, out: Path, *extra: str) -> list[str]:
     return [*command, "--out", str(out), "--quiet", *extra]
 
 
-def _cli(states: Path, out: Path, *extra: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        _command(states, out, *extra), capture_output=True, text=True, timeout=120, **kwargs
+def _cli(
+    states: Path, out: Path, *extra: str, preexec: Callable[[], None] | None = None
+) -> subprocess.CompletedProcess:
+    return run_process(
+        "batch", states, "--case", CROSSWIND, "--out", out, "--quiet", *extra, preexec=preexec, timeout=120
     )
 
 
@@ -568,7 +571,7 @@ def test_full_disk_is_one_line(tmp_path: Path, orbit_file: Path, limit: int, ext
     # (nor in 3 kB: the file's first metadata). The destination keeps its old content.
     out = tmp_path / "r.h5"
     out.write_bytes(b"previous results")
-    result = _cli(orbit_file, out, *extra, preexec_fn=_limit_file_size(limit))
+    result = _cli(orbit_file, out, *extra, preexec=_limit_file_size(limit))
     assert result.returncode == 2, result.stderr
     assert result.stderr == f"Error: no space left writing {out}\n"
     assert out.read_bytes() == b"previous results"

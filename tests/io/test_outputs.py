@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import CASES, ROOT
+from conftest import CASES, ROOT, run_process
 
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.io.outputs import (
@@ -41,21 +41,6 @@ TEMPLATE = CASES / "awebox-single-kite.toml"
 TABLE_CASE = CASES / "table-wind-main-tether.toml"  # [wind] file = "profiles/....csv"
 TABLE_WIND = CASES / "profiles" / "log-law-5ms-z0-0.1.csv"
 EXE = [sys.executable, "-m", "tetherdrag_cli"]
-
-
-def tetherdrag(
-    *args: str | Path, cwd: Path, preexec: Callable[[], None] | None = None, timeout: float = 300
-) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "TETHERDRAG_PLAIN": "1", "PYTHONDONTWRITEBYTECODE": "1"}
-    return subprocess.run(
-        [*EXE, *map(str, args)],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        preexec_fn=preexec,
-        timeout=timeout,
-    )
 
 
 def listing(folder: Path) -> list[str]:
@@ -130,7 +115,7 @@ ALIAS_COMMANDS = {
 def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind: str) -> None:
     files = _inputs(tmp_path)
     if command.startswith("batch"):
-        made = tetherdrag("batch", "--example", "s.h5", "--states", "100", "-q", cwd=tmp_path)
+        made = run_process("batch", "--example", "s.h5", "--states", "100", "-q", cwd=tmp_path)
         assert made.returncode == 0, made.stderr
         files["states"] = tmp_path / "s.h5"
     key, build = ALIAS_COMMANDS[command]
@@ -138,7 +123,7 @@ def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind:
     before = source.read_bytes()
     suffix = ".png" if "--plot" in command else ".out"
     output = _alias(kind, source, f"alias{suffix}")
-    result = tetherdrag(*build(files, output), cwd=tmp_path)
+    result = run_process(*build(files, output), cwd=tmp_path)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: "), lines
@@ -149,7 +134,7 @@ def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind:
 
 
 def test_two_outputs_that_are_one_file_are_refused(tmp_path: Path) -> None:
-    result = tetherdrag(
+    result = run_process(
         "convergence", CASE, "--sweep", "1..4", "--csv", "a.png", "--plot", "./a.png", cwd=tmp_path
     )
     assert result.returncode == 2 and "are the same file" in result.stderr
@@ -222,7 +207,7 @@ def test_a_planted_link_at_the_junit_target_is_replaced_not_followed(tmp_path: P
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")
     (tmp_path / "report.xml").symlink_to(victim)
-    result = tetherdrag("validate", CASE, "--junit", "report.xml", cwd=tmp_path)
+    result = run_process("validate", CASE, "--junit", "report.xml", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert victim.read_text() == "precious"
     assert (tmp_path / "report.xml").read_bytes().startswith(b"<?xml")
@@ -255,7 +240,7 @@ def test_a_full_disk_is_one_line_and_keeps_the_old_file(tmp_path: Path, command:
     if command.endswith("--plot-dir"):
         (tmp_path / "segment-10-forces.png").write_bytes(b"an existing good file")
     before = listing(tmp_path)
-    result = tetherdrag(*args, cwd=tmp_path, preexec=_file_size_limit(limit))
+    result = run_process(*args, cwd=tmp_path, preexec=_file_size_limit(limit))
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "no space left writing" in lines[0], lines
@@ -360,7 +345,7 @@ def test_missing_directories_are_created_for_every_output(tmp_path: Path) -> Non
         ["batch", "h/s.h5", "--case", CASE, "--out", "i/r.h5", "-q"],
     ]
     for args in runs:
-        result = tetherdrag(*args, cwd=tmp_path)
+        result = run_process(*args, cwd=tmp_path)
         assert result.returncode == 0, (args, result.stderr)
     files = [p for p in tmp_path.rglob("*") if p.is_file()]
     assert sorted(str(p.relative_to(tmp_path)) for p in files) == [
@@ -393,11 +378,11 @@ def test_every_written_file_is_0644_under_umask_022_and_announced(tmp_path: Path
         "r.h5": ["batch", "s.h5", "--case", CASE, "--out", "r.h5"],
     }
     for name, args in runs.items():
-        result = tetherdrag(*args, cwd=tmp_path, preexec=umask_022)
+        result = run_process(*args, cwd=tmp_path, preexec=umask_022)
         assert result.returncode == 0, result.stderr
         assert f"wrote {name}" in result.stderr, (name, result.stderr)
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o644, name
-    result = tetherdrag(
+    result = run_process(
         "trajectory", EXPORT, "--case", TEMPLATE, "--plot-dir", "figs", cwd=tmp_path, preexec=umask_022
     )
     assert "wrote 4 figures to figs" in result.stderr
