@@ -437,12 +437,14 @@ def test_load_case_from_path_string_and_dict() -> None:
         load_case("no-such-case.toml")
 
 
-def test_api_page_is_a_working_session(monkeypatch: pytest.MonkeyPatch) -> None:
-    # docs/api.md shows a session with its outputs; they are what the code prints today.
+def test_api_page_is_a_working_session(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    # docs/api.md shows a session with its outputs; they are what the code prints today. It runs
+    # in a folder of its own (its cases/ the repository's), so that its out/api/ is not shared.
     import doctest
 
-    monkeypatch.chdir(ROOT)
-    (ROOT / "out" / "api").mkdir(parents=True, exist_ok=True)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "cases").symlink_to(ROOT / "cases")
+    (tmp_path / "out" / "api").mkdir(parents=True)
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
     failed, tried = doctest.testfile(str(ROOT / "docs" / "api.md"), module_relative=False, optionflags=flags)
     assert tried > 15 and failed == 0
