@@ -87,7 +87,7 @@ def test_rows_agree_with_evaluate(tmp_path: Path, template: Path, rng: np.random
         for name in MODEL_NAMES:
             forces = ev.models[name].forces
             for q in QUANTITIES:
-                # The fused kernel against the generic path: round-off (tests/test_fast.py).
+                # The fused kernel against the generic path: round-off (tests/physics/test_fast.py).
                 tol = 1e-14 * scale * (length if q == "moment" else 1.0)
                 assert_allclose(got[f"results/{name}/{q}"][i], forces.get(q)[0], rtol=0, atol=tol)
                 # Errors are differences of nearly equal vectors (model vs reference, >= 1e-8

@@ -119,7 +119,7 @@ def test_one_test_per_check_with_numbers(tmp_path: Path) -> None:
 
 def test_case_rule_is_checked_too(tmp_path: Path) -> None:
     # [models] rule = "document": the default rule passes, eq. (14) verbatim fails the moment
-    # (5 sqrt(2)/21 = 0.337 on this case, tests/test_checks.py).
+    # (5 sqrt(2)/21 = 0.337 on this case, tests/studies/test_checks.py).
     text = PASSING.replace("elements = 4", 'elements = 4\nrule = "document"')
     report = run_validation([str(write(tmp_path, "d.toml", text))])
     tests = {t.name: t for t in report.cases[0].tests}
