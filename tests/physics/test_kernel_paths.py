@@ -52,17 +52,11 @@ def test_against_literal_equations(rng: np.random.Generator, wind: str, n: int, 
 
     multi = fast.model_forces(states, env, n, eps, models=("multi",))["multi"]
     for i in range(len(states)):
+        node_positions = (states.upper_position[i], states.lower_position[i])
+        node_velocities = (states.upper_velocity[i], states.lower_velocity[i])
+        diameter = float(states.diameter[i])
         _, total, tau = literal_elements(
-            states.upper_position[i],
-            states.lower_position[i],
-            states.upper_velocity[i],
-            states.lower_velocity[i],
-            float(states.diameter[i]),
-            n,
-            wind_at,
-            1.1,
-            1.2,
-            eps,
+            *node_positions, *node_velocities, diameter, n, wind_at, 1.1, 1.2, eps
         )
         assert_allclose(multi.total[i], total, rtol=1e-12, atol=1e-13 * np.abs(total).max())
         scale = np.abs(total).max() * float(states.length[i])
