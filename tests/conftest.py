@@ -9,9 +9,10 @@ pyproject.toml); there is no other module named ``conftest`` in the tree.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -109,3 +110,18 @@ def kernel_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch)
     else:
         monkeypatch.setenv(NO_NUMBA_VARIABLE, "1")
     return str(request.param)
+
+
+@pytest.fixture
+def sigint_raises() -> Iterator[None]:
+    """Python's own SIGINT handler (``KeyboardInterrupt``) for the test, the previous one after.
+
+    A shell without job control starts a background job (``make test &`` in a script) with
+    SIGINT ignored, and Python then leaves it ignored: a test that raises SIGINT in this process
+    and expects ``KeyboardInterrupt`` would see nothing.
+    """
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

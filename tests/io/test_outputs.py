@@ -494,7 +494,7 @@ def test_an_interrupted_convergence_writes_nothing(tmp_path: Path) -> None:
     assert returncode == 130 and stderr.strip().splitlines()[-1] == "interrupted"
 
 
-def test_signals_are_held_while_files_are_renamed(tmp_path: Path) -> None:
+def test_signals_are_held_while_files_are_renamed(tmp_path: Path, sigint_raises: None) -> None:
     # A SIGINT during the commit is delivered after every rename: all files or none.
     import tetherdrag_cli.io.outputs as outputs
 
