@@ -19,8 +19,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 #: The library layers held to the gate (the command line and the figures are tested through the
-#: commands, not gated). A new library package belongs here.
-GATED = ("tetherdrag_cli/physics", "tetherdrag_cli/io", "tetherdrag_cli/studies")
+#: commands, not gated). A new library package belongs here; ``system`` (files and the
+#: compiled-kernel loader, where a branch has it) is gated as soon as it exists.
+GATED = ("tetherdrag_cli/physics", "tetherdrag_cli/io", "tetherdrag_cli/studies", "tetherdrag_cli/system")
 #: Lines run, per module [%].
 MODULE_MINIMUM = 90.0
 #: Lines run, all gated modules together [%].
@@ -102,7 +103,7 @@ def main(argv: list[str]) -> int:
     passed = not low and total >= TOTAL_MINIMUM
     verdict = "passed" if passed else "FAILED"
     print(
-        f"coverage gate {verdict}: {len(counts)} modules of {', '.join(GATED)}; "
+        f"coverage gate {verdict}: {len(counts)} modules of {', '.join(g for g in GATED if (ROOT / g).is_dir())}; "
         f"{len(low)} under {MODULE_MINIMUM:.0f} %; total {total:.2f} % (at least {TOTAL_MINIMUM:.0f} %)"
     )
     return 0 if passed else 1

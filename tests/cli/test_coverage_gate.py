@@ -36,10 +36,11 @@ def test_a_module_without_statements_counts_as_run() -> None:
 
 
 def test_every_module_of_the_library_layers_is_gated() -> None:
-    # The modules on disk under physics, io and studies, found here independently by glob.
+    # The modules on disk under physics, io, studies (and system, where it exists), found here
+    # independently by glob.
     on_disk = {
         p.relative_to(ROOT).as_posix()
-        for layer in ("physics", "io", "studies")
+        for layer in ("physics", "io", "studies", "system")
         for p in (ROOT / "tetherdrag_cli" / layer).rglob("*.py")
     }
     gated = set(coverage_gate.gated_modules())
