@@ -11,10 +11,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, ROOT
+from conftest import CASES, ROOT, run, write
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.errors import InputError, did_you_mean
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient, TableCorrelation
@@ -47,16 +45,6 @@ elements = 8
 REYNOLDS = GOOD.replace("cd = 1.0", 'model = "reynolds"\ncorrelation = "white"')
 EXPORT = ROOT / "tests" / "data" / "awebox-single-kite.csv"
 TEMPLATE = CASES / "awebox-single-kite.toml"
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
 
 
 def one_error_line(result) -> str:
@@ -449,12 +437,14 @@ def test_load_case_from_path_string_and_dict() -> None:
         load_case("no-such-case.toml")
 
 
-def test_api_page_is_a_working_session(monkeypatch: pytest.MonkeyPatch) -> None:
-    # docs/api.md shows a session with its outputs; they are what the code prints today.
+def test_api_page_is_a_working_session(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    # docs/api.md shows a session with its outputs; they are what the code prints today. It runs
+    # in a folder of its own (its cases/ the repository's), so that its out/api/ is not shared.
     import doctest
 
-    monkeypatch.chdir(ROOT)
-    (ROOT / "out" / "api").mkdir(parents=True, exist_ok=True)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "cases").symlink_to(ROOT / "cases")
+    (tmp_path / "out" / "api").mkdir(parents=True)
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
     failed, tried = doctest.testfile(str(ROOT / "docs" / "api.md"), module_relative=False, optionflags=flags)
     assert tried > 15 and failed == 0

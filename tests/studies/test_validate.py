@@ -14,10 +14,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-from conftest import CASES
+from conftest import CASES, run
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.errors import InputError
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.io.junit import write_junit
@@ -40,10 +38,6 @@ N_BUILT_IN = 3  # check[equivalent], split-equals-single, reference
 def _errors(stderr: str) -> list[str]:
     """The lines of stderr besides the warnings (the worked example warns: d = 1 m, rho = 2 kg/m^3)."""
     return [line for line in stderr.strip().splitlines() if not line.startswith("warning:")]
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
 
 
 def write(folder: Path, name: str, text: str) -> Path:
@@ -125,7 +119,7 @@ def test_one_test_per_check_with_numbers(tmp_path: Path) -> None:
 
 def test_case_rule_is_checked_too(tmp_path: Path) -> None:
     # [models] rule = "document": the default rule passes, eq. (14) verbatim fails the moment
-    # (5 sqrt(2)/21 = 0.337 on this case, tests/test_checks.py).
+    # (5 sqrt(2)/21 = 0.337 on this case, tests/studies/test_checks.py).
     text = PASSING.replace("elements = 4", 'elements = 4\nrule = "document"')
     report = run_validation([str(write(tmp_path, "d.toml", text))])
     tests = {t.name: t for t in report.cases[0].tests}

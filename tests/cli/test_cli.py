@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, ROOT
+from conftest import CASES, ROOT, run, run_process, write
 
-from tetherdrag_cli.cli import RULE_NAMES, cli
+from tetherdrag_cli.cli import RULE_NAMES
 from tetherdrag_cli.physics.split import SPLIT_RULES
 
 GOOD = """
@@ -31,16 +28,6 @@ speed = 10.0
 [models]
 elements = 8
 """
-
-
-def run(*args: str):
-    return CliRunner().invoke(cli, list(args))
-
-
-def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
 
 
 def test_rule_names_match_the_registry() -> None:
@@ -110,20 +97,7 @@ def test_multi_converges_with_elements() -> None:
 
 
 def test_python_dash_m() -> None:
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tetherdrag_cli",
-            "evaluate",
-            str(CASES / "note-worked-example.toml"),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        check=False,
-    )
+    proc = run_process("evaluate", CASES / "note-worked-example.toml", "--json", cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["case"] == "note-worked-example"
 

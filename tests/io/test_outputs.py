@@ -23,6 +23,7 @@ import click
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import CASES, ROOT, run_process
 
 from tetherdrag_cli.cli import cli
 from tetherdrag_cli.commands.group import cli as group
@@ -36,8 +37,6 @@ from tetherdrag_cli.io.outputs import (
     refuse_aliases,
 )
 
-ROOT = Path(__file__).resolve().parent.parent
-CASES = ROOT / "cases"
 DATA = ROOT / "tests" / "data"
 CASE = CASES / "crosswind-main-tether.toml"
 EXPORT = DATA / "awebox-single-kite.csv"
@@ -45,21 +44,6 @@ TEMPLATE = CASES / "awebox-single-kite.toml"
 TABLE_CASE = CASES / "table-wind-main-tether.toml"  # [wind] file = "profiles/....csv"
 TABLE_WIND = CASES / "profiles" / "log-law-5ms-z0-0.1.csv"
 EXE = [sys.executable, "-m", "tetherdrag_cli"]
-
-
-def tetherdrag(
-    *args: str | Path, cwd: Path, preexec: Callable[[], None] | None = None, timeout: float = 300
-) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "TETHERDRAG_PLAIN": "1", "PYTHONDONTWRITEBYTECODE": "1"}
-    return subprocess.run(
-        [*EXE, *map(str, args)],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
-        preexec_fn=preexec,
-        timeout=timeout,
-    )
 
 
 def listing(folder: Path) -> list[str]:
@@ -134,7 +118,7 @@ ALIAS_COMMANDS = {
 def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind: str) -> None:
     files = _inputs(tmp_path)
     if command.startswith("batch"):
-        made = tetherdrag("batch", "--example", "s.h5", "--states", "100", "-q", cwd=tmp_path)
+        made = run_process("batch", "--example", "s.h5", "--states", "100", "-q", cwd=tmp_path)
         assert made.returncode == 0, made.stderr
         files["states"] = tmp_path / "s.h5"
     key, build = ALIAS_COMMANDS[command]
@@ -142,7 +126,7 @@ def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind:
     before = source.read_bytes()
     suffix = ".png" if "--plot" in command else ".out"
     output = _alias(kind, source, f"alias{suffix}")
-    result = tetherdrag(*build(files, output), cwd=tmp_path)
+    result = run_process(*build(files, output), cwd=tmp_path)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: "), lines
@@ -153,7 +137,7 @@ def test_an_output_never_overwrites_an_input(tmp_path: Path, command: str, kind:
 
 
 def test_two_outputs_that_are_one_file_are_refused(tmp_path: Path) -> None:
-    result = tetherdrag(
+    result = run_process(
         "convergence", CASE, "--sweep", "1..4", "--csv", "a.png", "--plot", "./a.png", cwd=tmp_path
     )
     assert result.returncode == 2 and "are the same file" in result.stderr
@@ -227,7 +211,7 @@ def test_a_planted_link_at_the_junit_target_is_replaced_not_followed(tmp_path: P
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")
     (tmp_path / "report.xml").symlink_to(victim)
-    result = tetherdrag("validate", CASE, "--junit", "report.xml", cwd=tmp_path)
+    result = run_process("validate", CASE, "--junit", "report.xml", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert victim.read_text() == "precious"
     assert (tmp_path / "report.xml").read_bytes().startswith(b"<?xml")
@@ -261,7 +245,7 @@ def test_a_full_disk_is_one_line_and_keeps_the_old_file(tmp_path: Path, command:
     if command.endswith("--plot-dir"):
         (tmp_path / "segment-10-forces.png").write_bytes(b"an existing good file")
     before = listing(tmp_path)
-    result = tetherdrag(*args, cwd=tmp_path, preexec=_file_size_limit(limit))
+    result = run_process(*args, cwd=tmp_path, preexec=_file_size_limit(limit))
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "no space left writing" in lines[0], lines
@@ -367,7 +351,7 @@ def test_missing_directories_are_created_for_every_output(tmp_path: Path) -> Non
         ["export", CASE, "--out", "j/k/drag.casadi"],
     ]
     for args in runs:
-        result = tetherdrag(*args, cwd=tmp_path)
+        result = run_process(*args, cwd=tmp_path)
         assert result.returncode == 0, (args, result.stderr)
     files = [p for p in tmp_path.rglob("*") if p.is_file()]
     assert sorted(str(p.relative_to(tmp_path)) for p in files) == [
@@ -438,7 +422,7 @@ def test_every_output_of_every_command_is_0644_under_umask_022_and_announced(tmp
         outputs = {p.name for p in command.params if p.name in OUTPUT_PARAMETERS}
         assert set(WRITTEN_BY[name]) == outputs, (name, outputs)
         for written, args, announced in WRITTEN_BY[name].values():
-            result = tetherdrag(*args, cwd=tmp_path, preexec=umask_022)
+            result = run_process(*args, cwd=tmp_path, preexec=umask_022)
             assert result.returncode == 0, (args, result.stderr)
             assert announced in result.stderr, (args, result.stderr)
             path = tmp_path / written
@@ -552,7 +536,7 @@ def test_an_interrupted_convergence_writes_nothing(tmp_path: Path) -> None:
     assert returncode == 130 and stderr.strip().splitlines()[-1] == "interrupted"
 
 
-def test_signals_are_held_while_files_are_renamed(tmp_path: Path) -> None:
+def test_signals_are_held_while_files_are_renamed(tmp_path: Path, sigint_raises: None) -> None:
     # A SIGINT during the commit is delivered after every rename: all files or none.
     import tetherdrag_cli.io.outputs as outputs
 

@@ -8,12 +8,10 @@ loop of ``tests/independent.py`` for the note's midpoint elements.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from conftest import CASES, make_env, random_states
+from conftest import CASES, ROOT, make_env, random_states
 from independent import literal_elements
 
 from tetherdrag_cli.cli import cli
@@ -216,7 +214,7 @@ def test_case_key_and_option(tmp_path) -> None:
         assert result.exit_code in (0, 1), result.output
 
 
-def test_batch_kernel_takes_a_rule(rng) -> None:
+def test_batch_kernel_takes_a_rule(rng, kernel_path: str) -> None:
     # fast.model_forces with a rule other than the midpoint runs the numpy path: the same
     # numbers as evaluate_states with that rule (the midpoint through the compiled loop, whose
     # summation order differs: round-off)
@@ -242,7 +240,7 @@ def test_graded_goal_on_varied_states() -> None:
     # midpoint rule's median is 4.1e-3.
     import sys
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    sys.path.insert(0, str(ROOT / "benchmarks"))
     from quadrature_states import SEED, varied_states
 
     errors = {"midpoint": [], "graded": []}
