@@ -12,9 +12,8 @@ import os
 import sys
 
 from .commands.group import COMMANDS, cli
-from .commands.options import RULE_NAMES
 
-__all__ = ["COMMANDS", "RULE_NAMES", "cli", "main"]
+__all__ = ["COMMANDS", "cli", "main"]
 
 
 #: glibc's ``mallopt`` parameters (malloc.h) and the values set by :func:`keep_freed_memory`.

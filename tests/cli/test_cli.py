@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from conftest import CASES, ROOT, run, run_process, write
 
-from tetherdrag_cli.cli import RULE_NAMES
+from tetherdrag_cli.commands.options import rule_names
 from tetherdrag_cli.physics.split import SPLIT_RULES
 
 GOOD = """
@@ -31,7 +31,9 @@ elements = 8
 
 
 def test_rule_names_match_the_registry() -> None:
-    assert set(RULE_NAMES) == set(SPLIT_RULES)
+    # The command line keeps no list of its own: --rule's choices are the registry's.
+    assert rule_names() == tuple(SPLIT_RULES)
+    assert set(rule_names()) == {"equivalent", "document", "lever", "half", "awebox-equivalent"}
 
 
 def test_evaluate_table() -> None:

@@ -15,7 +15,7 @@ from conftest import CASES, ROOT, make_env, random_states
 from independent import literal_elements
 
 from tetherdrag_cli.cli import cli
-from tetherdrag_cli.commands.options import QUADRATURE_NAMES
+from tetherdrag_cli.commands.options import quadrature_names
 from tetherdrag_cli.physics.elements import drag_density, element_drag, element_load
 from tetherdrag_cli.physics.environment import LogWind, PowerWind, TableWind, UniformWind
 from tetherdrag_cli.physics.models import evaluate_states
@@ -31,7 +31,8 @@ from tetherdrag_cli.physics.segment import SegmentStates
 
 
 def test_names_match_the_registry() -> None:
-    assert set(QUADRATURE_NAMES) == set(QUADRATURES)
+    # The command line keeps no list of its own: --quadrature's choices are the registry's.
+    assert quadrature_names() == tuple(QUADRATURES) == ("midpoint", "trapezoid", "gauss", "graded")
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 10, 33])

@@ -10,10 +10,14 @@ the copy of the lever rule must give the built-in 'lever' rule's numbers.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
+from conftest import CASES, run
 from numpy.testing import assert_allclose, assert_array_equal
 
+from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics import fast
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
 from tetherdrag_cli.physics.elements import SegmentLoad
@@ -214,3 +218,34 @@ def test_the_old_names_are_live_views_of_the_entries(simpson: str, copied_lever:
         casadi_segment_function(ENV, 0.005, 1e-6, simpson, 4, rule=copied_lever)
     with pytest.raises(ValueError, match="unknown split rule 'lever-cpy'; known: .*, lever-copy"):
         ModelOptions(4, rule="lever-cpy")
+
+
+def test_registered_rules_are_command_line_choices(simpson: str, copied_lever: str) -> None:
+    # --quadrature and --rule look their names up in the registries: a rule registered after
+    # import is accepted, named in the help, and gives the numbers evaluate_states gives.
+    case = str(CASES / "crosswind-main-tether.toml")
+    result = run(
+        "evaluate", case, "--quadrature", simpson, "--rule", copied_lever, "--elements", "4", "--json"
+    )
+    assert result.exit_code == 0, result.output
+    multi = json.loads(result.stdout)["models"]["multi"]
+    loaded = load_case(case)
+    expected = (
+        evaluate_states(
+            loaded.states,
+            loaded.environment,
+            4,
+            loaded.epsilon,
+            copied_lever,
+            quadrature=simpson,
+            reference=False,
+        )
+        .models["multi"]
+        .forces
+    )
+    assert_allclose(multi["upper"], expected.upper[0], rtol=1e-12)
+    assert_allclose(multi["lower"], expected.lower[0], rtol=1e-12)
+    help_text = run("evaluate", "--help").stdout
+    assert simpson in help_text and copied_lever in help_text
+    wrong = run("evaluate", case, "--quadrature", "simpsom")
+    assert wrong.exit_code == 2 and "simpson" in wrong.stderr

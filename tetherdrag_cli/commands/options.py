@@ -1,7 +1,10 @@
 """What several commands share: the error type, JSON output, and the options spelled alike.
 
 Each shared option is defined once here, so that it is spelled, typed and documented the same in
-every command. Heavy modules are not imported: ``--help`` needs only click.
+every command. Names of the extension points (split rules, quadrature rules, correlations) are
+looked up in their registries when a value is checked or a command's help is shown, never
+repeated here: a registered rule is an option value at once. The group's own ``--help`` needs
+only click.
 """
 
 from __future__ import annotations
@@ -14,9 +17,6 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import click
-
-#: Split-rule names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
-RULE_NAMES = ("equivalent", "document", "lever", "half", "awebox-equivalent")
 
 #: The largest N_E a command accepts for one model evaluation.
 MAX_ELEMENTS_OPTION = 1_000_000
@@ -133,13 +133,46 @@ class LazyChoice(SuggestingChoice):
         pass
 
 
+def rule_names() -> tuple[str, ...]:
+    """The split rules' names, from their registry (``physics.split.SPLIT_RULES``)."""
+    from ..physics.split import SPLIT_RULES
+
+    return tuple(SPLIT_RULES)
+
+
+def quadrature_names() -> tuple[str, ...]:
+    """The quadrature rules' names, from their registry (``physics.quadrature.QUADRATURES``)."""
+    from ..physics.quadrature import QUADRATURES
+
+    return tuple(QUADRATURES)
+
+
+class RegistryOption(click.Option):
+    """A ``click.Option`` whose help ends with the names a registry holds when it is shown.
+
+    ``names`` is called only when the help is rendered (``--help``, ``docs/cli.md``).
+    """
+
+    def __init__(self, *args: Any, names: Callable[[], Sequence[str]], text: str, **kwargs: Any) -> None:
+        self._names, self._text = names, text
+        super().__init__(*args, **kwargs)
+
+    @property  # type: ignore[override]
+    def help(self) -> str:
+        return f"{self._text} One of {', '.join(self._names())}."
+
+    @help.setter
+    def help(self, value: Any) -> None:  # click.Option.__init__ sets it: it is composed on use
+        pass
+
+
 def _check_rule(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
-    if value is not None and value not in RULE_NAMES:
+    if value is not None and value not in (names := rule_names()):
         from ..errors import did_you_mean
 
         raise InputFailure(
-            f"--rule: unknown split rule {value!r}; expected one of {', '.join(RULE_NAMES)}"
-            + did_you_mean(value, RULE_NAMES)
+            f"--rule: unknown split rule {value!r}; expected one of {', '.join(names)}"
+            + did_you_mean(value, names)
         )
     return value
 
@@ -148,10 +181,12 @@ def rule_option(text: str) -> Decorator:
     """``--rule NAME``: a split rule by name, checked in one line, passed as ``rule``."""
     return click.option(
         "--rule",
+        cls=RegistryOption,
+        names=rule_names,
+        text=text,
         metavar="NAME",
         default=None,
         callback=_check_rule,
-        help=f"{text} One of {', '.join(RULE_NAMES)}.",
     )
 
 
@@ -323,10 +358,6 @@ def quantity_option(text: str) -> Decorator:
     )
 
 
-#: Quadrature-rule names, repeated here so that ``--help`` needs no numpy (a test checks they agree).
-QUADRATURE_NAMES = ("midpoint", "trapezoid", "gauss", "graded")
-
-
 def _check_quadratures(
     ctx: click.Context, param: click.Parameter, value: str | None
 ) -> tuple[str, ...] | None:
@@ -337,10 +368,11 @@ def _check_quadratures(
     if not names or (len(names) > 1 and not many):
         expected = "a rule or a comma-separated list of rules" if many else "one rule"
         raise InputFailure(f"--quadrature: expected {expected}, got {value!r}")
+    known = quadrature_names()
     for name in names:
-        if name not in QUADRATURE_NAMES:
+        if name not in known:
             raise InputFailure(
-                f"--quadrature: unknown quadrature rule {name!r}; expected one of {', '.join(QUADRATURE_NAMES)}"
+                f"--quadrature: unknown quadrature rule {name!r}; expected one of {', '.join(known)}"
             )
     if len(set(names)) != len(names):
         raise InputFailure(f"--quadrature: a rule is named twice in {value!r}")
@@ -359,10 +391,12 @@ def quadrature_option(text: str, many: bool = False, short: bool = True) -> Deco
         decorated = click.option(
             *flags,
             "quadrature",
+            cls=RegistryOption,
+            names=quadrature_names,
+            text=text,
             metavar="NAME[,NAME...]" if many else "NAME",
             default=None,
             callback=_check_quadratures,
-            help=f"{text} One of {', '.join(QUADRATURE_NAMES)}.",
         )(func)
         for p in getattr(decorated, "__click_params__", []):
             if p.name == "quadrature":

@@ -1,7 +1,7 @@
-"""The compiled kernels' cache files (physics/native.py) in this process: where they go, and
+"""The compiled kernels' cache files (system/compiled.py) in this process: where they go, and
 what happens when a directory refuses them.
 
-tests/physics/test_native.py runs the loads in processes of their own; here the helpers that
+tests/system/test_native.py runs the loads in processes of their own; here the helpers that
 need no fresh process. Expected values follow the module's documentation: the cache directory
 is ``TETHERDRAG_CACHE_DIR`` if set, else ``__pycache__`` beside the kernel's module, else
 ``~/.cache/tetherdrag``; a file is written atomically in the first directory that takes it
@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tetherdrag_cli.physics import native
 from tetherdrag_cli.physics.fast import FUSED_KERNEL
+from tetherdrag_cli.system import compiled as native
 
 
 def test_cache_directories(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
