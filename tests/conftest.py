@@ -12,6 +12,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -88,6 +89,31 @@ def run_process(
         preexec_fn=preexec,
         timeout=timeout,
     )
+
+
+def python_code(code: str, *args: str) -> list[str]:
+    """The command that runs Python ``code`` in a process of its own, with ``args``.
+
+    Where coverage measures this test process (``make test``), the code runs under
+    ``coverage run --parallel-mode`` with the same data file, so that the lines only a fresh
+    process reaches (the compiled-kernel loader linking a cached kernel, which it refuses once
+    numba is imported, as it is in this process) count; its data is combined with the run's.
+    Elsewhere it is ``python -c CODE``.
+    """
+    try:
+        import coverage
+    except ImportError:  # pragma: no cover - coverage comes with the test extra
+        return [sys.executable, "-c", code, *args]
+    current = coverage.Coverage.current()
+    if current is None:
+        return [sys.executable, "-c", code, *args]
+    script = Path(tempfile.mkdtemp(prefix="tetherdrag-probe-")) / "probe.py"
+    script.write_text(code)
+    data_file = current.get_option("run:data_file")
+    return [
+        sys.executable, "-m", "coverage", "run", "--parallel-mode", f"--data-file={ROOT / str(data_file)}",
+        f"--source={ROOT / 'tetherdrag_cli'}", str(script), *args,
+    ]  # fmt: skip
 
 
 def write(tmp_path: Path, text: str, name: str = "case.toml") -> str:

@@ -10,11 +10,11 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import python_code
 
 from tetherdrag_cli.system import compiled as native
 
@@ -59,7 +59,8 @@ print(json.dumps({
 def probe(cache: Path | str) -> dict[str, object]:
     env = dict(os.environ, TETHERDRAG_CACHE_DIR=str(cache))
     env.pop("TETHERDRAG_NO_NUMBA", None)
-    done = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=env, timeout=600)
+    command = python_code(PROBE)
+    done = subprocess.run(command, capture_output=True, text=True, env=env, timeout=600)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -250,7 +251,7 @@ print(json.dumps({
 def _versioned(cache: Path, numba_version: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, TETHERDRAG_CACHE_DIR=str(cache))
     env.pop("TETHERDRAG_NO_NUMBA", None)
-    command = [sys.executable, "-c", VERSIONED, numba_version]
+    command = python_code(VERSIONED, numba_version)
     return subprocess.run(command, capture_output=True, text=True, env=env, timeout=600)
 
 
