@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..physics.drag_coefficient import EXPERIMENTAL_DATA, CorrelationCurve
-from ..physics.laws import CrossflowLaw, NoteLaw
+from ..physics.laws import CrossflowLaw, LocalFlow, NoteLaw
 
 #: Reynolds numbers of tethers of airborne wind energy systems (physics notes: about 1e3 to 1e5).
 TETHER_REYNOLDS = (1e3, 1e5)
@@ -141,7 +141,8 @@ def law_angle_dependence(
         laws[f"crossflow, ct = {ct:g}"] = CrossflowLaw(ct)
     out = {}
     for label, law in laws.items():
-        f = law.force_density(apparent, speed_squared, axis, ones, two, np.ones((1, 1)), 0.0, 0.0)[0]
+        flow = LocalFlow(apparent, speed_squared, axis, ones, two, np.ones((1, 1)), 0.0, 0.0)
+        f = law.force_density(flow)[0]
         along = np.einsum("pk,pk->p", f, apparent[0])
         across = np.linalg.norm(f - along[:, None] * apparent[0], axis=-1)
         out[label] = (along, across)

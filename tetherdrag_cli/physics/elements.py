@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .environment import Environment
+from .laws import LocalFlow
 from .quadrature import QuadratureRule, midpoint_rule
 from .segment import SegmentStates
 
@@ -196,9 +197,8 @@ def drag_density(
     z, apparent, speed_sq = _local_flow(states, phi, environment, epsilon)
     diameter = states.diameter[:, None]
     density, _, cd = local_coefficients(environment, z, np.sqrt(speed_sq), diameter)
-    return environment.law.force_density(
-        apparent, speed_sq, states.axis, cd, density, diameter, epsilon, length_smoothing
-    )
+    flow = LocalFlow(apparent, speed_sq, states.axis, cd, density, diameter, epsilon, length_smoothing)
+    return environment.law.force_density(flow)
 
 
 def element_midpoints(n_elements: int) -> NDArray[np.float64]:

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .drag_coefficient import DragCoefficientModel
-from .laws import NoteLaw
+from .laws import LocalFlow, NoteLaw
 from .registry import CaseTable, Entry, Registry, non_negative, positive
 from .wind_features import KernelWind, KinkHeights, PowerLawGround, RoughnessLength, WindFeature
 
@@ -112,17 +112,7 @@ class DragLaw(Protocol):
         """The case-file name (``[drag] law``)."""
         ...
 
-    def force_density(
-        self,
-        apparent: NDArray[np.float64],
-        speed_squared: NDArray[np.float64],
-        axis: NDArray[np.float64],
-        cd: NDArray[np.float64],
-        density: NDArray[np.float64],
-        diameter: NDArray[np.float64],
-        epsilon: float,
-        length_smoothing: float | NDArray[np.float64],
-    ) -> NDArray[np.float64]:
+    def force_density(self, flow: LocalFlow) -> NDArray[np.float64]:
         """Drag per unit ``phi`` [N], shape (M, P, 3); see ``laws.NoteLaw``."""
         ...
 

@@ -18,7 +18,7 @@ compares them.
 
 ``DRAG_LAWS`` is a :class:`~tetherdrag_cli.physics.registry.Registry`: the class, its case-file
 reader and the keys only it takes (``ct``); ``DRAG_LAWS.register(name, Entry(...))`` adds a law.
-A law has a ``name``, ``force_density(...)`` (numpy) and, optionally,
+A law has a ``name``, ``force_density(flow: LocalFlow)`` (numpy) and, optionally,
 ``symbolic_force(ca, ua, t, cd, rho, d, epsilon, smoothing)``, its CasADi form for ``export``.
 """
 
@@ -39,6 +39,40 @@ def _symbolic_parts(ca: Any, ua: Any, t: Any, epsilon: float) -> tuple[Any, Any,
 
 
 @dataclass(frozen=True)
+class LocalFlow:
+    """What a drag law's ``force_density`` is given: the flow at ``P`` points of ``M`` segments.
+
+    Parameters
+    ----------
+    apparent : ndarray, shape (M, P, 3)
+        Apparent velocity ``u_a`` [m/s].
+    speed_squared : ndarray, shape (M, P)
+        ``|u_a|_eps^2 = u_a . u_a + eps^2`` [m^2/s^2].
+    axis : ndarray, shape (M, 3)
+        Segment vector ``t`` [m].
+    cd : ndarray, shape (M, P)
+        Drag coefficient ``C_D`` [-].
+    density : ndarray, shape (M, P)
+        Air density ``rho`` [kg/m^3].
+    diameter : ndarray, shape (M, 1)
+        Tether diameter ``d`` [m].
+    epsilon : float
+        Smooth-norm parameter [m/s].
+    length_smoothing : float or ndarray, broadcastable to (M, P)
+        Smoothing ``s`` of the perpendicular length [m].
+    """
+
+    apparent: NDArray[np.float64]
+    speed_squared: NDArray[np.float64]
+    axis: NDArray[np.float64]
+    cd: NDArray[np.float64]
+    density: NDArray[np.float64]
+    diameter: NDArray[np.float64]
+    epsilon: float
+    length_smoothing: float | NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class NoteLaw:
     """The note's drag law, eq. (10): force along the apparent velocity, projected length.
 
@@ -51,40 +85,10 @@ class NoteLaw:
 
     name: str = field(default="note", init=False, repr=False)
 
-    def force_density(
-        self,
-        apparent: NDArray[np.float64],
-        speed_squared: NDArray[np.float64],
-        axis: NDArray[np.float64],
-        cd: NDArray[np.float64],
-        density: NDArray[np.float64],
-        diameter: NDArray[np.float64],
-        epsilon: float,
-        length_smoothing: float | NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """Drag per unit ``phi`` [N], shape (M, P, 3).
-
-        Parameters
-        ----------
-        apparent : ndarray, shape (M, P, 3)
-            Apparent velocity ``u_a`` [m/s].
-        speed_squared : ndarray, shape (M, P)
-            ``|u_a|_eps^2 = u_a . u_a + eps^2`` [m^2/s^2].
-        axis : ndarray, shape (M, 3)
-            Segment vector ``t`` [m].
-        cd : ndarray, shape (M, P)
-            Drag coefficient ``C_D`` [-].
-        density : ndarray, shape (M, P)
-            Air density ``rho`` [kg/m^3].
-        diameter : ndarray, shape (M, 1)
-            Tether diameter ``d`` [m].
-        epsilon : float
-            Smooth-norm parameter [m/s].
-        length_smoothing : float or ndarray, broadcastable to (M, P)
-            Smoothing ``s`` of the perpendicular length [m].
-        """
-        t = axis
-        speed_sq = speed_squared
+    def force_density(self, flow: LocalFlow) -> NDArray[np.float64]:
+        """Drag per unit ``phi`` [N], shape (M, P, 3), of the :class:`LocalFlow` ``flow``."""
+        apparent, t, epsilon = flow.apparent, flow.axis, flow.epsilon
+        speed_sq = flow.speed_squared
         speed = np.sqrt(speed_sq)
         # t.t - (t.e_ua)^2 with e_ua = u_a/|u_a|_eps, written as (|t x u_a|^2 + L^2 eps^2)/|u_a|_eps^2:
         # the same value without the cancellation of the difference when t is nearly parallel to u_a.
@@ -93,7 +97,8 @@ class NoteLaw:
         numerator = np.einsum("mpk,mpk->mp", normal, normal) + length_sq * (epsilon * epsilon)
         safe = np.where(speed_sq > 0.0, speed_sq, 1.0)
         perp_sq = np.where(speed_sq > 0.0, numerator / safe, length_sq)
-        l_perp = np.sqrt(perp_sq + length_smoothing**2)
+        l_perp = np.sqrt(perp_sq + flow.length_smoothing**2)
+        cd, density, diameter = flow.cd, flow.density, flow.diameter
         scale = cd * 0.5 * density * speed * diameter * l_perp  # the core's expression, in its order
         return scale[..., None] * apparent
 
@@ -140,21 +145,12 @@ class CrossflowLaw:
     ct: float = 0.0
     name: str = field(default="crossflow", init=False, repr=False)
 
-    def force_density(
-        self,
-        apparent: NDArray[np.float64],
-        speed_squared: NDArray[np.float64],
-        axis: NDArray[np.float64],
-        cd: NDArray[np.float64],
-        density: NDArray[np.float64],
-        diameter: NDArray[np.float64],
-        epsilon: float,
-        length_smoothing: float | NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """Drag per unit ``phi`` [N], shape (M, P, 3); parameters as :meth:`NoteLaw.force_density`
+    def force_density(self, flow: LocalFlow) -> NDArray[np.float64]:
+        """Drag per unit ``phi`` [N], shape (M, P, 3), of the :class:`LocalFlow` ``flow``
         (``speed_squared`` and ``length_smoothing`` are unused: this law smooths the norms of the
         perpendicular and axial components by ``epsilon`` itself)."""
-        half = 0.5 * density * diameter  # rho d / 2 [kg/m^2]
+        apparent, axis, epsilon, cd = flow.apparent, flow.axis, flow.epsilon, flow.cd
+        half = 0.5 * flow.density * flow.diameter  # rho d / 2 [kg/m^2]
         t = axis[:, None, :]
         length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
         length = np.sqrt(length_sq)
@@ -211,24 +207,16 @@ class NormalLaw:
 
     name: str = field(default="normal", init=False, repr=False)
 
-    def force_density(
-        self,
-        apparent: NDArray[np.float64],
-        speed_squared: NDArray[np.float64],
-        axis: NDArray[np.float64],
-        cd: NDArray[np.float64],
-        density: NDArray[np.float64],
-        diameter: NDArray[np.float64],
-        epsilon: float,
-        length_smoothing: float | NDArray[np.float64],
-    ) -> NDArray[np.float64]:
-        """Drag per unit ``phi`` [N], shape (M, P, 3); parameters as :meth:`NoteLaw.force_density`
+    def force_density(self, flow: LocalFlow) -> NDArray[np.float64]:
+        """Drag per unit ``phi`` [N], shape (M, P, 3), of the :class:`LocalFlow` ``flow``
         (``length_smoothing`` is unused)."""
+        axis = flow.axis
         t = axis[:, None, :]
         length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
-        normal = np.cross(apparent, t)  # u_a x t
+        normal = np.cross(flow.apparent, t)  # u_a x t
         perpendicular = np.cross(t, normal) / length_sq[..., None]  # u_perp
-        scale = cd * 0.5 * density * diameter * np.sqrt(length_sq) * np.sqrt(speed_squared)
+        cd, density, diameter = flow.cd, flow.density, flow.diameter
+        scale = cd * 0.5 * density * diameter * np.sqrt(length_sq) * np.sqrt(flow.speed_squared)
         return scale[..., None] * perpendicular
 
     def symbolic_force(
