@@ -55,6 +55,27 @@ EXP_MIN = -708.0
 EXP_MAX = 709.0
 
 
+#: Coefficients of the series of :func:`_log_block`, highest first: ``1/23, 1/21, ..., 1/3``
+#: (``atanh(s)/s - 1 = sum s^(2k) / (2k + 1)`` in ``z = s^2``).
+LOG_SERIES = tuple(1.0 / k for k in range(23, 2, -2))
+#: Coefficients of the series of :func:`_exp_block` after its leading ``1 + r``, highest first:
+#: ``1/13!, 1/12!, ..., 1/2!, 1`` (``exp(r) = 1 + r (1 + r/2! + ... + r^12/13!)``).
+EXP_SERIES = (
+    1.0 / 6227020800.0, 1.0 / 479001600.0, 1.0 / 39916800.0, 1.0 / 3628800.0, 1.0 / 362880.0,
+    1.0 / 40320.0, 1.0 / 5040.0, 1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0,
+)  # fmt: skip
+
+
+@numba.njit(inline="always", nogil=True, fastmath=FASTMATH, error_model="numpy")
+def _horner(x, coefficients):  # pragma: no cover - compiled
+    """``c_0 x^n + ... + c_n`` by Horner's rule, ``p = c_k + x p`` from ``p = c_0``: the same
+    operations in the same order as written out (a tuple of constants: the loop unrolls)."""
+    p = coefficients[0]
+    for k in range(1, len(coefficients)):
+        p = coefficients[k] + x * p
+    return p
+
+
 @numba.njit(cache=True, nogil=True, fastmath=FASTMATH_EXACT, error_model="numpy")
 def _heights(z_low, t2, phi, out):  # pragma: no cover - compiled
     """``out[j] = z_low[j] + phi t2[j]`` [m], rounded twice as numpy rounds it."""
@@ -85,17 +106,7 @@ def _log_block(x, out, mantissa, exponent):  # pragma: no cover - compiled
         f = mantissa[j] - 1.0  # exact (Sterbenz)
         s = f / (2.0 + f)
         z = s * s
-        p = 1.0 / 23.0
-        p = 1.0 / 21.0 + z * p
-        p = 1.0 / 19.0 + z * p
-        p = 1.0 / 17.0 + z * p
-        p = 1.0 / 15.0 + z * p
-        p = 1.0 / 13.0 + z * p
-        p = 1.0 / 11.0 + z * p
-        p = 1.0 / 9.0 + z * p
-        p = 1.0 / 7.0 + z * p
-        p = 1.0 / 5.0 + z * p
-        p = 1.0 / 3.0 + z * p
+        p = _horner(z, LOG_SERIES)
         two_s = s + s
         k = exponent[j]
         out[j] = k * LN2_HI + (two_s + (two_s * z * p + k * LN2_LO))
@@ -116,19 +127,7 @@ def _exp_block(y, out, scale):  # pragma: no cover - compiled
         v = EXP_MAX if v > EXP_MAX else v
         k = np.floor(v * LOG2_E + 0.5)
         r = (v - k * LN2_HI) - k * LN2_LO
-        p = 1.0 / 6227020800.0
-        p = 1.0 / 479001600.0 + r * p
-        p = 1.0 / 39916800.0 + r * p
-        p = 1.0 / 3628800.0 + r * p
-        p = 1.0 / 362880.0 + r * p
-        p = 1.0 / 40320.0 + r * p
-        p = 1.0 / 5040.0 + r * p
-        p = 1.0 / 720.0 + r * p
-        p = 1.0 / 120.0 + r * p
-        p = 1.0 / 24.0 + r * p
-        p = 1.0 / 6.0 + r * p
-        p = 0.5 + r * p
-        p = 1.0 + r * p
+        p = _horner(r, EXP_SERIES)
         out[j] = 1.0 + r * p
         sbits[j] = (np.int64(k) + 1023) << 52
     for j in range(n):

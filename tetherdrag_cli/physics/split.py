@@ -88,6 +88,23 @@ def half_split(load: SegmentLoad, axis: NDArray[np.float64]) -> Forces:
     return half, half.copy()
 
 
+#: The earth's ``y`` axis, from which both tether frames take their ``e_x`` [-].
+_Y = np.array([0.0, 1.0, 0.0])
+
+
+def _frame_x(cross: NDArray[np.float64], whose: str, m: int) -> NDArray[np.float64]:
+    """``e_x`` of a tether frame: the cross product of ``y`` and the tether's axis, normalised;
+    :class:`FrameUndefinedError` where it vanishes (the tether parallel to ``y``)."""
+    norm = np.linalg.norm(cross, axis=-1, keepdims=True)
+    bad = np.flatnonzero(norm[:, 0] < FRAME_TOLERANCE)
+    if bad.size:
+        raise FrameUndefinedError(
+            f"{whose} tether frame is undefined: the tether is parallel to y"
+            + (f" (state {int(bad[0])})" if m > 1 else "")
+        )
+    return cross / norm
+
+
 def note_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
     """The note's tether frame ``R_T = [e_x, e_y, e_z]`` (section 2.1), shape (M, 3, 3).
 
@@ -101,16 +118,7 @@ def note_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
         When a tether is parallel to ``y`` (``|e_z x y| < FRAME_TOLERANCE``).
     """
     ez = -axis / _length(axis)
-    y = np.array([0.0, 1.0, 0.0])
-    ex = np.cross(ez, y)
-    norm = np.linalg.norm(ex, axis=-1, keepdims=True)
-    bad = np.flatnonzero(norm[:, 0] < FRAME_TOLERANCE)
-    if bad.size:
-        raise FrameUndefinedError(
-            "the note's tether frame is undefined: the tether is parallel to y"
-            + (f" (state {int(bad[0])})" if len(axis) > 1 else "")
-        )
-    ex = ex / norm
+    ex = _frame_x(np.cross(ez, _Y), "the note's", len(axis))
     ey = np.cross(ez, ex)
     return np.stack([ex, ey, ez], axis=-1)
 
@@ -162,16 +170,7 @@ def awebox_frame(axis: NDArray[np.float64]) -> NDArray[np.float64]:
         When a tether is parallel to ``y`` (``|e_z x y| < FRAME_TOLERANCE``).
     """
     ez = axis / _length(axis)
-    y = np.array([0.0, 1.0, 0.0])
-    ex = np.cross(y, ez)
-    norm = np.linalg.norm(ex, axis=-1, keepdims=True)
-    bad = np.flatnonzero(norm[:, 0] < FRAME_TOLERANCE)
-    if bad.size:
-        raise FrameUndefinedError(
-            "awebox's tether frame is undefined: the tether is parallel to y"
-            + (f" (state {int(bad[0])})" if len(axis) > 1 else "")
-        )
-    ex = ex / norm
+    ex = _frame_x(np.cross(_Y, ez), "awebox's", len(axis))
     ey = np.cross(ez, ex)
     ey = ey / np.linalg.norm(ey, axis=-1, keepdims=True)
     return np.stack([ex, ey, ez], axis=-1)
