@@ -1,6 +1,6 @@
 """The compiled kernels' cache (system/compiled.py): numba compiles once, llvmlite loads later.
 
-The oracle of every number is the generic numpy path (``numpy_model_forces``), which shares no
+The oracle of every number is the generic numpy path (``fast.numpy_forces``), which shares no
 code with the compiled loop; the byte shuffle's is numpy's transpose. Processes of their own
 run the loads, so that numba is not imported before the cache is read (as in the command line).
 """
@@ -25,6 +25,7 @@ PROBE = r"""
 import json, sys
 import numpy as np
 from tetherdrag_cli.physics import fast
+from tetherdrag_cli.physics.models import ModelOptions
 from tetherdrag_cli.system import compiled as native
 from tetherdrag_cli.physics.environment import Environment, PowerWind, UniformAir
 from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
@@ -39,7 +40,7 @@ s = SegmentStates.from_arrays(
 loop = fast.compiled_loop()
 numba_before = "numba" in sys.modules
 fused = fast.model_forces(s, env, 10)
-plain = fast.numpy_model_forces(s, env, 10, 1e-6, "equivalent", ("split", "single", "multi"))
+plain = fast.numpy_forces(s, env, ModelOptions(10))
 worst = max(
     float(np.max(np.abs(fused[k].get(q) - plain[k].get(q))) / np.max(np.abs(plain[k].total)))
     for k in fused for q in ("total", "moment", "upper", "lower"))

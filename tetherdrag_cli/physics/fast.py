@@ -236,7 +236,7 @@ def warm_up(environment: Environment) -> str:
         return "numpy"
     one = SegmentStates.from_arrays([0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 1e-3)
     with _LOADING:
-        fused_model_forces(one, params, midpoint_rule(1), 1e-6, DEFAULT_RULE, MODEL_NAMES, loop)
+        fused_forces(one, params, ModelOptions(1, quadrature=midpoint_rule(1)), loop)
     return "numba"
 
 
@@ -334,21 +334,6 @@ def fused_forces(
     return result
 
 
-def fused_model_forces(
-    states: SegmentStates,
-    params: KernelParameters,
-    quadrature: QuadratureRule,
-    epsilon: float,
-    rule: str,
-    models: Sequence[str],
-    loop: Callable[..., Any],
-    status: list[int] | None = None,
-) -> dict[str, NodeForces]:
-    """:func:`fused_forces` with the options spelled out (arguments as :func:`model_forces`)."""
-    options = ModelOptions(quadrature.n_elements, epsilon, rule, tuple(models), quadrature)
-    return fused_forces(states, params, options, loop, status)
-
-
 def numpy_forces(
     states: SegmentStates, environment: Environment, options: ModelOptions
 ) -> dict[str, NodeForces]:
@@ -374,20 +359,6 @@ def numpy_forces(
             for q, j in _QUANTITY_INDEX.items():
                 out[name][j][start:stop] = forces.get(q)
     return {name: NodeForces(*arrays) for name, arrays in out.items()}
-
-
-def numpy_model_forces(
-    states: SegmentStates,
-    environment: Environment,
-    n_elements: int,
-    epsilon: float,
-    rule: str,
-    models: Sequence[str],
-    quadrature: QuadratureRule | None = None,
-) -> dict[str, NodeForces]:
-    """:func:`numpy_forces` with the options spelled out (arguments as :func:`model_forces`)."""
-    options = ModelOptions(n_elements, epsilon, rule, tuple(models), quadrature or DEFAULT_QUADRATURE)
-    return numpy_forces(states, environment, options)
 
 
 def model_forces(

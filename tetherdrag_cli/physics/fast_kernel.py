@@ -157,7 +157,7 @@ def fused_loop(
     scratch,
     status,
 ):  # pragma: no cover - compiled; tested through fast.model_forces
-    """The three models' loads and node forces of ``M`` states; see ``fast.fused_model_forces``.
+    """The three models' loads and node forces of ``M`` states; see ``fast.fused_forces``.
 
     ``out[target, quantity, i]`` (targets split, single, multi; quantities total, moment,
     upper, lower) and ``first[model, i]`` (``M1`` of the one-element model and of the rule).
