@@ -10,7 +10,7 @@ from importlib import import_module
 from typing import Any
 
 #: The package version: the same as pyproject.toml's ``[project] version`` and the installed
-#: distribution's (``tests/test_package.py`` checks both). A constant, not
+#: distribution's (``tests/cli/test_package.py`` checks both). A constant, not
 #: ``importlib.metadata.version``, whose import cost 30 ms of every command's start.
 __version__ = "0.1.0"
 

@@ -227,7 +227,7 @@ class White:
     It follows the laminar rise at low ``Re`` and tends to 1 above ``Re = 1e4``, where measured
     values reach 1.2 to 1.27: it lies 4 to 21 % below Achenbach's (1968) four points with
     ``Re < 1.5e5`` in ``EXPERIMENTAL_DATA``, and above his two points at the onset of the drag
-    crisis (``1.8e5``, ``1.9e5``: +10 %, +34 %), see ``tests/test_drag_coefficient.py``.
+    crisis (``1.8e5``, ``1.9e5``: +10 %, +34 %), see ``tests/physics/test_drag_coefficient.py``.
 
     References
     ----------

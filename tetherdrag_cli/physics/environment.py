@@ -29,7 +29,7 @@ Definitions and default values follow the public awebox toolbox (``z_ref = 10 m`
 so the reference integral is well defined down to the ground. The ISA troposphere uses the
 constants of the physics notes (awebox's); U.S. Standard Atmosphere, 1976 (NOAA/NASA/USAF,
 NOAA-S/T 76-1562) uses g0 = 9.80665 m/s^2, R = 287.053 J/(kg K), geopotential height and
-Sutherland's law with S = 110.4 K, see ``tests/test_environment.py`` for the difference.
+Sutherland's law with S = 110.4 K, see ``tests/physics/test_environment.py`` for the difference.
 """
 
 from __future__ import annotations
@@ -468,7 +468,7 @@ class IsaAir:
     ----------
     ISO 2533:1975, *Standard Atmosphere*; U.S. Standard Atmosphere, 1976 (NOAA-S/T 76-1562),
     whose constants (g0 = 9.80665 m/s^2, geopotential height, S = 110.4 K) differ slightly; the
-    difference is bounded in ``tests/test_environment.py``.
+    difference is bounded in ``tests/physics/test_environment.py``.
 
     Examples
     --------

@@ -6,7 +6,7 @@ element of 'split' and 'single', sums them into the total drag ``D`` and its fir
 ``tau = t x (M1 - D/2)`` and the node forces of the split rule, without a temporary array of
 shape (M, N_E, 3). It is the same arithmetic, in the same order, as
 :func:`~tetherdrag_cli.physics.elements.element_load` followed by :func:`~tetherdrag_cli.physics.models.node_forces`;
-the tests hold the two to round-off (``tests/test_fast.py``).
+the tests hold the two to round-off (``tests/physics/test_fast.py``).
 
 It covers the environments of the core: uniform, power-law and log wind, uniform air and a
 constant drag coefficient with the note's drag law. :func:`kernel_parameters` returns ``None``

@@ -23,7 +23,7 @@ from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 
 #: Peak bytes per state and element of ``evaluate_states`` (measured with tracemalloc: about
-#: 180 B on numpy 2; rounded up for a margin; tests/test_outputs.py checks it bounds the peak).
+#: 180 B on numpy 2; rounded up for a margin; tests/io/test_outputs.py checks it bounds the peak).
 BYTES_PER_ELEMENT = 256
 #: Bytes per state whatever N_E (the reference, the estimates, the results) [B], rounded up.
 BYTES_PER_STATE = 16_384
