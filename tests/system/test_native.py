@@ -294,3 +294,55 @@ def test_the_tested_range_is_read_without_importing_numba(monkeypatch: pytest.Mo
     )
     versions["numba"] = "0.58.1"
     assert native.untested_versions().startswith("tetherdrag: numba 0.58.1 is outside")
+
+
+# Runs `tetherdrag ARGS` in a fresh process whose loader sees numba as version 0.70.0.
+UNTESTED_RUN = r"""
+import sys
+from tetherdrag_cli.system import compiled
+real_version = compiled.installed_version
+compiled.installed_version = lambda package: "0.70.0" if package == "numba" else real_version(package)
+from tetherdrag_cli.cli import main
+sys.argv = ["tetherdrag", *sys.argv[1:]]
+main()
+"""
+
+
+def test_an_untested_numba_is_said_once_by_a_run_with_workers(tmp_path: Path) -> None:
+    # Two worker processes each load the kernels through numba; the parent says it once before
+    # it forks them (the line of the test above), and the results are those of one worker.
+    from tetherdrag_cli.studies.batch import write_example
+
+    states = write_example(tmp_path / "s.h5", 3000)
+    case = str(Path(__file__).resolve().parents[2] / "cases" / "crosswind-main-tether.toml")
+    env = dict(os.environ, TETHERDRAG_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("TETHERDRAG_NO_NUMBA", None)
+    runs = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"r{workers}.h5"
+        args = [
+            "batch",
+            str(states),
+            "--case",
+            case,
+            "--out",
+            str(out),
+            "--workers",
+            workers,
+            "--chunk-size",
+            "1000",
+        ]
+        done = subprocess.run(
+            python_code(UNTESTED_RUN, *args), capture_output=True, text=True, env=env, timeout=600
+        )
+        assert done.returncode == 0, done.stderr
+        said = [line for line in done.stderr.splitlines() if "outside the tested range" in line]
+        assert said == [
+            "tetherdrag: numba 0.70.0 is outside the tested range 0.59-0.68; "
+            "using numba's own compiled code (slower start)"
+        ], done.stderr
+        runs[workers] = out
+    import h5py
+
+    with h5py.File(runs["1"]) as one, h5py.File(runs["2"]) as two:
+        assert np.array_equal(one["results/multi/upper"][()], two["results/multi/upper"][()])

@@ -356,8 +356,13 @@ def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecuto
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
+    from ..physics.fast import kernel_name
+    from ..system.compiled import say_untested_versions
+
     # fork: workers start with this process's imports (numpy, h5py); spawn elsewhere.
     method = "fork" if sys.platform.startswith("linux") else "spawn"
+    if method == "fork" and kernel_name(environment) == "numba":
+        say_untested_versions()  # here, once: the forked workers know it is said
     return ProcessPoolExecutor(
         max_workers=options.workers,
         mp_context=multiprocessing.get_context(method),

@@ -349,13 +349,22 @@ def _remove_stale(directory: Path, name: str, keep: str) -> None:
             old.unlink(missing_ok=True)
 
 
+def say_untested_versions() -> bool:
+    """Say on stderr, once per process, that the installed numba or llvmlite is untested (the
+    line of :func:`untested_versions`); whether they are. A parent calls it before it forks its
+    workers, so that a run says it once, not once per worker."""
+    line = untested_versions()
+    if line and not _WARNED:
+        _WARNED.append(True)
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+    return bool(line)
+
+
 def _numba_only(spec: KernelSpec) -> LoadedKernel:
     """``spec``'s kernel as numba compiles it, without its object code cached or linked here (an
     untested numba or llvmlite); says so on stderr, once per process."""
-    if not _WARNED:
-        _WARNED.append(True)
-        sys.stderr.write(untested_versions() + "\n")
-        sys.stderr.flush()
+    say_untested_versions()
     compiled = compile_kernel(spec)
     function = ctypes.CFUNCTYPE(None, *spec.argtypes)(compiled.address)
     return LoadedKernel(function, "numba", None, compiled)
