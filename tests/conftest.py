@@ -31,6 +31,19 @@ os.environ["TETHERDRAG_PLAIN"] = "1"
 ROOT = Path(__file__).resolve().parent.parent
 CASES = ROOT / "cases"
 
+#: A case's text that ends in an open ``[drag]`` table, to which a test appends the keys it checks:
+#: a 5 mm segment, its upper node moving crosswind at 30 m/s, in a uniform 5 m/s wind.
+DRAG_CASE = """
+[segment]
+diameter = 0.005
+upper = { position = [100.0, 0.0, 150.0], velocity = [0.0, 30.0, 0.0] }
+lower = { position = [0.0, 0.0, 0.0] }
+[wind]
+profile = "uniform"
+speed = 5.0
+[drag]
+"""
+
 
 def make_env(wind: object = None, density: float = 1.225, cd: float = 1.0) -> Environment:
     return Environment(wind or UniformWind(10.0), UniformAir(density), ConstantDragCoefficient(cd))

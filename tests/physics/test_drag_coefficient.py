@@ -1,21 +1,19 @@
 """Drag-coefficient correlations against their sources, the out-of-range flags, the [drag] keys
-of a case, and the ``tetherdrag cd`` command."""
+of a case, and the curves ``tetherdrag cd`` shows (the command itself:
+tests/cli/test_cli_drag_coefficient.py)."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import mpmath
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES
+from conftest import DRAG_CASE as BASE
 from independent_env import awebox_cd, white_cd
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.commands.cd import correlation_names
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.drag_coefficient import (
@@ -25,6 +23,7 @@ from tetherdrag_cli.physics.drag_coefficient import (
     AweboxPiecewise,
     TableCorrelation,
     White,
+    correlation_curve,
     outside_validity,
 )
 from tetherdrag_cli.physics.environment import Environment, UniformAir, UniformWind
@@ -196,42 +195,6 @@ def test_out_of_range_elements_are_counted() -> None:
     assert np.isfinite(ev.models["multi"].forces.total).all()
 
 
-def test_out_of_range_warnings_and_json(tmp_path: Path) -> None:
-    text = """
-[segment]
-diameter = 0.05
-upper = { position = [0.0, 0.0, 100.0], velocity = [-100.0, 0.0, 0.0] }
-lower = { position = [0.0, 0.0, 0.0] }
-[drag]
-model = "reynolds"
-correlation = "white"
-epsilon = 0.0
-[wind]
-profile = "uniform"
-speed = 0.0
-[models]
-elements = 10
-"""
-    path = tmp_path / "fast.toml"
-    path.write_text(text)
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "--json"])
-    assert result.exit_code == 0, result.output
-    data = json.loads(result.stdout)
-    block = data["reynolds"]
-    assert block["correlation"] == "white" and block["valid"] == [1.0, 2e5]
-    assert block["models"]["multi"]["out_of_range"] == 4 and block["models"]["multi"]["points"] == 10
-    assert (
-        block["models"]["split"]["out_of_range"] == 0 and block["models"]["split"]["out_of_range_min"] is None
-    )
-    lines = result.stderr.strip().splitlines()
-    assert any("'multi': Re outside the range of 'white' (1 to 200000) (4 of 10 elements" in x for x in lines)
-    assert any("'quarter' (estimate)" in x for x in lines)
-    assert any(x.startswith(f"warning: {path}: the reference: Re leaves") for x in lines)
-    assert data["warnings"] == [x.split(": ", 2)[2] for x in lines]
-    table = CliRunner().invoke(cli, ["evaluate", str(path)])
-    assert "Re ('white', valid 1 to 200000)" in table.stdout and "4 outside" in table.stdout
-
-
 def test_no_flags_for_the_constant_model() -> None:
     states, _ = _thick_fast(100.0)
     env = Environment(UniformWind(0.0), UniformAir(), __import__("tetherdrag_cli").ConstantDragCoefficient())
@@ -240,17 +203,6 @@ def test_no_flags_for_the_constant_model() -> None:
 
 
 # --- case keys ---------------------------------------------------------------------------------
-
-BASE = """
-[segment]
-diameter = 0.005
-upper = { position = [100.0, 0.0, 150.0], velocity = [0.0, 30.0, 0.0] }
-lower = { position = [0.0, 0.0, 0.0] }
-[wind]
-profile = "uniform"
-speed = 5.0
-[drag]
-"""
 
 
 def _case(tmp_path: Path, drag: str):
@@ -272,125 +224,14 @@ def test_reynolds_cases(tmp_path: Path) -> None:
     assert env.drag_coefficient == TableCorrelation((1e3, 1e5), (1.0, 1.2))
 
 
-DRAG_BAD = {
-    "unknown model": ('model = "magic"', "[drag] model: unknown value 'magic'"),
-    "no correlation": ('model = "reynolds"', "[drag] correlation: missing"),
-    "unknown correlation": ('model = "reynolds"\ncorrelation = "x"', "[drag] correlation: unknown value 'x'"),
-    "cd with reynolds": (
-        'model = "reynolds"\ncorrelation = "white"\ncd = 1.2',
-        "[drag] cd: not used with model = 'reynolds'",
-    ),
-    "correlation with constant": (
-        'correlation = "white"',
-        "[drag] correlation: used only with model = 'reynolds'",
-    ),
-    "smoothing with white": (
-        'model = "reynolds"\ncorrelation = "white"\nsmoothing = 0.1',
-        "[drag] smoothing: used only with correlation = 'awebox-piecewise'",
-    ),
-    "smoothing zero": (
-        'model = "reynolds"\ncorrelation = "awebox-piecewise"\nsmoothing = 0.0',
-        "[drag] smoothing: must be > 0",
-    ),
-    "points missing": ('model = "reynolds"\ncorrelation = "table"', "[drag] points: missing"),
-    "points short": (
-        'model = "reynolds"\ncorrelation = "table"\npoints = [[1e3, 1.0]]',
-        "[drag] points: must have at least 2 entries",
-    ),
-    "points shape": (
-        'model = "reynolds"\ncorrelation = "table"\npoints = [[1e3, 1.0], [1e4]]',
-        "[drag] points: entry 2: must be a pair [Re, C_D]",
-    ),
-    "points order": (
-        'model = "reynolds"\ncorrelation = "table"\npoints = [[1e4, 1.0], [1e3, 1.1]]',
-        "[drag] points: must be strictly increasing",
-    ),
-    "points positive": (
-        'model = "reynolds"\ncorrelation = "table"\npoints = [[0.0, 1.0], [1e3, 1.1]]',
-        "[drag] points: entry 1: Re and C_D must be > 0",
-    ),
-    "points finite": (
-        'model = "reynolds"\ncorrelation = "table"\npoints = [[1e3, nan], [1e4, 1.1]]',
-        "[drag] points: entry 1: must be finite",
-    ),
-    "points with white": (
-        'model = "reynolds"\ncorrelation = "white"\npoints = [[1e3, 1.0], [1e4, 1.1]]',
-        "[drag] points: used only with correlation = 'table'",
-    ),
-}
+# --- the curves of tetherdrag cd ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize("label", sorted(DRAG_BAD))
-def test_bad_drag_keys(tmp_path: Path, label: str) -> None:
-    keys, message = DRAG_BAD[label]
-    path = _case(tmp_path, keys + "\n")
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "--json"])
-    assert result.exit_code == 2 and result.stdout == ""
-    (line,) = result.stderr.strip().splitlines()
-    assert str(path) in line and message in line, line
-
-
-# --- tetherdrag cd -----------------------------------------------------------------------------
-
-
-def test_cd_table_output() -> None:
-    result = CliRunner().invoke(cli, ["cd"])
-    assert result.exit_code == 0, result.output
-    out = result.stdout
-    assert "awebox-piecewise (w = 0.1)" in out and "white" in out
-    # White at Re = 1e3 is exactly 1.1; at 1e6 it is out of range and marked
-    assert "1.1 " in out or "1.1\n" in out or " 1.1 │" in out
-    assert "1.001 *" in out
-    assert "valid 1 <= Re <= 200000" in out and "Roshko (1961)" in out
-
-
-def test_cd_json() -> None:
-    result = CliRunner().invoke(cli, ["cd", "-c", "white", "--range", "10", "1e6", "--json"])
-    assert result.exit_code == 0, result.output
-    data = json.loads(result.stdout)
-    re = data["reynolds"]
-    assert_allclose(re, 10 ** (np.arange(2, 13) / 2))
-    (white,) = data["correlations"]
-    assert white["valid"] == [1.0, 2e5]
-    assert_allclose(white["cd"], 1 + 10 * np.array(re) ** (-2 / 3), rtol=1e-15)
-    assert white["in_range"] == [r <= 2e5 for r in re]
-    assert data["data"] == {}  # White's source gives no points we can cite
-
-
-def test_cd_json_names_achenbach_for_awebox() -> None:
-    data = json.loads(
-        CliRunner().invoke(cli, ["cd", "-c", "awebox-piecewise", "--smoothing", "0.02", "--json"]).stdout
-    )
-    assert data["correlations"][0]["data"] == ["achenbach-1968"]
-    assert "Achenbach" in data["data"]["achenbach-1968"]["citation"]
-    assert_allclose(data["correlations"][0]["cd"][6], float(AweboxPiecewise(0.02)(1e3)), rtol=1e-15)
-
-
-def test_cd_plot_and_case(tmp_path: Path) -> None:
-    png = tmp_path / "cd.png"
-    result = CliRunner().invoke(
-        cli, ["cd", "--case", str(CASES / "cd-table-main-tether.toml"), "--plot", str(png)]
-    )
-    assert result.exit_code == 0, result.output
-    assert png.stat().st_size > 10_000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "cd-table-main-tether: table" in result.stdout
-    assert f"wrote {png}" in result.stderr
-
-
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (["-c", "table"], "has no built-in points"),
-        (["--range", "100", "10"], "LOW must be below HIGH"),
-        (["-c", "nope"], "Invalid value"),
-        (["--smoothing", "0"], "--smoothing: 0.0 is not in the range"),  # one line (issue 12)
-    ],
-)
-def test_cd_bad_usage(args: list[str], message: str) -> None:
-    result = CliRunner().invoke(cli, ["cd", *args])
-    assert result.exit_code == 2 and message in result.output
-
-
-def test_cd_bad_case_is_one_line(tmp_path: Path) -> None:
-    result = CliRunner().invoke(cli, ["cd", "--case", str(tmp_path / "missing.toml")])
-    assert result.exit_code == 2 and "missing.toml: file not found" in result.stderr
+def test_white_curve_at_half_decades() -> None:
+    # What `tetherdrag cd -c white --range 10 1e6 --json` shows (its grid and document:
+    # tests/cli/test_cli_drag_coefficient.py): White (1 + 10 Re^(-2/3)), valid 1 <= Re <= 2e5.
+    re = 10.0 ** (np.arange(2.0, 13.0) / 2)  # the half decades from 10 to 1e6, as `cd` builds them
+    white = correlation_curve("white", White(), re)
+    assert list(white.valid) == [1.0, 2e5]
+    assert_allclose(white.cd, 1 + 10 * np.array(re) ** (-2 / 3), rtol=1e-15)
+    assert white.in_range.tolist() == [r <= 2e5 for r in re]

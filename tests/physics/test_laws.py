@@ -1,16 +1,14 @@
 """The drag laws ('note' and 'crossflow'), their references against closed forms and an
-independent 30-digit integration, and the classic quarter estimate."""
+independent 30-digit integration, and the classic quarter estimate (through the library; the
+command line's JSON, table and messages: tests/cli/test_cli_laws.py)."""
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import mpmath
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from conftest import CASES, random_states
 from independent_env import (
     awebox_cd,
@@ -25,7 +23,7 @@ from independent_env import (
 )
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.cli import cli
+from tetherdrag_cli.api import evaluate_case, evaluation_warnings
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.drag_coefficient import AweboxPiecewise, ConstantDragCoefficient, White
 from tetherdrag_cli.physics.elements import drag_density, element_drag
@@ -38,7 +36,7 @@ from tetherdrag_cli.physics.environment import (
     UniformWind,
 )
 from tetherdrag_cli.physics.laws import CrossflowLaw, NoteLaw
-from tetherdrag_cli.physics.models import evaluate_states, quarter_estimate
+from tetherdrag_cli.physics.models import QUANTITIES, evaluate_states, quarter_estimate
 from tetherdrag_cli.physics.reference import reference_load
 from tetherdrag_cli.physics.segment import SegmentStates
 
@@ -285,53 +283,21 @@ def test_quarter_uses_the_upper_node_environment() -> None:
     assert_allclose(quarter_estimate(states, env).upper[0], expected, rtol=1e-14)
 
 
-def test_quarter_in_the_json_and_table() -> None:
-    path = str(CASES / "note-worked-example.toml")
-    data = json.loads(CliRunner().invoke(cli, ["evaluate", path, "--json"]).stdout)
-    q = data["estimates"]["quarter"]
-    assert q["kind"] == "estimate" and "/ 4" in q["formula"]
+def test_quarter_of_the_worked_example() -> None:
+    # What `evaluate --json` shows of the estimate (its "kind" and the table: tests/cli/test_cli_laws.py).
+    ev = evaluate_case(load_case(CASES / "note-worked-example.toml"))
+    q = ev.estimates["quarter"]
     # worked example: F_u = 64/4 = 16 = the reference's upper node (1/4 in units of 64);
     # errors 1/4 (total), 0 (upper), 1/4 (lower), 1/8 (moment)
-    assert q["upper"] == [16.0, 0.0, 0.0] and q["lower"] == [0.0, 0.0, 0.0]
-    assert q["error"] == pytest.approx(
+    assert q.forces.upper[0].tolist() == [16.0, 0.0, 0.0] and q.forces.lower[0].tolist() == [0.0, 0.0, 0.0]
+    assert {k: float(q.error[k][0]) for k in QUANTITIES} == pytest.approx(
         {"total": 0.25, "upper": 0.0, "lower": 0.25, "moment": 0.125}, abs=1e-14
     )
-    assert set(data["models"]) == {"split", "single", "multi"}  # the estimate is not a model
-    assert data["law"] == "note"
-    out = CliRunner().invoke(cli, ["evaluate", path]).stdout
-    assert "quarter (est.)" in out and "is an estimate, not a model of the note" in out
+    assert set(ev.models) == {"split", "single", "multi"}  # the estimate is not a model
+    assert ev.law == "note"
 
 
 # --- case keys and shipped cases -----------------------------------------------------------------
-
-BASE = """
-[segment]
-diameter = 0.005
-upper = { position = [100.0, 0.0, 150.0], velocity = [0.0, 30.0, 0.0] }
-lower = { position = [0.0, 0.0, 0.0] }
-[wind]
-profile = "uniform"
-speed = 5.0
-[drag]
-"""
-
-
-@pytest.mark.parametrize(
-    ("keys", "message"),
-    [
-        ('law = "magic"', "[drag] law: unknown value 'magic'"),
-        ("ct = 0.1", "[drag] ct: used only with law = 'crossflow'"),
-        ('law = "crossflow"\nct = -0.1', "[drag] ct: must be >= 0"),
-        ('law = "crossflow"\nct = "a"', "[drag] ct: must be a number"),
-    ],
-)
-def test_bad_law_keys(tmp_path: Path, keys: str, message: str) -> None:
-    path = tmp_path / "c.toml"
-    path.write_text(BASE + keys + "\n")
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "--json"])
-    assert result.exit_code == 2 and result.stdout == ""
-    (line,) = result.stderr.strip().splitlines()
-    assert str(path) in line and message in line, line
 
 
 def test_crossflow_case_against_the_note_case() -> None:
@@ -353,12 +319,12 @@ def test_crossflow_case_against_the_note_case() -> None:
         _axial_removed(rn.load.total, note.states.axis),
         atol=1e-12 * np.abs(rn.load.total).max(),
     )
-    data = json.loads(
-        CliRunner()
-        .invoke(cli, ["evaluate", str(CASES / "crossflow-near-parallel-tether.toml"), "--json"])
-        .stdout
+    ev = evaluate_case(cross)  # what `evaluate --json` shows: "law", "reference"."converged", "warnings"
+    assert (
+        ev.law == "crossflow"
+        and bool(ev.reference.converged[0]) is True
+        and evaluation_warnings(cross, ev, 0) == []
     )
-    assert data["law"] == "crossflow" and data["reference"]["converged"] is True and data["warnings"] == []
 
 
 @pytest.mark.parametrize(
@@ -371,11 +337,9 @@ def test_crossflow_case_against_the_note_case() -> None:
     ],
 )
 def test_new_cases_evaluate(name: str) -> None:
-    result = CliRunner().invoke(cli, ["evaluate", str(CASES / f"{name}.toml"), "--json"])
-    assert result.exit_code == 0, result.output
-    data = json.loads(result.stdout)
-    assert data["reference"]["converged"] is True
-    assert data["models"]["multi"]["error"]["total"] < 0.02
+    ev = evaluate_case(load_case(CASES / f"{name}.toml"))  # raises where `evaluate` would exit non-zero
+    assert bool(ev.reference.converged[0]) is True
+    assert ev.models["multi"].error["total"][0] < 0.02
 
 
 def test_angle_figure_numbers_are_the_closed_forms() -> None:

@@ -158,12 +158,10 @@ def test_normal_law_identities(rng) -> None:
 
 
 def test_normal_law_reference_and_case_file(tmp_path) -> None:
-    # perpendicular apparent wind: the three laws coincide; the worked example's 64/3
-    import json
-
-    from click.testing import CliRunner
-
-    from tetherdrag_cli.cli import cli
+    # perpendicular apparent wind: the three laws coincide; the worked example's 64/3 (what
+    # `evaluate --json` shows as "law", "reference"."total" and "models"."multi"."total")
+    from tetherdrag_cli.api import evaluate_case
+    from tetherdrag_cli.io.case import load_case
 
     text = """
 [segment]
@@ -183,9 +181,9 @@ elements = 4
 """
     path = tmp_path / "normal.toml"
     path.write_text(text)
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "--json"])
-    assert result.exit_code == 0, result.output
-    out = json.loads(result.stdout)
-    assert out["law"] == "normal"
-    assert out["reference"]["total"][0] == pytest.approx(64 / 3, rel=1e-12)
-    assert out["models"]["multi"]["total"][0] == pytest.approx(21.0, rel=1e-14)  # the note's N_E = 4
+    ev = evaluate_case(load_case(path))  # raises where `evaluate` would exit non-zero
+    assert ev.law == "normal"
+    assert float(ev.reference_forces.total[0, 0]) == pytest.approx(64 / 3, rel=1e-12)
+    assert float(ev.models["multi"].forces.total[0, 0]) == pytest.approx(
+        21.0, rel=1e-14
+    )  # the note's N_E = 4

@@ -4,17 +4,16 @@ Oracles: polynomial moments ``int_0^1 phi^p = 1/(p + 1)``; the trapezoid and mid
 constants of a quadratic (``+1/(6 N^2)`` and ``-1/(12 N^2)`` of its second-derivative scale);
 closed forms of the drag of a vertical tether at rest in power-law and log winds; the literal
 loop of ``tests/independent.py`` for the note's midpoint elements.
+The case key and the ``-q`` option of the commands: tests/cli/test_cli_physics_options.py.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
-from conftest import CASES, ROOT, make_env, random_states
+from conftest import ROOT, make_env, random_states
 from independent import literal_elements
 
-from tetherdrag_cli.cli import cli
 from tetherdrag_cli.commands.options import quadrature_names
 from tetherdrag_cli.physics.elements import drag_density, element_drag, element_load
 from tetherdrag_cli.physics.environment import LogWind, PowerWind, TableWind, UniformWind
@@ -187,34 +186,6 @@ def test_every_rule_converges(rng) -> None:
         assert e[1] < e[0] / 10, name
 
 
-def test_case_key_and_option(tmp_path) -> None:
-    text = (
-        (CASES / "crosswind-main-tether.toml")
-        .read_text()
-        .replace("elements = 5", 'elements = 8\nquadrature = "graded"')
-    )
-    path = tmp_path / "graded.toml"
-    path.write_text(text)
-    import json
-
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "--json"])
-    assert result.exit_code == 0, result.output
-    multi = json.loads(result.stdout)["models"]["multi"]
-    assert multi["quadrature"] == "graded" and multi["evaluations"] == 8
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "--json", "-q", "trapezoid"])
-    multi = json.loads(result.stdout)["models"]["multi"]
-    assert multi["quadrature"] == "trapezoid" and multi["evaluations"] == 9
-    bad = tmp_path / "bad.toml"
-    bad.write_text(text.replace('"graded"', '"simpson"'))
-    result = CliRunner().invoke(cli, ["evaluate", str(bad)])
-    assert result.exit_code == 2 and "quadrature" in result.output and "simpson" in result.output
-    result = CliRunner().invoke(cli, ["evaluate", str(path), "-q", "simpson"])
-    assert result.exit_code == 2 and "--quadrature" in result.output
-    for command in (["check", str(path), "-q", "gauss"], ["validate", str(path), "-q", "gauss"]):
-        result = CliRunner().invoke(cli, command)
-        assert result.exit_code in (0, 1), result.output
-
-
 def test_batch_kernel_takes_a_rule(rng, kernel_path: str) -> None:
     # fast.model_forces with a rule other than the midpoint runs the numpy path: the same
     # numbers as evaluate_states with that rule (the midpoint through the compiled loop, whose
@@ -254,62 +225,3 @@ def test_graded_goal_on_varied_states() -> None:
     assert np.median(graded) <= 1e-7
     assert np.mean(graded <= 1e-5) >= 0.8
     assert np.median(errors["midpoint"]) > 1e3 * np.median(graded)
-
-
-def test_batch_and_check_take_the_rule(tmp_path) -> None:
-    # batch --quadrature: the file says which rule, and its forces are evaluate_states' with it
-    import h5py
-
-    from tetherdrag_cli.io.case import load_case
-
-    states = tmp_path / "s.h5"
-    assert (
-        CliRunner().invoke(cli, ["batch", "--example", str(states), "--states", "200", "-q"]).exit_code == 0
-    )
-    out = tmp_path / "r.h5"
-    case = CASES / "crosswind-main-tether.toml"
-    args = [
-        "batch",
-        str(states),
-        "--case",
-        str(case),
-        "--out",
-        str(out),
-        "--quadrature",
-        "graded",
-        "-n",
-        "8",
-        "-q",
-    ]
-    result = CliRunner().invoke(cli, args)
-    assert result.exit_code == 0, result.output
-    template = load_case(case)
-    with h5py.File(out) as f:
-        assert f.attrs["quadrature"] == "graded"
-        assert f["results/multi"].attrs["quadrature"] == "graded"
-        assert f["results/multi"].attrs["evaluations"] == 8
-        upper = f["results/multi/upper"][:]
-    with h5py.File(states) as f:
-        g = f["states"]
-        diameter = g["diameter"][:] if "diameter" in g else template.states.diameter[0]
-        s = SegmentStates.from_arrays(
-            g["q_upper"][:], g["q_lower"][:], g["dq_upper"][:], g["dq_lower"][:], diameter
-        )
-    ev = evaluate_states(
-        s,
-        template.environment,
-        8,
-        template.epsilon,
-        template.rule,
-        models=["multi"],
-        reference=False,
-        estimates=(),
-        quadrature="graded",
-    )
-    np.testing.assert_allclose(upper, ev.models["multi"].forces.upper, rtol=1e-13, atol=1e-12)
-    # check: graded's node forces against its distributed drag, from first principles
-    result = CliRunner().invoke(cli, ["check", str(case), "-q", "graded", "-n", "8", "--json"])
-    assert result.exit_code == 0, result.output
-    import json
-
-    assert json.loads(result.stdout)["quadrature"] == "graded"
