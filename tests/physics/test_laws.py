@@ -297,7 +297,7 @@ def test_quarter_of_the_worked_example() -> None:
     assert ev.law == "note"
 
 
-# --- case keys and shipped cases -----------------------------------------------------------------
+# --- shipped cases -------------------------------------------------------------------------------
 
 
 def test_crossflow_case_against_the_note_case() -> None:

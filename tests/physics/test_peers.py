@@ -184,6 +184,5 @@ elements = 4
     ev = evaluate_case(load_case(path))  # raises where `evaluate` would exit non-zero
     assert ev.law == "normal"
     assert float(ev.reference_forces.total[0, 0]) == pytest.approx(64 / 3, rel=1e-12)
-    assert float(ev.models["multi"].forces.total[0, 0]) == pytest.approx(
-        21.0, rel=1e-14
-    )  # the note's N_E = 4
+    multi = float(ev.models["multi"].forces.total[0, 0])
+    assert multi == pytest.approx(21.0, rel=1e-14)  # the note's N_E = 4
