@@ -13,7 +13,11 @@ from click.testing import CliRunner
 from conftest import CASES
 
 from tetherdrag_cli.cli import cli
+from tetherdrag_cli.commands.cd import correlation_names
+from tetherdrag_cli.commands.options import quadrature_names
+from tetherdrag_cli.physics.drag_coefficient import CORRELATIONS
 from tetherdrag_cli.physics.models import evaluate_states
+from tetherdrag_cli.physics.quadrature import QUADRATURES
 from tetherdrag_cli.physics.segment import SegmentStates
 
 
@@ -102,3 +106,12 @@ def test_batch_and_check_take_the_rule(tmp_path) -> None:
     import json
 
     assert json.loads(result.stdout)["quadrature"] == "graded"
+
+
+def test_names_match_the_registry() -> None:
+    # The command line keeps no list of its own: --quadrature's choices are the registry's.
+    assert quadrature_names() == tuple(QUADRATURES) == ("midpoint", "trapezoid", "gauss", "graded")
+
+
+def test_names_of_the_help_are_the_registry() -> None:
+    assert set(correlation_names()) == set(CORRELATIONS)

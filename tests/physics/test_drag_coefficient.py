@@ -14,12 +14,10 @@ from conftest import DRAG_CASE as BASE
 from independent_env import awebox_cd, white_cd
 from numpy.testing import assert_allclose
 
-from tetherdrag_cli.commands.cd import correlation_names
 from tetherdrag_cli.io.case import load_case
 from tetherdrag_cli.physics.drag_coefficient import (
     ACHENBACH_1968,
     AWEBOX_PIECES,
-    CORRELATIONS,
     AweboxPiecewise,
     TableCorrelation,
     White,
@@ -29,11 +27,6 @@ from tetherdrag_cli.physics.drag_coefficient import (
 from tetherdrag_cli.physics.environment import Environment, UniformAir, UniformWind
 from tetherdrag_cli.physics.models import evaluate_states
 from tetherdrag_cli.physics.segment import SegmentStates
-
-
-def test_names_of_the_help_are_the_registry() -> None:
-    assert set(correlation_names()) == set(CORRELATIONS)
-
 
 # --- awebox-piecewise --------------------------------------------------------------------------
 

@@ -14,7 +14,6 @@ import pytest
 from conftest import ROOT, make_env, random_states
 from independent import literal_elements
 
-from tetherdrag_cli.commands.options import quadrature_names
 from tetherdrag_cli.physics.elements import drag_density, element_drag, element_load
 from tetherdrag_cli.physics.environment import LogWind, PowerWind, TableWind, UniformWind
 from tetherdrag_cli.physics.models import evaluate_states
@@ -27,11 +26,6 @@ from tetherdrag_cli.physics.quadrature import (
     trapezoid_rule,
 )
 from tetherdrag_cli.physics.segment import SegmentStates
-
-
-def test_names_match_the_registry() -> None:
-    # The command line keeps no list of its own: --quadrature's choices are the registry's.
-    assert quadrature_names() == tuple(QUADRATURES) == ("midpoint", "trapezoid", "gauss", "graded")
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 7, 10, 33])
