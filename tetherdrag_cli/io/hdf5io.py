@@ -38,7 +38,6 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..physics.segment import SegmentStates
 from ..system.files import is_no_space, publish, temporary_beside
-from ..system.files import same_file as same_file  # studies/batch.py imports it from here
 from .hdf5_codec import (
     DEFLATE_LEVEL,
     CorruptChunkError,

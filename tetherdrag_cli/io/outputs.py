@@ -36,7 +36,6 @@ from typing import IO, Any, TypeAlias
 
 from ..errors import InputError
 from ..system.files import (
-    NO_SPACE_ERRNOS,
     current_umask,
     file_mode,
     fsync_path,
@@ -50,9 +49,6 @@ from ..system.files import (
 PathLike: TypeAlias = "str | os.PathLike[str]"
 Named: TypeAlias = "str | os.PathLike[str] | tuple[str, str | os.PathLike[str] | None] | None"
 
-#: ``errno`` values that mean the device (or the file-size limit, or the quota) is full
-#: (:func:`~tetherdrag_cli.system.files.is_no_space` also reads libraries' messages).
-NO_SPACE = NO_SPACE_ERRNOS
 #: Suffixes of the figure formats (matplotlib's names).
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
@@ -354,7 +350,6 @@ def atomic_path(path: PathLike, option: str = "") -> Iterator[Path]:
 
 __all__ = [
     "FIGURE_SUFFIXES",
-    "NO_SPACE",
     "OutputError",
     "Transaction",
     "atomic_file",

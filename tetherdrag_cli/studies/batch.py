@@ -45,7 +45,6 @@ from ..io.hdf5io import (
     AtomicWriter,
     DatasetSpec,
     StateReader,
-    same_file,
     state_arrays,
     state_specs,
 )
@@ -62,6 +61,7 @@ from ..physics.quadrature import evaluations, quadrature_rule
 from ..physics.reference import reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import FRAME_RULES, FRAME_TOLERANCE
+from ..system.files import same_file
 from .batch_inputs import DEFAULT_CHUNK_SIZE, BatchOptions, InputTally, template_diameter
 from .batch_inputs import options_for as options_for
 
