@@ -16,9 +16,9 @@ drag law), and :func:`model_forces` then evaluates the generic numpy path,
 when numba is not installed, or when the environment variable ``TETHERDRAG_NO_NUMBA`` is set to
 a value other than ``""`` or ``"0"``.
 
-The compiled loop is numba's, built on first use with ``cache=True``: the machine code is
-written beside this module (or, where that is read-only, to numba's user cache) and loaded from
-there by later processes. The loop applies the split rules whose entry of
+The compiled loop is built by numba on first use and its object code cached by
+:mod:`tetherdrag_cli.system.compiled`, which links it in later processes without importing
+numba. The loop applies the split rules whose entry of
 :data:`~tetherdrag_cli.physics.split.SPLIT_RULES` has a ``fused_code`` (``equivalent``, ``lever``
 and ``half``); any other (the note's printed ``document`` rule, a registered one) is applied
 afterwards to ``D`` and ``M1`` by its entry.
