@@ -105,7 +105,7 @@ def test_damaged_cache_file_is_recompiled(
     seen = probe(tmp_path)
     assert seen["fused"] == "compiled" and float(seen["worst"]) < 1e-14  # type: ignore[arg-type]
     header, _ = native._read(Path(str(seen["path"])))  # rewritten whole
-    assert header["kernel"] == "fused-loop"
+    assert header["binding"]["kernel"] == "fused-loop"
 
 
 def test_unwritable_cache_still_computes(tmp_path: Path) -> None:
@@ -122,7 +122,7 @@ def test_read_refuses_foreign_and_damaged_files(tmp_path: Path) -> None:
     with pytest.raises(native.NativeError, match="not a kernel cache file"):
         native._read(foreign)
     obj = b"\x01\x02\x03"
-    header = {"size": 4, "sha256": "0" * 64}
+    header = {"symbol": "cfunc.x", "undefined": [], "binding": {}, "size": 4, "sha256": "0" * 64}
     damaged = tmp_path / "b.kernel"
     damaged.write_bytes(native.MAGIC + json.dumps(header).encode() + b"\n" + obj)
     with pytest.raises(native.NativeError, match="damaged"):

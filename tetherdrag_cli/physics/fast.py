@@ -218,7 +218,8 @@ def compiled_loop() -> Callable[..., int] | None:
                 return None
             try:
                 kernel = load_kernel(FUSED_KERNEL)
-            except ImportError:  # pragma: no cover - numba is a dependency
+            except ImportError:  # numba cannot compile it (said on stderr): the numpy path
+                _COMPILED["loop"] = None  # type: ignore[assignment]
                 return None
             _COMPILED["loop"] = _caller(kernel.function)
             _COMPILED["source"] = kernel.source  # type: ignore[assignment]
@@ -246,7 +247,9 @@ def kernel_name(environment: Environment) -> str:
 
     if kernel_parameters(environment) is None or not numba_enabled():
         return "numpy"
-    return "numba" if "loop" in _COMPILED or find_spec("numba") is not None else "numpy"
+    if "loop" in _COMPILED:
+        return "numba" if _COMPILED["loop"] is not None else "numpy"
+    return "numba" if find_spec("numba") is not None else "numpy"
 
 
 def rule_arrays(quadrature: QuadratureRule) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

@@ -508,7 +508,7 @@ def _stream(
 ) -> tuple[int, str, _ResultSink]:
     """The state file read chunk by chunk, computed and written in order to the result file,
     committed: the number of states, the kernel's name and the sink's counts."""
-    from ..physics.fast import kernel_name
+    from ..physics.fast import compiled_loop, kernel_name
 
     with StateReader(states_path, template_diameter(case)) as reader:
         m = reader.n_states
@@ -516,6 +516,8 @@ def _stream(
         source = "states" if reader.has_diameter else "template"
         attrs = _file_attrs(case, str(states_path), options, m, source, command_line)
         kernel = kernel_name(case.environment)
+        if kernel == "numba" and compiled_loop() is None:  # numba cannot compile it (said)
+            kernel = "numpy"
         attrs["kernel"] = kernel
         with AtomicWriter(out_path, m, specs, attrs, groups, options.compression) as writer:
             sink = _ResultSink(writer, str(states_path), options, m, progress)

@@ -164,11 +164,12 @@ def temporary_beside(target: Path) -> tuple[int, str]:
     return tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
 
 
-def publish(temporary: PathLike, target: PathLike) -> None:
-    """Put a complete temporary file in place: give it :func:`file_mode`, flush it to the disk,
-    rename it over ``target`` with the stop signals held, then flush the directory's entries
-    (best effort). Raises ``OSError``; the caller removes the temporary file then."""
-    os.chmod(temporary, file_mode())
+def publish(temporary: PathLike, target: PathLike, mode: int | None = None) -> None:
+    """Put a complete temporary file in place: give it ``mode`` (default :func:`file_mode`),
+    flush it to the disk, rename it over ``target`` with the stop signals held, then flush the
+    directory's entries (best effort). Raises ``OSError``; the caller removes the temporary file
+    then."""
+    os.chmod(temporary, file_mode() if mode is None else mode)
     fsync_path(temporary)
     with signals_held():
         os.replace(temporary, target)
@@ -176,8 +177,9 @@ def publish(temporary: PathLike, target: PathLike) -> None:
         fsync_path(Path(target).parent)
 
 
-def write_atomically(path: PathLike, data: bytes) -> Path:
+def write_atomically(path: PathLike, data: bytes, mode: int | None = None) -> Path:
     """Write ``data`` to ``path`` whole or not at all (see the module's notes); returns the path.
+    The file gets ``mode`` (default :func:`file_mode`) before it takes the name.
 
     Raises ``OSError`` (a full disk: :func:`is_no_space`), the target untouched and no
     temporary file left.
@@ -196,7 +198,7 @@ def write_atomically(path: PathLike, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
-        publish(tmp, target)
+        publish(tmp, target, mode)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
