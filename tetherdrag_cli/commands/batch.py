@@ -298,6 +298,7 @@ def _example(
     from ..io.hdf5io import NoSpaceError
     from ..io.outputs import check_output
     from ..studies.batch import BatchInterrupted, write_example
+    from .console import shown
 
     _prepare_output(check_output(example, "--example"))
     with _Interrupts().installed() as interrupts:
@@ -315,8 +316,8 @@ def _example(
             _no_space(exc)
     if not quiet:
         err().print(
-            f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
-            f"  tetherdrag batch {shlex.quote(example)} --case cases/crosswind-main-tether.toml "
+            f"wrote {shown(example)}: {n_states:,} states of a crosswind orbit. Try:\n"
+            f"  tetherdrag batch {shown(shlex.quote(example))} --case cases/crosswind-main-tether.toml "
             "--out results.h5"
         )
 
@@ -336,6 +337,7 @@ def _run(
     from ..io.case import load_case
     from ..io.outputs import check_output, refuse_aliases
     from ..studies.batch import options_for
+    from .console import say
 
     _require_regular(states)
     refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
@@ -356,11 +358,11 @@ def _run(
     if not quiet:
         rate = summary.n_states / summary.seconds if summary.seconds > 0 else float("inf")
         ref = "with reference" if options.reference else "no reference"
-        err().print(
+        say(
+            err(),
             f"wrote {out}: {summary.n_states:,} states, {', '.join(options.models)} "
             f"(N_E = {options.n_elements}, rule {options.rule}), {ref}, "
             f"{summary.seconds:.1f} s ({rate:,.0f} states/s, {summary.kernel} kernel)",
-            soft_wrap=True,
         )
     exit_if_strict(strict, len(summary.warnings))
 

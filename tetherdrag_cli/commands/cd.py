@@ -80,13 +80,13 @@ def _print_table(table_re: Any, table: list[Any]) -> None:
     """The table of ``tetherdrag cd`` on stdout, then each curve's range and source."""
     from rich.table import Table
 
-    from .console import make_console
+    from .console import make_console, say, shown
 
     out = make_console()
     grid = Table(title="Drag coefficient C_D against Re", title_justify="left")
     grid.add_column("Re", justify="right")
     for c in table:
-        grid.add_column(c.label, justify="right")
+        grid.add_column(shown(c.label), justify="right")
     for k, re in enumerate(table_re):
         cells = [f"{v:.4g}" + ("" if ok else " *") for v, ok in ((c.cd[k], c.in_range[k]) for c in table)]
         grid.add_row(f"{re:.3g}", *cells)
@@ -96,7 +96,7 @@ def _print_table(table_re: Any, table: list[Any]) -> None:
         notes.append(f"{c.label}: {valid}{c.source}")
     out.print(grid)
     for note in notes:
-        out.print(note, markup=False, highlight=False)
+        say(out, note)
 
 
 @click.command()
@@ -163,7 +163,7 @@ def cd(
     from ..io.case import load_cases
     from ..io.outputs import atomic_file, check_output, refuse_aliases
     from ..physics.drag_coefficient import correlation_curve
-    from .console import make_console
+    from .console import make_console, say
 
     low, high = re_range
     if not low < high:
@@ -194,4 +194,4 @@ def cd(
                 handle,
                 fmt=Path(plot_path).suffix.lower().lstrip("."),
             )
-        make_console(stderr=True).print(f"wrote {plot_path}", markup=False, highlight=False)
+        say(make_console(stderr=True), f"wrote {plot_path}")

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 
+from .console import shown
 from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
@@ -104,7 +105,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
 
     length = float(result.states.length[i])
     title = (
-        f"{case.name}: N_E = {result.n_elements}, L = {length:.6g} m, "
+        f"{shown(case.name)}: N_E = {result.n_elements}, L = {length:.6g} m, "
         f"case rule '{case.rule}': {result.rules[case.rule].status(i).upper()}"
     )
     table = Table(title=title, title_justify="left")

@@ -256,12 +256,11 @@ def _save_figures(
 
 def _say_written(csv_path: str | None, plot_path: str | None, plot_dir: str | None, n_figures: int) -> None:
     """``wrote FILE`` on stderr for every file written, once they are all in place."""
-    from .console import make_console
+    from .console import make_console, say
 
     err = make_console(stderr=True)
-    plain: dict[str, Any] = {"markup": False, "highlight": False}
     for written in (csv_path, plot_path):
         if written is not None:
-            err.print(f"wrote {written}", **plain)
+            say(err, f"wrote {written}")
     if plot_dir is not None:
-        err.print(f"wrote {n_figures} figure{'' if n_figures == 1 else 's'} to {plot_dir}", **plain)
+        say(err, f"wrote {n_figures} figure{'' if n_figures == 1 else 's'} to {plot_dir}")

@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
+from .console import shown
 from .options import emit_json
 
 if TYPE_CHECKING:
@@ -153,7 +154,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
     s, fit, ref = c.sweep, c.fit, c.reference
     sweep = Table(
         title=(
-            f"{case.name}: error of 'multi' against the reference, by number of elements N_E "
+            f"{shown(case.name)}: error of 'multi' against the reference, by number of elements N_E "
             f"(rule '{c.rule}', epsilon = {c.epsilon:g}, L = {c.length:.6g} m)"
         ),
         title_justify="left",
@@ -179,7 +180,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         ]
     )
 
-    title = f"{case.name}: order of convergence, observed (error ~ C N_E^-p) and predicted"
+    title = f"{shown(case.name)}: order of convergence, observed (error ~ C N_E^-p) and predicted"
     orders = Table(title=title, title_justify="left", min_width=len(title))
     for col in ("quantity", "observed p", "predicted", "spread of local slopes", "Richardson - reference"):
         orders.add_column(col, justify="left" if col == "quantity" else "right")
@@ -216,7 +217,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
     order_notes = "\n".join(notes)
 
     which = "every error" if c.quantity == "all" else f"the error of {QUANTITY_LABELS[c.quantity]}"
-    title = f"{case.name}: smallest N_E with {which} below the tolerance"
+    title = f"{shown(case.name)}: smallest N_E with {which} below the tolerance"
     needed = Table(title=title, title_justify="left", min_width=len(title))
     for col in ("tolerance", "N_E", "predicted (range)", "how"):
         needed.add_column(col, justify="left" if col == "how" else "right")

@@ -47,7 +47,7 @@ def export(
     from ..io.case import load_case
     from ..io.outputs import check_output, refuse_aliases
     from ..studies.export import MissingDependency, export_case
-    from .console import make_console
+    from .console import make_console, say
 
     refuse_aliases([("--out", out)], [("CASE", case)])
     check_output(out, "--out")
@@ -57,6 +57,4 @@ def export(
         summary = export_case(loaded, out, fmt, quadrature[0] if quadrature else None, elements, rule)
     except MissingDependency as exc:
         raise InputFailure(str(exc)) from None
-    make_console(stderr=True).print(
-        f"wrote {out}: {summary.describe()}", markup=False, highlight=False, soft_wrap=True
-    )
+    say(make_console(stderr=True), f"wrote {out}: {summary.describe()}")

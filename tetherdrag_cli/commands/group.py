@@ -8,7 +8,7 @@ from typing import IO, Any
 import click
 
 from .. import __version__
-from ..errors import did_you_mean
+from ..errors import did_you_mean, printable
 
 #: The commands, as ``name: "module:function"`` below ``tetherdrag_cli.commands``; loaded on use.
 COMMANDS = {
@@ -32,7 +32,8 @@ class OneLineUsageError(click.UsageError):
 
     def show(self, file: IO[Any] | None = None) -> None:
         hint = f" (see '{self.ctx.command_path} --help')" if self.ctx is not None else ""
-        message = " ".join(self.format_message().split())  # click's messages may hold line breaks
+        # click's messages may hold line breaks (joined), and a file name or value an escape
+        message = printable(" ".join(self.format_message().split()))
         click.echo(f"Error: {message}{hint}", file=file, err=file is None)
 
 

@@ -25,9 +25,18 @@ Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
 
 class InputFailure(click.ClickException):
-    """Bad input: one line on stderr, exit code 2."""
+    """Bad input: one line on stderr, exit code 2.
+
+    The message is shown through :func:`~tetherdrag_cli.errors.printable`: a file name or a
+    value with a line break or a terminal escape in it stays one line of plain text.
+    """
 
     exit_code = 2
+
+    def format_message(self) -> str:
+        from ..errors import printable
+
+        return printable(self.message)
 
 
 class FiniteFloatRange(click.FloatRange):
@@ -243,11 +252,11 @@ def print_warnings(path: str, messages: list[str]) -> None:
     """Each warning on stderr, one line: ``warning: PATH: MESSAGE``."""
     if not messages:
         return
-    from .console import make_console
+    from .console import make_console, say
 
     err = make_console(stderr=True)
     for message in messages:
-        err.print(f"warning: {path}: {message}", markup=False, highlight=False, soft_wrap=True)
+        say(err, f"warning: {path}: {message}")
 
 
 def exit_if_strict(strict: bool, n_warnings: int, code: int = 0) -> None:
@@ -255,9 +264,7 @@ def exit_if_strict(strict: bool, n_warnings: int, code: int = 0) -> None:
     if strict and n_warnings:
         from .console import make_console
 
-        make_console(stderr=True).print(
-            f"Error: --strict: {n_warnings} warning(s), exit code 2", markup=False, highlight=False
-        )
+        make_console(stderr=True).print(f"Error: --strict: {n_warnings} warning(s), exit code 2")
         click.get_current_context().exit(2)
     if code:
         click.get_current_context().exit(code)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
+from .console import shown
 from .options import emit_json
 
 if TYPE_CHECKING:
@@ -60,7 +61,7 @@ def comparison_tables(case: Case, comparison: QuadratureComparison) -> list[Any]
     names = list(comparison.studies)
     sweep = comparison.studies[names[0]].sweep
     errors = Table(
-        title=f"{case.name}: largest error / |D_ref| (total, nodes, moment) by quadrature rule",
+        title=f"{shown(case.name)}: largest error / |D_ref| (total, nodes, moment) by quadrature rule",
         title_justify="left",
     )
     errors.add_column("N", justify="right")
@@ -70,7 +71,7 @@ def comparison_tables(case: Case, comparison: QuadratureComparison) -> list[Any]
     costs = {name: comparison.evaluations(name) for name in names}
     for i, n in enumerate(sweep.n_elements):
         errors.add_row(str(int(n)), *(f"{worst[q][i]:.2e} ({costs[q][i]})" for q in names))
-    cheap = Table(title=f"{case.name}: the fewest drag evaluations per segment", title_justify="left")
+    cheap = Table(title=f"{shown(case.name)}: the fewest drag evaluations per segment", title_justify="left")
     for col in ("tolerance", "cheapest rule", "N", "evaluations", "midpoint needs"):
         cheap.add_column(col, justify="left" if col == "cheapest rule" else "right")
     for c in comparison.cheapest:
@@ -100,7 +101,7 @@ def run_comparison(
 ) -> None:
     """Compare ``quadratures`` on every case: tables on stdout (or JSON), the figure to ``plot_path``."""
     from ..studies.quadratures import COMPARISON_ELEMENTS, compare_quadratures
-    from .console import make_console
+    from .console import make_console, say
 
     results = []
     for case in loaded:
@@ -124,7 +125,7 @@ def run_comparison(
         from ..figures.quadratures import quadrature_figure
 
         save_figure(quadrature_figure([(case.name, c) for case, c in results]), plot_path)
-        make_console(stderr=True).print(f"wrote {plot_path}", markup=False, highlight=False)
+        say(make_console(stderr=True), f"wrote {plot_path}")
     if as_json:
         payload = [comparison_json(case, c, study_json) for case, c in results]
         emit_json(payload[0] if len(payload) == 1 else payload)

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..io.case import Case
 from ..physics.models import QUANTITIES, Evaluation, NodeForces, ReynoldsCheck
+from .console import shown
 
 UNITS = {"total": "N", "upper": "N", "lower": "N", "moment": "N m"}
 LABELS = {
@@ -116,7 +117,9 @@ def evaluation_table(case: Case, ev: Evaluation, i: int = 0) -> Any:
     from rich.table import Table
 
     length = float(ev.states.length[i])
-    title = f"{case.name}: L = {length:.6g} m, rule '{ev.rule}', law '{ev.law}', epsilon = {ev.epsilon:g}"
+    title = (
+        f"{shown(case.name)}: L = {length:.6g} m, rule '{ev.rule}', law '{ev.law}', epsilon = {ev.epsilon:g}"
+    )
     table = Table(title=title, title_justify="left", show_lines=False)
     for col, justify in (
         ("quantity", "left"),

@@ -100,7 +100,7 @@ def trajectory(
     from ..studies.convergence import NEEDED_QUANTITIES
     from ..studies.runs import load_trajectory, run_trajectory
     from ..studies.trajectory import DEFAULT_TOLERANCES
-    from .console import make_console
+    from .console import make_console, say
     from .trajectory_report import present, reference_warnings
 
     ns = parse_sweep(sweep) if sweep is not None else []
@@ -138,8 +138,8 @@ def trajectory(
             write_figures(traj, run.analyses, plot_dir, transaction=tx)
         present(run, companion, as_json)
     if out:
-        err.print(f"wrote {out}", markup=False, highlight=False)
+        say(err, f"wrote {out}")
     if plot_dir:
         n = len(figures)
-        err.print(f"wrote {n} figure{'' if n == 1 else 's'} to {plot_dir}", markup=False, highlight=False)
+        say(err, f"wrote {n} figure{'' if n == 1 else 's'} to {plot_dir}")
     exit_if_strict(strict, len(run.warnings))

@@ -78,7 +78,6 @@ def trajectory_json(traj: Any, case: Any, analyses: list[Any], companion: str | 
 
 def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
     """Per segment: the errors along the orbit, the drag power and, with a sweep, the N_E needed."""
-    from rich.markup import escape
     from rich.rule import Rule
     from rich.table import Table
 
@@ -92,7 +91,7 @@ def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
         console.print(Rule(head, align="left"))
         t = Table(title="error against the reference along the orbit", title_justify="left")
         for col in ("model", "N_E", "rule", "quantity", "largest", "at t [s]", "cycle mean"):
-            t.add_column(escape(col), justify="left" if col in ("model", "rule", "quantity") else "right")
+            t.add_column(col, justify="left" if col in ("model", "rule", "quantity") else "right")
         models = a.evaluation.models
         for k, (name, errs) in enumerate(a.errors.items()):
             for j, (q, e) in enumerate(errs.items()):
@@ -117,7 +116,7 @@ def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
 
         p = Table(title="drag power dissipated by the tether, -(F_u . v_u + F_l . v_l)", title_justify="left")
         for col in ("model", "energy over the cycle [kJ]", "mean power [kW]", "vs reference"):
-            p.add_column(escape(col), justify="left" if col == "model" else "right")
+            p.add_column(col, justify="left" if col == "model" else "right")
         e_ref = a.drag_energy["reference"]
         for name in ("reference", *models):
             e = a.drag_energy[name]

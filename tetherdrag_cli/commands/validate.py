@@ -26,7 +26,8 @@ SLOWEST = 3
 def summary_table(report: ValidationReport) -> Any:
     """A rich table: one row per case, with its counts, time and status."""
     from rich.table import Table
-    from rich.text import Text
+
+    from .console import shown
 
     table = Table(title="tetherdrag validate", title_justify="left")
     for col, justify in (
@@ -41,7 +42,7 @@ def summary_table(report: ValidationReport) -> Any:
         table.add_column(col, justify=justify)  # type: ignore[arg-type]
     for case in report.cases:
         table.add_row(
-            Text(case.path),
+            shown(case.path),
             str(len(case.tests)),
             str(case.count("passed")),
             str(case.count("failed")),
@@ -53,24 +54,23 @@ def summary_table(report: ValidationReport) -> Any:
 
 
 def _print_summary(report: ValidationReport) -> None:
-    from .console import make_console
+    from .console import make_console, say
 
     out = make_console()
-    plain: dict[str, Any] = {"soft_wrap": True, "markup": False, "highlight": False}
     out.print(summary_table(report))
     problems = [(c, t) for c in report.cases for t in c.tests if t.status != "passed"]
     if problems:
         out.print()
         for case, test in problems:
-            out.print(f"{test.status.upper()} {case.path} {test.name}: {test.message}", **plain)
+            say(out, f"{test.status.upper()} {case.path} {test.name}: {test.message}")
     notes = [c for c in report.cases if c.note]
     if notes:
         out.print()
         for case in notes:
-            out.print(f"note: {case.path}: {case.note}", **plain)
+            say(out, f"note: {case.path}: {case.note}")
     out.print()
     slowest = sorted(report.cases, key=lambda c: c.seconds, reverse=True)[:SLOWEST]
-    out.print("slowest cases: " + ", ".join(f"{c.path} {c.seconds:.3f} s" for c in slowest), **plain)
+    say(out, "slowest cases: " + ", ".join(f"{c.path} {c.seconds:.3f} s" for c in slowest))
     if report.not_run:
         out.print(f"--fail-fast: stopped; {len(report.not_run)} case file(s) not run")
     out.print(
@@ -123,7 +123,7 @@ def validate(
     from ..io.junit import write_junit
     from ..io.outputs import Transaction, check_output, refuse_aliases
     from ..studies.validation import collect_paths, report_json, run_validation
-    from .console import make_console
+    from .console import make_console, say
 
     err = make_console(stderr=True)
     if junit is not None:  # checked before any case runs
@@ -134,7 +134,7 @@ def validate(
         # One line per bad case file, naming the file and the key (the first error says it all).
         errors = [t for t in case.tests if t.status == "error"]
         if errors:
-            err.print(f"Error: {errors[0].message}", soft_wrap=True, markup=False, highlight=False)
+            say(err, f"Error: {errors[0].message}")
         print_warnings(case.path, case.warnings)
 
     quad = quadrature[0] if quadrature else None
@@ -153,9 +153,9 @@ def validate(
         else:
             _print_summary(report)
     if junit is not None:
-        err.print(f"wrote {junit}", markup=False, highlight=False)
+        say(err, f"wrote {junit}")
     n_warnings = sum(len(c.warnings) for c in report.cases)
     if strict and n_warnings and report.exit_code != 2:
-        err.print(f"Error: --strict: {n_warnings} warning(s), exit code 2", markup=False, highlight=False)
+        err.print(f"Error: --strict: {n_warnings} warning(s), exit code 2")
         click.get_current_context().exit(2)
     click.get_current_context().exit(report.exit_code)
