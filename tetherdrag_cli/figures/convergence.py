@@ -24,6 +24,7 @@ from ..errors import InputError
 from ..io.outputs import Transaction, atomic_file
 from ..physics.models import QUANTITIES
 from ..studies.convergence import Convergence
+from . import as_plain_text
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -491,6 +492,7 @@ def save_figure(
         For an unknown suffix, or when the file cannot be written (a full disk included).
     """
     fmt = plot_format(path)
+    as_plain_text(fig)
     if transaction is None:
         with atomic_file(path, "wb", option) as handle:
             fig.savefig(handle, format=fmt, dpi=150)

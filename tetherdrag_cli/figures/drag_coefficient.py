@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from ..physics.drag_coefficient import EXPERIMENTAL_DATA, CorrelationCurve
 from ..physics.laws import CrossflowLaw, LocalFlow, NoteLaw
+from . import as_plain_text
 
 #: Reynolds numbers of tethers of airborne wind energy systems (physics notes: about 1e3 to 1e5).
 TETHER_REYNOLDS = (1e3, 1e5)
@@ -110,7 +111,7 @@ def plot_correlations(
     ax.grid(True, which="minor", color="0.9", linewidth=0.4)
     ax.plot([], [], color="0.3", linestyle=":", label="outside the range of validity")
     ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
-    fig.tight_layout()
+    as_plain_text(fig).tight_layout()
     fig.savefig(path, format=fmt)
     plt.close(fig)
 

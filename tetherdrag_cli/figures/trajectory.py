@@ -15,6 +15,7 @@ import numpy as np
 from ..io.awebox_csv import Trajectory
 from ..io.outputs import Transaction, atomic_file
 from ..studies.trajectory import ORBIT_QUANTITIES, SegmentAnalysis
+from . import as_plain_text
 
 #: Colours and line styles of the models, the same in every figure.
 STYLE = {
@@ -304,7 +305,7 @@ def write_figures(
         figures = {**FIGURES, **(SWEEP_FIGURES if analysis.sweep else {})}
         for key, make in figures.items():
             path = Path(directory) / f"segment-{analysis.segment.name}-{key}.{fmt}"
-            figure = make(trajectory, analysis)
+            figure = as_plain_text(make(trajectory, analysis))
             if transaction is None:
                 with atomic_file(path, "wb", "--plot-dir") as handle:
                     figure.savefig(handle, format=fmt, dpi=130)
