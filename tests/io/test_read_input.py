@@ -50,15 +50,20 @@ def test_every_kind_of_file_is_named(mode: int, kind: str) -> None:
 
 
 @linux_only
-def test_a_file_that_grows_while_read_is_too_large() -> None:
+def test_a_file_that_grows_while_read_is_too_large(monkeypatch: pytest.MonkeyPatch) -> None:
     # /proc files are regular with st_size 0, so only the read finds the ~1 kB of the status.
+    # They are refused by their kind first (tests/io/test_hostile_files.py); with that check
+    # left out here, the read's own bound is what is tested.
+    monkeypatch.setattr(inputs, "PSEUDO_FILE_SYSTEMS", ())
     with pytest.raises(InputError, match=r"too large \(more than 10 bytes for a wind file\)$"):
         read_input_bytes("/proc/self/status", "a wind file", 10)
 
 
 @linux_only
-def test_a_read_error_is_one_line() -> None:
-    # Reading /proc/self/mem at offset 0 (an unmapped address) fails with EIO.
+def test_a_read_error_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Reading /proc/self/mem at offset 0 (an unmapped address) fails with EIO (the kind check
+    # that refuses /proc left out, as above).
+    monkeypatch.setattr(inputs, "PSEUDO_FILE_SYSTEMS", ())
     reason = os.strerror(errno.EIO)
     with pytest.raises(InputError, match=rf"/proc/self/mem: cannot read \({reason}\)$"):
         read_input_bytes("/proc/self/mem", "a case file", MAX_CASE_BYTES)

@@ -15,13 +15,14 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import tomllib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError, did_you_mean
+from ..errors import InputError, did_you_mean, excerpt
 from ..physics.drag_coefficient import read_drag_coefficient
 from ..physics.environment import (
     AIR_MODELS,
@@ -48,6 +49,9 @@ DEFAULT_EPSILON = 1e-6
 MAX_TABLE_POINTS = 100_000
 #: Deepest nesting of tables and arrays accepted in a case file (a case needs 3).
 MAX_TOML_DEPTH = 32
+#: Longest case ``name`` accepted [characters]: a label for tables, titles and file names. Any
+#: character is taken; what is not printable is shown escaped wherever the name is shown.
+MAX_NAME_CHARS = 200
 
 
 @dataclass(frozen=True)
@@ -286,7 +290,8 @@ class _Table:
         if choices and value not in choices:
             raise self.error(
                 key,
-                f"unknown value {value!r}; expected one of {', '.join(choices)}{did_you_mean(value, choices)}",
+                f"unknown value {excerpt(value)}; expected one of {', '.join(choices)}"
+                + did_you_mean(value[:100], choices),
             )
         return value
 
@@ -493,16 +498,13 @@ def read_wind_csv(path: Path, wind: _Table) -> tuple[list[float], list[tuple[flo
     header: tuple[str, ...] | None = None
     heights: list[float] = []
     rows: list[tuple[float, ...]] = []
-    for number, fields in enumerate(csv.reader(text.splitlines()), start=1):
-        cells = [c.strip() for c in fields]
-        if not any(cells) or cells[0].startswith("#"):
-            continue
+    for number, cells in _csv_rows(text, fail):
         if header is None:
             header = tuple(c.lower() for c in cells)
             if header not in (CSV_SPEED_HEADER, CSV_VECTOR_HEADER):
                 raise fail(
                     f"row {number}: header must be '{','.join(CSV_SPEED_HEADER)}' or "
-                    f"'{','.join(CSV_VECTOR_HEADER)}', got '{','.join(cells)}'"
+                    f"'{','.join(CSV_VECTOR_HEADER)}', {_header_found(cells)}"
                 )
             continue
         if len(cells) != len(header):
@@ -512,9 +514,9 @@ def read_wind_csv(path: Path, wind: _Table) -> tuple[list[float], list[tuple[flo
             try:
                 value = float(cell)
             except ValueError:
-                raise fail(f"row {number}: {name}: must be a number, got {cell!r}") from None
+                raise fail(f"row {number}: {name}: must be a number, got {excerpt(cell)}") from None
             if not math.isfinite(value):
-                raise fail(f"row {number}: {name}: must be finite, got {cell!r}")
+                raise fail(f"row {number}: {name}: must be finite, got {excerpt(cell)}")
             values.append(value)
         if heights and not values[0] > heights[-1]:
             raise fail(
@@ -534,6 +536,36 @@ def read_wind_csv(path: Path, wind: _Table) -> tuple[list[float], list[tuple[flo
     if len(heights) < 2:
         raise fail(f"needs at least 2 rows of data, got {len(heights)}")
     return heights, rows, header == CSV_VECTOR_HEADER
+
+
+def _csv_rows(text: str, fail: Callable[[str], InputError]) -> Iterator[tuple[int, list[str]]]:
+    """``(line number, stripped cells)`` of every line of a CSV text that is neither blank nor
+    a comment (``#``); a line the ``csv`` module cannot read (a field over its limit of
+    131072 characters) raises ``fail`` naming its line."""
+    reader = csv.reader(text.splitlines())
+    while True:
+        try:
+            fields = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise fail(f"row {reader.line_num}: not a CSV row ({exc})") from None
+        cells = [c.strip() for c in fields]
+        if any(cells) and not cells[0].startswith("#"):
+            yield reader.line_num, cells
+
+
+#: A column name of a CSV header, as a message may quote it: a short word.
+_COLUMN_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_ ]{0,31}")
+
+
+def _header_found(cells: list[str]) -> str:
+    """What a wrong header line holds, as its message says it: the column names when the line
+    is a table's header (2 to 8 short words), else only its number of fields. The first line
+    of a file that is not a table (``/etc/passwd``, a key file) is never quoted."""
+    if 2 <= len(cells) <= 8 and all(_COLUMN_NAME.fullmatch(c) for c in cells):
+        return f"got '{','.join(cells)}'"
+    return f"got a line that is not a header of column names ({len(cells)} field(s)): not a wind table"
 
 
 def _wind(top: _Table) -> WindProfile:
@@ -576,6 +608,8 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     top = _Table(source, "", data)
     top.misspelt_first(TOP_LEVEL)
     name = top.string("name", Path(source).stem)
+    if top.has("name") and len(name) > MAX_NAME_CHARS:
+        raise top.error("name", f"must be at most {MAX_NAME_CHARS} characters (a label), got {len(name)}")
     description = top.string("description", "")
     states, diameter = _segment(top, require_segment)
     if states is None and require_segment:

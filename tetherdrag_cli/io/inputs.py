@@ -1,10 +1,13 @@
 """Reading a text input file safely: regular files only, bounded in size, decoded with a BOM.
 
 Every text input (case files, wind CSV files, awebox exports) is read through
-:func:`read_input_text`, so that a FIFO, a device (``/dev/zero``), a directory, a dangling link,
-an unreadable or an oversized file are all one :class:`~tetherdrag_cli.errors.InputError` of the
-same form, and nothing blocks: the file is opened with ``O_NONBLOCK`` and checked with
-``fstat`` on the open descriptor (no window between the check and the read).
+:func:`read_input_text`, so that a FIFO, a socket, a device (``/dev/zero``), a directory, a file
+of the kernel's ``/proc`` or ``/sys`` (``/proc/self/environ``: the process's environment), a
+dangling link, an unreadable or an oversized file are all one
+:class:`~tetherdrag_cli.errors.InputError` of the same form, and nothing blocks: the file is
+opened with ``O_NONBLOCK`` and checked by its kind (:func:`check_kind`) with ``fstat`` on the
+open descriptor (no window between the check and the read). A file whose bytes read differ from
+its size is refused too. No message quotes what such a file holds.
 """
 
 from __future__ import annotations
@@ -52,6 +55,8 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
     p = Path(path)
     try:
         fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except ValueError:  # a NUL character: no file has that name
+        raise InputError(source, "", f"not a file name (holds a NUL character), not {what}") from None
     except FileNotFoundError:
         if p.is_symlink():
             raise InputError(source, "", f"dangling link (to {os.readlink(p)})") from None
@@ -62,10 +67,7 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
         raise InputError(source, "", f"cannot read ({exc.strerror})") from None
     try:
         info = os.fstat(fd)
-        if stat.S_ISDIR(info.st_mode):
-            raise InputError(source, "", f"is a directory, not {what}")
-        if not stat.S_ISREG(info.st_mode):
-            raise InputError(source, "", f"not a regular file ({_kind(info.st_mode)}), not {what}")
+        check_kind(source, info, what)
         if info.st_size > max_bytes:
             raise InputError(source, "", f"too large ({info.st_size} bytes; at most {max_bytes} for {what})")
         chunks = []
@@ -78,11 +80,51 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
             size += len(chunk)
         if size > max_bytes:  # grew while being read
             raise InputError(source, "", f"too large (more than {max_bytes} bytes for {what})")
+        if size != info.st_size:  # a pseudo file (/proc, /sys: size 0 or 4096), or one being written
+            raise InputError(
+                source,
+                "",
+                f"not a file of stored data: {info.st_size} bytes by its size, {size} read "
+                f"(a file of the kernel, or one being written), not {what}",
+            )
         return b"".join(chunks)
     except OSError as exc:
         raise InputError(source, "", f"cannot read ({exc.strerror})") from None
     finally:
         os.close(fd)
+
+
+#: The kernel's pseudo file systems: their "regular" files (``/proc/self/environ``,
+#: ``/sys/...``) hold the process's or the machine's state, never a user's data.
+PSEUDO_FILE_SYSTEMS = ("/proc", "/sys")
+
+
+def check_kind(source: str, info: os.stat_result, what: str) -> None:
+    """Refuse, by its kind and before any byte is read, what is not a regular file of data.
+
+    ``info`` is the ``fstat`` of the open file (no window between this check and the read). A
+    directory, a FIFO, a socket, a character or block device, and a regular file of the
+    kernel's ``/proc`` or ``/sys`` (on the device those folders live on, or below them once
+    links are resolved) are refused in one line naming ``source``; nothing of the file is quoted.
+
+    Raises
+    ------
+    InputError
+        ``is a directory``, ``not a regular file (a FIFO)`` and so on, or ``a file of the
+        kernel's /proc``.
+    """
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(source, "", f"is a directory, not {what}")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(source, "", f"not a regular file ({_kind(info.st_mode)}), not {what}")
+    real = os.path.realpath(source)
+    for folder in PSEUDO_FILE_SYSTEMS:
+        try:
+            device = os.stat(folder).st_dev
+        except OSError:  # no such folder here
+            continue
+        if info.st_dev == device or real.startswith(folder + os.sep):
+            raise InputError(source, "", f"a file of the kernel's {folder}, not {what}")
 
 
 def _kind(mode: int) -> str:

@@ -8,7 +8,8 @@ this module imports nothing above io) and writes it through
 Each case file is one ``testsuite``, each check one ``testcase``. A test whose status is
 ``"failed"`` gets a ``<failure message=... type="CheckFailed">``, one whose status is
 ``"error"`` an ``<error message=... type=KIND>``; any other test carries its message in
-``<system-out>``. Times are seconds with six decimals.
+``<system-out>``. Times are seconds with six decimals. Every text and attribute is valid
+XML 1.0: characters outside its ``Char`` production are written as their escape text.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import os
 import xml.etree.ElementTree as ET
 from typing import Any
 
+from ..errors import printable
 from .outputs import Transaction
 
 #: The statuses that become ``<failure>`` and ``<error>``.
@@ -88,8 +90,25 @@ def junit_tree(report: Report) -> ET.ElementTree:
                 error.text = test.message
             else:
                 ET.SubElement(element, "system-out").text = test.message
+    _xml_safe(root)
     ET.indent(root)
     return ET.ElementTree(root)
+
+
+def _xml_safe(root: ET.Element) -> None:
+    """Every text and attribute value below ``root`` made valid XML 1.0 text.
+
+    A case name, a file name or a message may hold characters XML 1.0 has no place for (the
+    control characters but tab and line breaks, lone surrogates from an undecodable file name,
+    U+FFFE): they become the text of their escape (:func:`~tetherdrag_cli.errors.printable`,
+    which leaves only printable characters and line breaks, all within XML's ``Char``), so the
+    report parses and its reader's terminal is not sent raw escapes.
+    """
+    for element in root.iter():
+        if element.text:
+            element.text = printable(element.text, newlines=True)
+        for name, value in element.attrib.items():
+            element.set(name, printable(value, newlines=True))
 
 
 def write_junit(report: Report, path: str | os.PathLike[str], transaction: Transaction | None = None) -> None:
