@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError
+from ..errors import InputError, excerpt
 from ..physics.awebox_models import KiteAerodynamics
 from ..physics.segment import SegmentStates
 from .inputs import MAX_EXPORT_BYTES, read_input_text
@@ -142,10 +142,12 @@ def _column(path: str, header: list[str], body: list[list[str]], name: str) -> N
             value = float(cell)
         except ValueError:
             raise InputError(
-                path, f"column {name}, row {i + 2}", f"not a number: {cell!r}" if cell else "empty cell"
+                path,
+                f"column {name}, row {i + 2}",
+                f"not a number: {excerpt(cell)}" if cell else "empty cell",
             ) from None
         if not math.isfinite(value):
-            raise InputError(path, f"column {name}, row {i + 2}", f"not finite: {cell!r}")
+            raise InputError(path, f"column {name}, row {i + 2}", f"not finite: {excerpt(cell)}")
         out[i] = value
     return out
 
@@ -158,9 +160,9 @@ def _first_row(path: str, header: list[str], body: list[list[str]], name: str) -
     try:
         value = float(cell)
     except ValueError:
-        raise InputError(path, f"column {name}, row 2", f"not a number: {cell!r}") from None
+        raise InputError(path, f"column {name}, row 2", f"not a number: {excerpt(cell)}") from None
     if not math.isfinite(value) or value <= 0.0:
-        raise InputError(path, f"column {name}, row 2", f"must be a positive diameter, got {cell}")
+        raise InputError(path, f"column {name}, row 2", f"must be a positive diameter, got {excerpt(cell)}")
     return value
 
 
