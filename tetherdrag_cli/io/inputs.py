@@ -12,6 +12,7 @@ its size is refused too. No message quotes what such a file holds.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
 from pathlib import Path
@@ -64,6 +65,8 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
     except IsADirectoryError:
         raise InputError(source, "", f"is a directory, not {what}") from None
     except OSError as exc:
+        with contextlib.suppress(OSError):  # a socket refuses to open (ENXIO): named by its kind
+            check_kind(source, os.stat(p), what)
         raise InputError(source, "", f"cannot read ({exc.strerror})") from None
     try:
         info = os.fstat(fd)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -208,41 +209,105 @@ class ValidationReport:
         return 1 if self.count(FAILED) else 0
 
 
-def collect_paths(paths: Iterable[str]) -> list[str]:
-    """Case files from ``paths``: files as given, folders searched recursively for ``*.toml``.
+#: Deepest folder searched below a folder given to ``validate`` [levels]; a deeper one is
+#: reported (one line, exit code 2), not searched.
+MAX_FOLDER_DEPTH = 32
 
-    Folder contents are sorted, and files and folders whose name starts with a dot below the
-    folder (``.venv``, ``.git``) are skipped; a file reached twice is kept once, at its first
-    place. A path
-    that does not exist, or a folder without case files, is kept as given, so that running it
-    reports the problem.
+
+def find_case_files(paths: Iterable[str]) -> tuple[list[str], dict[str, str]]:
+    """Case files from ``paths``, and what could not be searched.
+
+    Files are kept as given; folders are searched for ``*.toml`` without recursion (a folder
+    1100 levels deep is no stack overflow): their contents sorted, names starting with a dot
+    below the folder (``.venv``, ``.git``) skipped, links to folders followed. A file reached
+    twice is kept once, at its first place. Every ``*.toml`` is kept whatever its kind (a FIFO,
+    a socket, a device, a dangling link): reading it refuses it in one line, so nothing is
+    skipped silently.
+
+    Returns
+    -------
+    entries : list of str
+        The paths to run, in order; a path that does not exist is kept as given, so that
+        running it reports the problem.
+    problems : dict of str to str
+        Entries that are not case files, and why: a folder without case files, one that cannot
+        be searched (unreadable; its name too long), one more than :data:`MAX_FOLDER_DEPTH`
+        levels deep, a link back to a folder above it (a loop). Each is reported as an errored
+        case, so ``validate`` never exits 0 on a folder it could not search whole.
     """
-    out: list[str] = []
+    entries: list[str] = []
+    problems: dict[str, str] = {}
     seen: set[Path] = set()
 
-    def add(p: Path, text: str) -> None:
-        key = p.resolve()
+    def add(p: Path, problem: str = "") -> None:
+        key = p.resolve() if not problem else p
         if key not in seen:
             seen.add(key)
-            out.append(text)
+            entries.append(str(p))
+            if problem:
+                problems[str(p)] = problem
 
     for text in paths:
         p = Path(text)
-        if p.is_dir():
-            found = sorted(
-                f
-                for f in p.rglob("*.toml")
-                # a dangling link is kept (and reported when read), not skipped
-                if (f.is_file() or f.is_symlink())
-                and not any(part.startswith(".") for part in f.relative_to(p).parts)
-            )
-            if not found:
-                add(p, text)
-            for f in found:
-                add(f, str(f))
-        else:
-            add(p, text)
-    return out
+        if not p.is_dir():
+            add(p)
+            continue
+        found = _search_folder(p)
+        if not found:
+            add(p, "no case files (*.toml) found in this folder")
+        for f, problem in found:
+            add(f, problem)
+    return entries, problems
+
+
+def _search_folder(root: Path) -> list[tuple[Path, str]]:
+    """``(path, problem)`` of every ``*.toml`` below ``root`` (problem empty) and of every folder
+    that could not be searched, sorted by path; iterative, each folder searched once."""
+    found: list[tuple[Path, str]] = []
+    searched: set[tuple[int, int]] = set()
+    stack: list[tuple[Path, int, frozenset[tuple[int, int]]]] = [(root, 0, frozenset())]
+    while stack:
+        folder, depth, above = stack.pop()
+        try:
+            info = folder.stat()
+            identity = (info.st_dev, info.st_ino)
+            if identity in above:
+                found.append((folder, "a link to a folder above it (a loop): not searched again"))
+                continue
+            if identity in searched:  # reached again by another link: its files are listed
+                continue
+            searched.add(identity)
+            if depth > MAX_FOLDER_DEPTH:
+                found.append(
+                    (folder, f"more than {MAX_FOLDER_DEPTH} levels of folders below {root}: not searched")
+                )
+                continue
+            with os.scandir(folder) as listing:
+                children = [e for e in listing if not e.name.startswith(".")]
+        except OSError as exc:
+            found.append((folder, f"cannot search this folder ({exc.strerror or exc})"))
+            continue
+        for entry in children:
+            path = Path(entry.path)
+            if _is_folder(entry):
+                stack.append((path, depth + 1, above | {identity}))
+            elif entry.name.endswith(".toml"):
+                found.append((path, ""))
+    return sorted(found)
+
+
+def _is_folder(entry: os.DirEntry[str]) -> bool:
+    """Whether a folder's entry is a folder (a link to one included); an entry that cannot be
+    looked at is not, and is kept or left by its name."""
+    try:
+        return entry.is_dir()
+    except OSError:
+        return False
+
+
+def collect_paths(paths: Iterable[str]) -> list[str]:
+    """The entries of :func:`find_case_files`: case files, and the paths that are not."""
+    return find_case_files(paths)[0]
 
 
 def _g(x: float) -> str:
@@ -469,7 +534,7 @@ def run_validation(
     (0, True)
     """
     start = time.perf_counter()
-    files = collect_paths(paths)
+    files, problems = find_case_files(paths)
     results: list[CaseResult] = []
 
     def stop(test: TestResult) -> bool:
@@ -477,9 +542,8 @@ def run_validation(
 
     for k, path in enumerate(files):
         p = Path(path)
-        if p.is_dir():
-            message = f"{path}: no case files (*.toml) found in this folder"
-            test = TestResult("load", ERROR, message, kind="InputError")
+        if path in problems:
+            test = TestResult("load", ERROR, str(InputError(path, "", problems[path])), kind="InputError")
             result = CaseResult(path, p.name or path, [test], 0.0)
         else:
             result = run_case(path, stop, quadrature)
