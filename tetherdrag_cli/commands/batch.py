@@ -14,6 +14,7 @@ from typing import Any
 
 import click
 
+from ..errors import printable
 from ..system.files import STOP_SIGNALS, handlers_installed
 from .options import (
     INPUT_FILE,
@@ -264,7 +265,7 @@ def batch(
     """
     from .console import lazy_console
 
-    command_line = shlex.join(["tetherdrag", *sys.argv[1:]])
+    command_line = printable(shlex.join(["tetherdrag", *sys.argv[1:]]))  # file names: any bytes
     err = lazy_console(stderr=True)
     if example is not None:
         if states is not None or template is not None or out is not None:

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import printable
 from ..physics.models import QUANTITIES
 from .outputs import Transaction
 
@@ -37,16 +38,23 @@ CONVERGENCE_HEADER = [
 
 
 def csv_cell(value: Any) -> Any:
-    """A cell as written: a float in full precision (``repr``), empty if not finite; else as is.
+    """A cell as written: a float in full precision (``repr``), empty if not finite; a string
+    (a case name) with its control characters as their escapes
+    (:func:`~tetherdrag_cli.errors.printable`: one row stays one line, no terminal escape
+    reaches whoever reads the file); else as is.
 
     Examples
     --------
     >>> csv_cell(0.1), csv_cell(np.float64(2.5e-17)), csv_cell(float("nan")), csv_cell(3)
     ('0.1', '2.5e-17', '', 3)
+    >>> csv_cell("x\x1b[2J\nnext")
+    'x\\x1b[2J\\nnext'
     """
     if isinstance(value, float | np.floating):
         x = float(value)
         return repr(x) if math.isfinite(x) else ""
+    if isinstance(value, str):
+        return printable(value)
     return value
 
 

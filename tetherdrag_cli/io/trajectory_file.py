@@ -23,6 +23,7 @@ import h5py
 import numpy as np
 
 from .. import __version__
+from ..errors import printable
 from ..physics.models import QUANTITIES
 from .awebox_csv import Trajectory
 from .outputs import Transaction
@@ -78,9 +79,10 @@ def trajectory_image(
     image = io.BytesIO()
     with h5py.File(image, "w") as f:
         f.attrs["tetherdrag_version"] = __version__
-        f.attrs["export"] = trajectory.path
-        f.attrs["template"] = template
-        f.attrs["command_line"] = command_line
+        # File names and the command line may hold any bytes: stored as printable text.
+        f.attrs["export"] = printable(trajectory.path)
+        f.attrs["template"] = printable(template)
+        f.attrs["command_line"] = printable(command_line)
         f.create_dataset("time", data=trajectory.time)
         for a in analyses:
             g = f.create_group(f"segments/{a.segment.name}")

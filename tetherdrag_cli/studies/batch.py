@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..errors import InputError, TetherDragError
+from ..errors import InputError, TetherDragError, printable
 from ..io.case import Case
 from ..io.hdf5_codec import use_compiled_shuffle
 from ..io.hdf5io import (
@@ -292,9 +292,9 @@ def _file_attrs(
         "version": __version__,
         "command_line": command_line,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        "states_file": str(states_path),
+        "states_file": printable(str(states_path)),  # a file name may not be UTF-8: its escapes
         "n_states": n_states,
-        "template_path": case.path,
+        "template_path": printable(case.path),
         "template": text,
         "n_elements": options.n_elements,
         "quadrature": options.quadrature,
