@@ -47,8 +47,8 @@ def csv_cell(value: Any) -> Any:
     --------
     >>> csv_cell(0.1), csv_cell(np.float64(2.5e-17)), csv_cell(float("nan")), csv_cell(3)
     ('0.1', '2.5e-17', '', 3)
-    >>> csv_cell("x\x1b[2J\nnext")
-    'x\\x1b[2J\\nnext'
+    >>> csv_cell("x\\x1b[2J\\nnext")
+    'x\\\\x1b[2J\\\\nnext'
     """
     if isinstance(value, float | np.floating):
         x = float(value)
