@@ -162,7 +162,7 @@ def _first_row(path: str, header: list[str], body: list[list[str]], name: str) -
     except ValueError:
         raise InputError(path, f"column {name}, row 2", f"not a number: {excerpt(cell)}") from None
     if not math.isfinite(value) or value <= 0.0:
-        raise InputError(path, f"column {name}, row 2", f"must be a positive diameter, got {excerpt(cell)}")
+        raise InputError(path, f"column {name}, row 2", f"must be a positive diameter, got {value:g}")
     return value
 
 
