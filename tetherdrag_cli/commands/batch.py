@@ -82,7 +82,7 @@ class _Interrupts:
         """Say that nothing was written and exit with 128 + the signal's number, at once: the
         temporary file is already removed, and a compute thread still finishing its run of
         the reference (or loading numba) is not waited for."""
-        sys.stderr.write(f"interrupted: nothing written to {target}\n")
+        sys.stderr.write(printable(f"interrupted: nothing written to {target}") + "\n")
         sys.stderr.flush()
         sys.stdout.flush()
         os._exit(128 + (self.signal or signal.SIGINT))
@@ -90,7 +90,7 @@ class _Interrupts:
 
 def _no_space(exc: Exception) -> None:
     """One line, exit 2, and no exit handlers: HDF5 would flush the abandoned file again."""
-    sys.stderr.write(f"Error: {exc}\n")
+    sys.stderr.write(printable(f"Error: {exc}") + "\n")
     sys.stderr.flush()
     os._exit(2)
 
