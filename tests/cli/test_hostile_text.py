@@ -275,3 +275,22 @@ def test_class_an_unreadable_folder_is_reported(tmp_path: Path, monkeypatch: pyt
     assert _errors(result.stderr) == [
         f"Error: {folder}/locked: cannot search this folder (Permission denied)"
     ]
+
+
+def test_class_a_progress_label_from_a_case_name_is_shown_as_written(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 26: "a case `name` with rich markup (`[/]`)" ends in a traceback: also in the label of
+    convergence's progress bar on a terminal (rich's progress columns read markup)."""
+    import io
+
+    from tetherdrag_cli.commands import console, convergence_report
+
+    screen = io.StringIO()
+    terminal = console.make_console(stderr=True).__class__(file=screen, force_terminal=True, width=100)
+    monkeypatch.setattr(console, "make_console", lambda stderr=False: terminal)
+    monkeypatch.setattr(convergence_report, "PROGRESS_DELAY", 0.0)
+    with convergence_report.LazyProgress.shown(2, True) as progress:
+        assert progress is not None
+        step = progress("[/] x\u001b[2J")
+        step(1, 2)
+        step(2, 2)
+    assert "[/] x\\x1b[2J" in screen.getvalue()

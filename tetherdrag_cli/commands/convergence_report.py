@@ -265,7 +265,11 @@ class LazyProgress:
                 self.bar.start()
                 self.task = self.bar.add_task("sweep", total=self.total)
             if self.bar is not None:
-                self.bar.update(self.task, completed=self.done_before + done, description=label)
+                # rich's progress columns read their text as markup: the name escaped for it
+                from rich.markup import escape
+
+                text = escape(shown(label))
+                self.bar.update(self.task, completed=self.done_before + done, description=text)
             if done == total:
                 self.done_before += total
 
