@@ -294,3 +294,28 @@ def test_class_a_progress_label_from_a_case_name_is_shown_as_written(monkeypatch
         step(1, 2)
         step(2, 2)
     assert "[/] x\\x1b[2J" in screen.getvalue()
+
+
+def _strings(value: object) -> list[str]:
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, dict):
+        return [s for k, v in value.items() for s in (*_strings(k), *_strings(v))]
+    if isinstance(value, list):
+        return [s for v in value for s in _strings(v)]
+    return []
+
+
+@pytest.mark.parametrize("command", ["evaluate", "check", "validate"])
+def test_class_json_strings_from_a_file_are_printable(tmp_path: Path, command: str) -> None:
+    """Issue 26: every string from a file (case name, file names, ...) that reaches JSON goes
+    through the one sanitiser: every string of the JSON printable, the name as its escapes."""
+    case = case_named(tmp_path, ESCAPES, file_name="case\u001b[1m.toml")
+    result = run(command, str(case), "--json")
+    assert result.exit_code == 0, result.stderr
+    data = json.loads(result.stdout)
+    strings = _strings(data)
+    assert all(s.isprintable() for s in strings)
+    assert f"{tmp_path}/case\\x1b[1m.toml" in strings
+    if command != "validate":
+        assert "x\\x1b[2Jcleared\\x07\\x1b]0;title\\x07\\r\\nnext\\u202e\\x9b" in strings

@@ -18,6 +18,8 @@ from typing import Any
 
 import click
 
+from ..errors import printable
+
 #: The largest N_E a command accepts for one model evaluation.
 MAX_ELEMENTS_OPTION = 1_000_000
 
@@ -85,8 +87,25 @@ def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def emit_json(payload: Any) -> None:
-    """Write machine output on stdout: strict JSON (no NaN), nothing else."""
-    sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    """Write machine output on stdout: strict JSON (no NaN), nothing else.
+
+    Every string (a case name, a file name, a message) goes through the sanitiser
+    (:func:`~tetherdrag_cli.errors.printable`), as on the terminal: a control character is the
+    text of its escape (``"x\\x1b[2J"``), and a file name that is not UTF-8 holds ``\\udcff``
+    as text, never a lone surrogate that a strict JSON reader refuses.
+    """
+    sys.stdout.write(json.dumps(_printable_strings(payload), indent=2, allow_nan=False) + "\n")
+
+
+def _printable_strings(value: Any) -> Any:
+    """``value`` (parsed-JSON-like: dicts, lists, scalars) with every string made printable."""
+    if isinstance(value, str):
+        return printable(value)
+    if isinstance(value, dict):
+        return {_printable_strings(k): _printable_strings(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_printable_strings(v) for v in value]
+    return value
 
 
 def json_option(text: str = "Print JSON on stdout and nothing else.") -> Decorator:
