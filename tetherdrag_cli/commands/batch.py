@@ -14,6 +14,7 @@ from typing import Any
 
 import click
 
+from ..errors import printable
 from ..system.files import STOP_SIGNALS, handlers_installed
 from .options import (
     INPUT_FILE,
@@ -81,7 +82,7 @@ class _Interrupts:
         """Say that nothing was written and exit with 128 + the signal's number, at once: the
         temporary file is already removed, and a compute thread still finishing its run of
         the reference (or loading numba) is not waited for."""
-        sys.stderr.write(f"interrupted: nothing written to {target}\n")
+        sys.stderr.write(printable(f"interrupted: nothing written to {target}") + "\n")
         sys.stderr.flush()
         sys.stdout.flush()
         os._exit(128 + (self.signal or signal.SIGINT))
@@ -89,7 +90,7 @@ class _Interrupts:
 
 def _no_space(exc: Exception) -> None:
     """One line, exit 2, and no exit handlers: HDF5 would flush the abandoned file again."""
-    sys.stderr.write(f"Error: {exc}\n")
+    sys.stderr.write(printable(f"Error: {exc}") + "\n")
     sys.stderr.flush()
     os._exit(2)
 
@@ -264,7 +265,7 @@ def batch(
     """
     from .console import lazy_console
 
-    command_line = shlex.join(["tetherdrag", *sys.argv[1:]])
+    command_line = printable(shlex.join(["tetherdrag", *sys.argv[1:]]))  # file names: any bytes
     err = lazy_console(stderr=True)
     if example is not None:
         if states is not None or template is not None or out is not None:
@@ -298,6 +299,7 @@ def _example(
     from ..io.hdf5io import NoSpaceError
     from ..io.outputs import check_output
     from ..studies.batch import BatchInterrupted, write_example
+    from .console import shown
 
     _prepare_output(check_output(example, "--example"))
     with _Interrupts().installed() as interrupts:
@@ -315,8 +317,8 @@ def _example(
             _no_space(exc)
     if not quiet:
         err().print(
-            f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
-            f"  tetherdrag batch {shlex.quote(example)} --case cases/crosswind-main-tether.toml "
+            f"wrote {shown(example)}: {n_states:,} states of a crosswind orbit. Try:\n"
+            f"  tetherdrag batch {shown(shlex.quote(example))} --case cases/crosswind-main-tether.toml "
             "--out results.h5"
         )
 
@@ -336,6 +338,7 @@ def _run(
     from ..io.case import load_case
     from ..io.outputs import check_output, refuse_aliases
     from ..studies.batch import options_for
+    from .console import say
 
     _require_regular(states)
     refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
@@ -356,11 +359,11 @@ def _run(
     if not quiet:
         rate = summary.n_states / summary.seconds if summary.seconds > 0 else float("inf")
         ref = "with reference" if options.reference else "no reference"
-        err().print(
+        say(
+            err(),
             f"wrote {out}: {summary.n_states:,} states, {', '.join(options.models)} "
             f"(N_E = {options.n_elements}, rule {options.rule}), {ref}, "
             f"{summary.seconds:.1f} s ({rate:,.0f} states/s, {summary.kernel} kernel)",
-            soft_wrap=True,
         )
     exit_if_strict(strict, len(summary.warnings))
 

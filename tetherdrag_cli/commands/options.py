@@ -18,6 +18,8 @@ from typing import Any
 
 import click
 
+from ..errors import printable
+
 #: The largest N_E a command accepts for one model evaluation.
 MAX_ELEMENTS_OPTION = 1_000_000
 
@@ -25,9 +27,18 @@ Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
 
 class InputFailure(click.ClickException):
-    """Bad input: one line on stderr, exit code 2."""
+    """Bad input: one line on stderr, exit code 2.
+
+    The message is shown through :func:`~tetherdrag_cli.errors.printable`: a file name or a
+    value with a line break or a terminal escape in it stays one line of plain text.
+    """
 
     exit_code = 2
+
+    def format_message(self) -> str:
+        from ..errors import printable
+
+        return printable(self.message)
 
 
 class FiniteFloatRange(click.FloatRange):
@@ -76,8 +87,25 @@ def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def emit_json(payload: Any) -> None:
-    """Write machine output on stdout: strict JSON (no NaN), nothing else."""
-    sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    """Write machine output on stdout: strict JSON (no NaN), nothing else.
+
+    Every string (a case name, a file name, a message) goes through the sanitiser
+    (:func:`~tetherdrag_cli.errors.printable`), as on the terminal: a control character is the
+    text of its escape (``"x\\x1b[2J"``), and a file name that is not UTF-8 holds ``\\udcff``
+    as text, never a lone surrogate that a strict JSON reader refuses.
+    """
+    sys.stdout.write(json.dumps(_printable_strings(payload), indent=2, allow_nan=False) + "\n")
+
+
+def _printable_strings(value: Any) -> Any:
+    """``value`` (parsed-JSON-like: dicts, lists, scalars) with every string made printable."""
+    if isinstance(value, str):
+        return printable(value)
+    if isinstance(value, dict):
+        return {_printable_strings(k): _printable_strings(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_printable_strings(v) for v in value]
+    return value
 
 
 def json_option(text: str = "Print JSON on stdout and nothing else.") -> Decorator:
@@ -243,11 +271,11 @@ def print_warnings(path: str, messages: list[str]) -> None:
     """Each warning on stderr, one line: ``warning: PATH: MESSAGE``."""
     if not messages:
         return
-    from .console import make_console
+    from .console import make_console, say
 
     err = make_console(stderr=True)
     for message in messages:
-        err.print(f"warning: {path}: {message}", markup=False, highlight=False, soft_wrap=True)
+        say(err, f"warning: {path}: {message}")
 
 
 def exit_if_strict(strict: bool, n_warnings: int, code: int = 0) -> None:
@@ -255,9 +283,7 @@ def exit_if_strict(strict: bool, n_warnings: int, code: int = 0) -> None:
     if strict and n_warnings:
         from .console import make_console
 
-        make_console(stderr=True).print(
-            f"Error: --strict: {n_warnings} warning(s), exit code 2", markup=False, highlight=False
-        )
+        make_console(stderr=True).print(f"Error: --strict: {n_warnings} warning(s), exit code 2")
         click.get_current_context().exit(2)
     if code:
         click.get_current_context().exit(code)
