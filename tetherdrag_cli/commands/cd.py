@@ -161,7 +161,7 @@ def cd(
     import numpy as np
 
     from ..io.case import load_cases
-    from ..io.outputs import atomic_file, check_output, refuse_aliases
+    from ..io.outputs import Transaction, check_output, refuse_aliases
     from ..physics.drag_coefficient import correlation_curve
     from .console import make_console
 
@@ -180,18 +180,22 @@ def cd(
     decades = np.arange(np.ceil(2 * np.log10(low) - 1e-9), np.floor(2 * np.log10(high) + 1e-9) + 1)
     table_re = 10.0 ** (decades / 2)
     table = [correlation_curve(label, model, table_re) for label, model in models]
-    if as_json:
-        emit_json(_document(table_re, table))
-    else:
-        _print_table(table_re, table)
-    if plot_path is not None:
-        from ..figures.drag_coefficient import plot_correlations
+    # The figure goes to a temporary file first, renamed into place after the table is
+    # printed: a failure to write it (a full disk) is one line before any table.
+    with Transaction() as tx:
+        if plot_path is not None:
+            from ..figures.drag_coefficient import plot_correlations
 
-        fine = np.logspace(np.log10(low), np.log10(high), PLOT_POINTS)
-        with atomic_file(plot_path, "wb", "--plot") as handle:
-            plot_correlations(
-                [correlation_curve(label, model, fine) for label, model in models],
-                handle,
-                fmt=Path(plot_path).suffix.lower().lstrip("."),
-            )
+            fine = np.logspace(np.log10(low), np.log10(high), PLOT_POINTS)
+            with tx.file(plot_path, "wb", "--plot") as handle:
+                plot_correlations(
+                    [correlation_curve(label, model, fine) for label, model in models],
+                    handle,
+                    fmt=Path(plot_path).suffix.lower().lstrip("."),
+                )
+        if as_json:
+            emit_json(_document(table_re, table))
+        else:
+            _print_table(table_re, table)
+    if plot_path is not None:
         make_console(stderr=True).print(f"wrote {plot_path}", markup=False, highlight=False)

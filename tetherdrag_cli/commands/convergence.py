@@ -52,15 +52,20 @@ def _safe_name(name: str) -> str:
 
 
 def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]:
-    """The --plot-dir files, one per case, named after it (a repeated name gets its position)."""
+    """The --plot-dir files, one per case, named after it (a repeated name gets its position),
+    each checked as an output; a long name is cut to fit the file system's limit on a name."""
+    from ..io.outputs import check_output
+    from ..system.files import name_max
+
+    room = name_max(directory) - len(f"-{len(cases)}.{fmt}")
     used: set[str] = set()
     files = []
     for k, case in enumerate(cases):
-        stem = _safe_name(case.name)
+        stem = _safe_name(case.name)[:room]  # ASCII: one byte a character
         if stem in used:
             stem = f"{stem}-{k + 1}"
         used.add(stem)
-        files.append(Path(directory) / f"{stem}.{fmt}")
+        files.append(check_output(Path(directory) / f"{stem}.{fmt}", "--plot-dir", figure=True))
     return files
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from .interrupts import interruptible, raise_if_interrupted
 from .options import (
     InputFailure,
     case_inputs,
@@ -28,6 +29,7 @@ from .options import (
 @quadrature_option("Quadrature rule of the model, overriding [models] quadrature.")
 @elements_option("N of the quadrature rule, overriding [models] elements.")
 @rule_option("Split rule of the node forces, overriding [models] rule (equivalent, lever or half).")
+@interruptible
 @handle_input_errors
 def export(
     case: str, fmt: str, out: str, quadrature: tuple[str, ...] | None, elements: int | None, rule: str | None
@@ -36,8 +38,10 @@ def export(
 
     The function takes q_upper, q_lower [m], dq_upper, dq_lower [m/s] (3-vectors) and returns
     the node forces F_upper, F_lower [N] of 'multi', with the case's wind, air, drag law, C_D,
-    tether diameter and smooth norm (epsilon) baked in. CasADi is optional: pip install
-    'tetherdrag[casadi]'. See docs/export.md for plugging it into an awebox-style model.
+    tether diameter and smooth norm (epsilon) baked in. The file grows as N (5 to 17 kB a node):
+    an N whose function would exceed 16 MiB is refused before it is built. CasADi is optional:
+    pip install 'tetherdrag[casadi]'. See docs/export.md for plugging it into an awebox-style
+    model.
 
     \b
     Example:
@@ -54,7 +58,9 @@ def export(
     loaded = load_case(case)
     refuse_aliases([("--out", out)], case_inputs("CASE", [loaded]))  # and its wind file
     try:
-        summary = export_case(loaded, out, fmt, quadrature[0] if quadrature else None, elements, rule)
+        summary = export_case(
+            loaded, out, fmt, quadrature[0] if quadrature else None, elements, rule, raise_if_interrupted
+        )
     except MissingDependency as exc:
         raise InputFailure(str(exc)) from None
     make_console(stderr=True).print(

@@ -36,8 +36,24 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
+#: The stop signals caught while :func:`signals_raise` is active, oldest first: for code that
+#: calls a library which swallows the exception a handler raises inside its own calls (CasADi).
+_caught: list[int] = []
+
+
 def _raise(signum: int, frame: Any) -> None:
+    _caught.append(signum)
     raise Interrupted(signum)
+
+
+def raise_if_interrupted() -> None:
+    """Raise :class:`Interrupted` if a stop signal arrived while :func:`signals_raise` was
+    active, even when the exception its handler raised was lost inside a library's call.
+
+    A loop that calls such a library (CasADi) calls this between steps.
+    """
+    if _caught:
+        raise Interrupted(_caught[0])
 
 
 @contextlib.contextmanager
@@ -48,8 +64,12 @@ def signals_raise() -> Iterator[None]:
     The previous handlers are restored at the end.
     """
     numbers = [getattr(signal, name) for name in STOP_SIGNALS if hasattr(signal, name)]
-    with handlers_installed(dict.fromkeys(numbers, _raise)):
-        yield
+    _caught.clear()
+    try:
+        with handlers_installed(dict.fromkeys(numbers, _raise)):
+            yield
+    finally:
+        _caught.clear()
 
 
 def interrupted_message(outputs: Sequence[str]) -> str:
@@ -103,5 +123,6 @@ __all__ = [
     "exit_interrupted",
     "interrupted_message",
     "interruptible",
+    "raise_if_interrupted",
     "signals_raise",
 ]

@@ -119,7 +119,8 @@ def trajectory(
         from ..figures.trajectory import figure_paths
 
         figures = [
-            ("--plot-dir", p) for p in figure_paths([s.name for s in traj.segments], plot_dir, sweep=bool(ns))
+            ("--plot-dir", check_output(p, "--plot-dir", figure=True))
+            for p in figure_paths([s.name for s in traj.segments], plot_dir, sweep=bool(ns))
         ]
     inputs = [("EXPORT", export), ("--case", template), ("--awebox-outputs", companion)]
     refuse_aliases([("--out", out), *figures], [*inputs, *case_inputs("--case", [case])])

@@ -10,8 +10,10 @@ policy is in ``docs/outputs.md``, built on the primitives of :mod:`tetherdrag_cl
 - :func:`check_output` and :func:`check_directory`: before anything is computed, an output
   must not be a directory (or, for a folder of figures, a file), must not be an existing
   non-regular file (``/dev/null``, a FIFO), must have a known suffix where the format comes from
-  it, and its nearest existing ancestor must be a directory this process may write into.
-  Missing parent directories are created when the file is written, for every output alike.
+  it, its names must fit the file system's limits (a name of at most ``NAME_MAX`` bytes, the
+  temporary file's path within ``PATH_MAX``: :func:`~tetherdrag_cli.system.files.path_problem`),
+  and its nearest existing ancestor must be a directory this process may write into. Missing
+  parent directories are created when the file is written, for every output alike.
 - :class:`Transaction`, :func:`atomic_file`, :func:`atomic_path`: each file is written to a
   temporary file created by :func:`tempfile.mkstemp` in the target's directory (an
   unpredictable name, created exclusively, so a pre-planted symbolic link is never followed),
@@ -40,6 +42,7 @@ from ..system.files import (
     file_mode,
     fsync_path,
     is_no_space,
+    path_problem,
     same_file,
     signals_held,
     temporary_beside,
@@ -127,6 +130,12 @@ def _nearest_existing(path: Path) -> Path:
     return here
 
 
+def _check_length(path: Path, option: str) -> None:
+    problem = path_problem(path)
+    if problem is not None:
+        raise OutputError(str(path), option, f"cannot write {path}: {problem}")
+
+
 def _check_writable_parent(path: Path, option: str) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     ancestor = _nearest_existing(parent)
@@ -161,6 +170,7 @@ def check_output(path: PathLike, option: str = "", figure: bool = False) -> Path
         parent that is not a writable directory.
     """
     p = Path(path)
+    _check_length(p, option)
     if figure and p.suffix.lower() not in FIGURE_SUFFIXES:
         raise OutputError(
             str(p), option, f"{p}: unknown plot format {p.suffix or '(no suffix)'!r}; use .png, .svg or .pdf"
@@ -182,6 +192,7 @@ def check_directory(path: PathLike, option: str = "") -> Path:
         When it exists and is not a directory, or cannot be created or written into.
     """
     p = Path(path)
+    _check_length(p, option)
     if p.exists():
         if not p.is_dir():
             raise OutputError(str(p), option, f"cannot write into {p}: exists and is not a directory")

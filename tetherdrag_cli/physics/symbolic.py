@@ -27,6 +27,7 @@ CasADi is optional (``pip install 'tetherdrag[casadi]'``); it is imported when a
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from ..errors import TetherDragError
@@ -129,6 +130,7 @@ def casadi_segment_function(
     rule: str = "equivalent",
     layout_states: SegmentStates | None = None,
     name: str = "tether_drag",
+    on_element: Callable[[], None] | None = None,
 ) -> Any:
     """A ``casadi.Function`` of the node forces of one segment.
 
@@ -150,6 +152,9 @@ def casadi_segment_function(
         For 'graded': the state whose panel structure the function keeps (its first row).
     name : str
         The function's name.
+    on_element : callable, optional
+        Called after each node's drag is added: where a command looks for a stop signal
+        (CasADi swallows an exception raised by a signal handler inside its own calls).
 
     Returns
     -------
@@ -189,5 +194,7 @@ def casadi_segment_function(
         drag = f / n_elements if midpoint else f * w
         total = total + drag
         first = first + phi * drag
+        if on_element is not None:
+            on_element()
     upper, lower = split.symbolic(ca, total, first, t)
     return ca.Function(name, [qu, ql, vu, vl], [upper, lower], list(INPUTS), list(OUTPUTS))

@@ -8,22 +8,39 @@ file renamed into place (a failed export leaves nothing under the requested name
 file as it was), mode 0644 under the usual umask, missing directories created. The bytes are
 those ``casadi.Function.save`` writes, serialised in memory (:func:`casadi_file_bytes`): CasADi's
 own writer does not report a failed write, so a full disk left a truncated file behind.
+
+The function's size grows as N: each node adds its drag's expression graph (5 to 17 kB of the
+file per node for the shipped cases, and about five times that in memory while it is built and
+serialised, at 1 to 6 ms a node). Before building, :func:`check_export_size` estimates the file
+from two small functions of the same model (N = 8 and 16) and refuses an N whose function would
+exceed :data:`MAX_EXPORT_BYTES`, naming the option (``--elements``) or the case's key
+(``[models] elements``), and the largest N this model allows. The build calls ``interrupt_check``
+after every node: CasADi swallows the exception a signal handler raises inside its calls, so a
+command looks at the caught signal there.
 """
 
 from __future__ import annotations
 
+import functools
+import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
 from ..io.case import Case
-from ..io.outputs import atomic_file
+from ..io.outputs import OutputError, atomic_file
 from ..physics.quadrature import evaluations
 from ..physics.symbolic import INPUTS, OUTPUTS, UnsupportedExport, casadi_segment_function
 
 #: Export formats: name -> what to install when it is missing.
 FORMATS = {"casadi": "pip install 'tetherdrag[casadi]'"}
+#: The largest function written [bytes]: 16 MiB (about 1,000 to 3,000 nodes for the shipped
+#: cases, a few seconds to build and some 150 MB of memory).
+MAX_EXPORT_BYTES = 16 * 2**20
+#: The N of the two small functions whose sizes give the size of one node.
+PROBE_ELEMENTS = (8, 16)
 
 
 class MissingDependency(Exception):
@@ -60,6 +77,50 @@ def casadi_file_bytes(function: Any) -> bytes:
     return str(serializer.encode()).encode("ascii")
 
 
+def check_export_size(build: Callable[[int], Any], n_elements: int, source: str, key: str) -> None:
+    """Refuse, before it is built, a function of ``n_elements`` nodes larger than
+    :data:`MAX_EXPORT_BYTES`.
+
+    ``build(n)`` makes the function with ``n`` nodes. The size is linear in N (each node adds
+    the same expression graph): it is extrapolated from the functions at
+    :data:`PROBE_ELEMENTS` (a few ms), which slightly overestimates it for ``graded``.
+
+    Raises
+    ------
+    InputError
+        Naming ``source`` and ``key`` (the option or the case's key that set N), the estimate and
+        the largest N the limit allows for this model.
+    """
+    low_n, high_n = PROBE_ELEMENTS
+    if n_elements <= high_n:
+        return
+    low, high = (len(casadi_file_bytes(build(k))) for k in PROBE_ELEMENTS)
+    per_element = max((high - low) / (high_n - low_n), 1.0)
+    estimate = round(high + per_element * (n_elements - high_n))
+    if estimate > MAX_EXPORT_BYTES:
+        largest = high_n + int((MAX_EXPORT_BYTES - high) // per_element)
+        raise InputError(
+            source,
+            key,
+            f"N = {n_elements:,} would export a function of about {estimate / 2**20:,.0f} MiB "
+            f"({per_element / 1000:.1f} kB a node); the limit is {MAX_EXPORT_BYTES // 2**20} MiB: "
+            f"N at most {largest:,} for this model",
+        )
+
+
+def _write_whole(out: str | Path, data: bytes) -> None:
+    """``data`` to ``out`` through :func:`~tetherdrag_cli.io.outputs.atomic_file`, its size on
+    the disk checked before it is renamed into place."""
+    with atomic_file(out, "wb", "--out") as handle:
+        handle.write(data)
+        handle.flush()
+        written = os.fstat(handle.fileno()).st_size
+        if written != len(data):
+            raise OutputError(
+                str(out), "--out", f"cannot write {out} (wrote {written} of {len(data)} bytes); nothing written"
+            )
+
+
 def export_case(
     case: Case,
     out: str | Path,
@@ -67,14 +128,18 @@ def export_case(
     quadrature: str | None = None,
     elements: int | None = None,
     rule: str | None = None,
+    interrupt_check: Callable[[], None] | None = None,
 ) -> ExportSummary:
     """Write the model of ``case`` to ``out`` in format ``fmt`` (see :data:`FORMATS`).
+
+    ``interrupt_check`` is called after every node of the build and after serialising (it
+    raises to stop: a command's check for a stop signal).
 
     Raises
     ------
     InputError
-        An unknown format, a case without ``[segment]`` (its diameter is baked in), or a model the
-        export does not cover.
+        An unknown format, a case without ``[segment]`` (its diameter is baked in), a model the
+        export does not cover, or an N whose function would exceed :data:`MAX_EXPORT_BYTES`.
     OutputError
         ``out`` cannot be written (an ``InputError`` too: "no space left writing OUT", "cannot
         write OUT (reason)").
@@ -98,14 +163,26 @@ def export_case(
     quad = quadrature if quadrature is not None else case.quadrature
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
+    check = interrupt_check or (lambda: None)
+    build = functools.partial(
+        casadi_segment_function,
+        case.environment,
+        float(case.states.diameter[0]),
+        case.epsilon,
+        quad,
+        rule=used_rule,
+        layout_states=case.states,
+    )
+    source, key = ("--elements", "") if elements is not None else (case.path, "[models] elements")
     try:
-        function = casadi_segment_function(
-            case.environment, float(case.states.diameter[0]), case.epsilon, quad, n, used_rule, case.states
-        )
+        check_export_size(build, n, source, key)
+        function = build(n, on_element=check)
     except UnsupportedExport as exc:
         raise InputError(case.path, "", f"cannot export: {exc}") from None
-    data = casadi_file_bytes(function)
-    with atomic_file(out, "wb", "--out") as handle:
-        handle.write(data)
+    check()
+    data, name = casadi_file_bytes(function), function.name()
+    del function  # the expression graph, before the file is written
+    check()
+    _write_whole(out, data)
     law = getattr(case.environment.law, "name", type(case.environment.law).__name__)
-    return ExportSummary(str(out), function.name(), quad, n, evaluations(quad, n), used_rule, law)
+    return ExportSummary(str(out), name, quad, n, evaluations(quad, n), used_rule, law)

@@ -10,6 +10,11 @@
   created by :func:`tempfile.mkstemp` in the target's directory (an unpredictable name, created
   exclusively, so a planted link is never followed; missing directories are created), fsynced,
   given the mode ``0o666 & ~umask`` (0644 under the usual umask) and renamed over the target.
+  The temporary's name is the target's, shortened where needed so that it never exceeds the
+  file system's limit on a name (:func:`name_max`): every name the system accepts as a file
+  can be written.
+- :func:`path_problem`: why a path cannot be a file here (a name longer than
+  :func:`name_max`, a path longer than :func:`path_max` once its temporary is made), or ``None``.
 
 The policy (which outputs are refused, the messages) is :mod:`tetherdrag_cli.io.outputs`'s.
 """
@@ -38,6 +43,12 @@ NO_SPACE_TEXTS = ("no space left", "file too large", "quota", "errno = 28", "err
 STOP_SIGNALS = tuple(
     getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
 )
+#: The limits on a file's name and on a path [bytes] where the system does not tell (Linux's).
+FALLBACK_NAME_MAX = 255
+FALLBACK_PATH_MAX = 4096
+#: What a temporary file's name adds to the target's: ``.`` + ``.`` + 8 random characters
+#: (:func:`tempfile.mkstemp`'s) + ``.part``.
+TEMPORARY_EXTRA = len("..") + 8 + len(".part")
 
 
 def _identity(path: Path) -> tuple[int, int] | None:
@@ -154,14 +165,90 @@ def file_mode() -> int:
     return 0o666 & ~current_umask()
 
 
+def _existing_directory(path: Path) -> Path:
+    """``path`` or its nearest existing ancestor, where the file system's limits are asked."""
+    here = Path(os.path.abspath(path))
+    while not here.is_dir() and here.parent != here:
+        here = here.parent
+    return here
+
+
+def _limit(directory: PathLike, name: str, fallback: int) -> int:
+    try:
+        value = os.pathconf(_existing_directory(Path(directory)), name)
+    except (OSError, ValueError):
+        return fallback
+    return value if value > 0 else fallback
+
+
+def name_max(directory: PathLike) -> int:
+    """The longest name [bytes] of a file in ``directory`` (or in its nearest existing ancestor):
+    ``pathconf(PC_NAME_MAX)``, 255 where the system does not tell."""
+    return _limit(directory, "PC_NAME_MAX", FALLBACK_NAME_MAX)
+
+
+def path_max(directory: PathLike) -> int:
+    """The longest path [bytes, its terminating NUL included] the system takes for a file in
+    ``directory``: ``pathconf(PC_PATH_MAX)``, 4096 where the system does not tell."""
+    return _limit(directory, "PC_PATH_MAX", FALLBACK_PATH_MAX)
+
+
+def temporary_name(target: Path) -> str:
+    """The pattern of the temporary file of ``target``: ``.NAME.`` + 8 random characters +
+    ``.part``, NAME cut (in bytes, as the file system counts) so that the whole is at most
+    :func:`name_max` bytes. Returns the prefix given to :func:`tempfile.mkstemp`.
+
+    Examples
+    --------
+    >>> len(temporary_name(Path("/tmp") / ("a" * 250))) + TEMPORARY_EXTRA - 2 <= 255
+    True
+    >>> temporary_name(Path("/tmp/r.h5"))
+    '.r.h5.'
+    """
+    room = name_max(target.parent) - TEMPORARY_EXTRA
+    name = os.fsencode(target.name)
+    # a cut inside a multi-byte character is still a valid name: the raw bytes are kept
+    return f".{os.fsdecode(name[: max(room, 1)])}."
+
+
+def path_problem(target: PathLike) -> str | None:
+    """Why ``target`` cannot be written as a file on this system, in a few words, or ``None``.
+
+    A name (of the file or of a directory to create) longer than :func:`name_max` bytes, or a
+    path whose temporary file (:func:`temporary_beside`, an absolute path) would be longer than
+    :func:`path_max` allows.
+
+    Examples
+    --------
+    >>> path_problem("out/r.h5") is None
+    True
+    >>> path_problem("x" * 300 + ".h5")
+    'its name is 303 bytes, longer than the 255 the file system allows'
+    """
+    path = Path(target)
+    limit = name_max(path.parent)
+    for part in path.parts:
+        size = len(os.fsencode(part))
+        if size > limit:
+            what = "its name" if part == path.name else f"the name of its directory {part[:40]}..."
+            return f"{what} is {size} bytes, longer than the {limit} the file system allows"
+    directory = os.fsencode(os.path.abspath(path.parent))
+    temporary = len(directory) + 1 + len(os.fsencode(temporary_name(path))) + TEMPORARY_EXTRA - 2
+    limit = path_max(path.parent)
+    if temporary >= limit:
+        return f"the path is {temporary} bytes with its temporary file, longer than the {limit - 1} allowed"
+    return None
+
+
 def temporary_beside(target: Path) -> tuple[int, str]:
     """A new, empty temporary file in ``target``'s directory (created if missing), for ``target``.
 
-    Returns the open descriptor and the name (``.NAME.XXXXXXXX.part``); the file has mode 0600
-    until :func:`file_mode` is given to it. Raises ``OSError``.
+    Returns the open descriptor and the name (``.NAME.XXXXXXXX.part``, NAME shortened so that
+    the name fits :func:`name_max`: :func:`temporary_name`); the file has mode 0600 until
+    :func:`file_mode` is given to it. Raises ``OSError``.
     """
     target.parent.mkdir(parents=True, exist_ok=True)
-    return tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+    return tempfile.mkstemp(prefix=temporary_name(target), suffix=".part", dir=target.parent)
 
 
 def publish(temporary: PathLike, target: PathLike) -> None:
@@ -205,17 +292,24 @@ def write_atomically(path: PathLike, data: bytes) -> Path:
 
 
 __all__ = [
+    "FALLBACK_NAME_MAX",
+    "FALLBACK_PATH_MAX",
     "NO_SPACE_ERRNOS",
     "NO_SPACE_TEXTS",
     "STOP_SIGNALS",
+    "TEMPORARY_EXTRA",
     "current_umask",
     "file_mode",
     "fsync_path",
     "handlers_installed",
     "is_no_space",
+    "name_max",
+    "path_max",
+    "path_problem",
     "publish",
     "same_file",
     "signals_held",
     "temporary_beside",
+    "temporary_name",
     "write_atomically",
 ]
