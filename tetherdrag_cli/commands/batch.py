@@ -14,7 +14,8 @@ from typing import Any
 
 import click
 
-from ..system.files import STOP_SIGNALS, handlers_installed
+from ..errors import InputError
+from ..system.files import STOP_SIGNALS, create_directories, handlers_installed, remove_directories
 from .options import (
     INPUT_FILE,
     InputFailure,
@@ -81,6 +82,7 @@ class _Interrupts:
         """Say that nothing was written and exit with 128 + the signal's number, at once: the
         temporary file is already removed, and a compute thread still finishing its run of
         the reference (or loading numba) is not waited for."""
+        _remove_made_directories()
         sys.stderr.write(f"interrupted: nothing written to {target}\n")
         sys.stderr.flush()
         sys.stdout.flush()
@@ -89,9 +91,22 @@ class _Interrupts:
 
 def _no_space(exc: Exception) -> None:
     """One line, exit 2, and no exit handlers: HDF5 would flush the abandoned file again."""
+    _remove_made_directories()
     sys.stderr.write(f"Error: {exc}\n")
     sys.stderr.flush()
     os._exit(2)
+
+
+def _raise_no_space(exc: InputError, target: str) -> None:
+    """A disk full before HDF5 could write the first bytes of ``target`` fails the writer's
+    creation with an :class:`InputError` quoting HDF5's message (several lines): the full disk's
+    one line instead. Any other error is raised again."""
+    from ..io.hdf5io import NoSpaceError
+    from ..system.files import is_no_space
+
+    if exc.source == target and is_no_space(exc):
+        _no_space(NoSpaceError(target))
+    raise exc
 
 
 def _require_regular(path: str) -> None:
@@ -107,17 +122,35 @@ def _require_regular(path: str) -> None:
         raise InputFailure(f"{path}: not a regular file (a FIFO, socket or device); give an HDF5 state file")
 
 
-def _prepare_output(target: Path) -> None:
+#: The directories made for this run's output, removed again (those still empty) when it fails,
+#: also on the way out through ``os._exit`` (a full disk, an interrupt).
+_MADE_FOR_OUTPUT: list[Path] = []
+
+
+def _remove_made_directories() -> None:
+    remove_directories(_MADE_FOR_OUTPUT)
+    _MADE_FOR_OUTPUT.clear()
+
+
+@contextmanager
+def _output_directories(target: Path) -> Iterator[None]:
     """Create the missing parent directories of an output, as every command does
-    (docs/outputs.md); the HDF5 writer itself requires the directory to exist."""
+    (docs/outputs.md; the HDF5 writer itself requires the directory to exist), for the block;
+    a failure in the block removes them again."""
     from ..io.outputs import OutputError
 
     try:
-        target.parent.mkdir(parents=True, exist_ok=True)
+        _MADE_FOR_OUTPUT.extend(create_directories(target.parent))
     except OSError as exc:
         raise OutputError(
             str(target), "", f"cannot create the directory of {target} ({exc.strerror})"
         ) from None
+    try:
+        yield
+    except BaseException:
+        _remove_made_directories()
+        raise
+    _MADE_FOR_OUTPUT.clear()
 
 
 def _progress_bar(console: Any) -> Any:
@@ -299,8 +332,8 @@ def _example(
     from ..io.outputs import check_output
     from ..studies.batch import BatchInterrupted, write_example
 
-    _prepare_output(check_output(example, "--example"))
-    with _Interrupts().installed() as interrupts:
+    target = check_output(example, "--example")
+    with _Interrupts().installed() as interrupts, _output_directories(target):
         try:
             write_example(
                 example,
@@ -313,6 +346,8 @@ def _example(
             interrupts.exit(example)
         except NoSpaceError as exc:
             _no_space(exc)
+        except InputError as exc:
+            _raise_no_space(exc, example)
     if not quiet:
         err().print(
             f"wrote {example}: {n_states:,} states of a crosswind orbit. Try:\n"
@@ -343,8 +378,8 @@ def _run(
     case = load_case(template, require_segment=False)
     refuse_aliases([("--out", out)], case_inputs("--case", [case]))  # and the files it refers to
     options = options_for(case, **overrides)
-    _prepare_output(target)
-    summary = _compute(states, case, out, options, command_line, not quiet, err, interrupts)
+    with _output_directories(target):
+        summary = _compute(states, case, out, options, command_line, not quiet, err, interrupts)
     print_warnings(states, list(summary.warnings))  # implausible states, Reynolds range
     if summary.not_converged:
         err().print(
@@ -399,3 +434,5 @@ def _compute(
         raise click.ClickException(str(exc)) from None
     except NoSpaceError as exc:
         _no_space(exc)
+    except InputError as exc:
+        _raise_no_space(exc, out)

@@ -19,8 +19,8 @@ policy is in ``docs/outputs.md``, built on the primitives of :mod:`tetherdrag_cl
   unpredictable name, created exclusively, so a pre-planted symbolic link is never followed),
   flushed and fsynced, given the mode ``0o666 & ~umask`` (0644 under the usual umask), and
   renamed over the target by :func:`os.replace` only when every file of the transaction is
-  complete. On any exception (a KeyboardInterrupt included) the temporary files are removed
-  and the targets are untouched.
+  complete. On any exception (a KeyboardInterrupt included) the temporary files (and the
+  directories made for them) are removed and the targets are untouched.
 - A full disk (``ENOSPC``, ``EFBIG``, ``EDQUOT``) is :class:`OutputError` "no space left
   writing X"; any other failure to write is "cannot write X (reason)".
 
@@ -38,11 +38,13 @@ from typing import IO, Any, TypeAlias
 
 from ..errors import InputError
 from ..system.files import (
+    create_directories,
     current_umask,
     file_mode,
     fsync_path,
     is_no_space,
     path_problem,
+    remove_directories,
     same_file,
     signals_held,
     temporary_beside,
@@ -231,6 +233,7 @@ class Transaction:
     def __init__(self) -> None:
         self._pending: list[tuple[str, Path]] = []
         self._temporaries: list[str] = []
+        self._directories: list[Path] = []  # made for the files: removed again on failure
         self.written: list[Path] = []
 
     def __enter__(self) -> Transaction:
@@ -244,6 +247,7 @@ class Transaction:
 
     def _temporary(self, target: Path, option: str) -> tuple[int, str]:
         try:
+            self._directories += create_directories(target.parent)
             fd, tmp = temporary_beside(target)
         except OSError as exc:
             raise _write_error(exc, target, option) from None
@@ -314,19 +318,22 @@ class Transaction:
                 raise _write_error(exc, target, "") from None
             directories = {target.parent for _, target in self._pending}
             self._pending = []
+            self._directories = []
         for directory in directories:  # the renames themselves reach the disk (best effort)
             with contextlib.suppress(OSError):
                 fsync_path(directory)
         return list(self.written)
 
     def discard(self) -> None:
-        """Remove every temporary file; no target is touched."""
+        """Remove every temporary file, and the directories made for them; no target is touched."""
         with signals_held():
             for tmp in self._temporaries:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)
+            remove_directories(self._directories)
             self._temporaries = []
             self._pending = []
+            self._directories = []
 
 
 @contextlib.contextmanager

@@ -117,7 +117,9 @@ def _write_whole(out: str | Path, data: bytes) -> None:
         written = os.fstat(handle.fileno()).st_size
         if written != len(data):
             raise OutputError(
-                str(out), "--out", f"cannot write {out} (wrote {written} of {len(data)} bytes); nothing written"
+                str(out),
+                "--out",
+                f"cannot write {out} (wrote {written} of {len(data)} bytes); nothing written",
             )
 
 

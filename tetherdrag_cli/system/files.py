@@ -240,6 +240,38 @@ def path_problem(target: PathLike) -> str | None:
     return None
 
 
+def create_directories(directory: PathLike) -> list[Path]:
+    """Create ``directory`` and its missing ancestors; return those this call created,
+    outermost first (for :func:`remove_directories` when the write they were made for fails).
+
+    Raises ``OSError``, having removed what it created.
+    """
+    missing: list[Path] = []
+    here = Path(directory)
+    while not os.path.lexists(here) and here.parent != here:
+        missing.append(here)
+        here = here.parent
+    created: list[Path] = []
+    try:
+        for folder in reversed(missing):
+            try:
+                folder.mkdir()
+            except FileExistsError:  # made meanwhile by another process
+                continue
+            created.append(folder)
+    except OSError:
+        remove_directories(created)
+        raise
+    return created
+
+
+def remove_directories(created: list[Path]) -> None:
+    """Remove the directories :func:`create_directories` made, innermost first, those still empty."""
+    for folder in reversed(created):
+        with contextlib.suppress(OSError):
+            folder.rmdir()
+
+
 def temporary_beside(target: Path) -> tuple[int, str]:
     """A new, empty temporary file in ``target``'s directory (created if missing), for ``target``.
 
@@ -267,7 +299,7 @@ def write_atomically(path: PathLike, data: bytes) -> Path:
     """Write ``data`` to ``path`` whole or not at all (see the module's notes); returns the path.
 
     Raises ``OSError`` (a full disk: :func:`is_no_space`), the target untouched and no
-    temporary file left.
+    temporary file (nor a directory made for it) left.
 
     Examples
     --------
@@ -279,7 +311,12 @@ def write_atomically(path: PathLike, data: bytes) -> Path:
     True
     """
     target = Path(path)
-    fd, tmp = temporary_beside(target)
+    created = create_directories(target.parent)
+    try:
+        fd, tmp = temporary_beside(target)
+    except BaseException:
+        remove_directories(created)
+        raise
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
@@ -287,6 +324,7 @@ def write_atomically(path: PathLike, data: bytes) -> Path:
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        remove_directories(created)
         raise
     return target
 
@@ -298,6 +336,7 @@ __all__ = [
     "NO_SPACE_TEXTS",
     "STOP_SIGNALS",
     "TEMPORARY_EXTRA",
+    "create_directories",
     "current_umask",
     "file_mode",
     "fsync_path",
@@ -307,6 +346,7 @@ __all__ = [
     "path_max",
     "path_problem",
     "publish",
+    "remove_directories",
     "same_file",
     "signals_held",
     "temporary_beside",
