@@ -22,6 +22,7 @@ command looks at the caught signal there.
 from __future__ import annotations
 
 import functools
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -77,13 +78,23 @@ def casadi_file_bytes(function: Any) -> bytes:
     return str(serializer.encode()).encode("ascii")
 
 
-def check_export_size(build: Callable[[int], Any], n_elements: int, source: str, key: str) -> None:
-    """Refuse, before it is built, a function of ``n_elements`` nodes larger than
-    :data:`MAX_EXPORT_BYTES`.
+def estimated_export_bytes(build: Callable[[int], Any], n_elements: int) -> tuple[int, float]:
+    """The size [bytes] of the file of the function with ``n_elements`` nodes, and of one node,
+    before it is built.
 
     ``build(n)`` makes the function with ``n`` nodes. The size is linear in N (each node adds
     the same expression graph): it is extrapolated from the functions at
-    :data:`PROBE_ELEMENTS` (a few ms), which slightly overestimates it for ``graded``.
+    :data:`PROBE_ELEMENTS` (a few ms), within a few per cent (``graded``: slightly above).
+    """
+    low_n, high_n = PROBE_ELEMENTS
+    low, high = (len(casadi_file_bytes(build(k))) for k in PROBE_ELEMENTS)
+    per_element = max((high - low) / (high_n - low_n), 1.0)
+    return round(high + per_element * (n_elements - high_n)), per_element
+
+
+def check_export_size(build: Callable[[int], Any], n_elements: int, source: str, key: str) -> None:
+    """Refuse, before it is built, a function of ``n_elements`` nodes whose file would be larger
+    than :data:`MAX_EXPORT_BYTES` (:func:`estimated_export_bytes`).
 
     Raises
     ------
@@ -91,18 +102,15 @@ def check_export_size(build: Callable[[int], Any], n_elements: int, source: str,
         Naming ``source`` and ``key`` (the option or the case's key that set N), the estimate and
         the largest N the limit allows for this model.
     """
-    low_n, high_n = PROBE_ELEMENTS
-    if n_elements <= high_n:
+    if n_elements <= PROBE_ELEMENTS[1]:
         return
-    low, high = (len(casadi_file_bytes(build(k))) for k in PROBE_ELEMENTS)
-    per_element = max((high - low) / (high_n - low_n), 1.0)
-    estimate = round(high + per_element * (n_elements - high_n))
+    estimate, per_element = estimated_export_bytes(build, n_elements)
     if estimate > MAX_EXPORT_BYTES:
-        largest = high_n + int((MAX_EXPORT_BYTES - high) // per_element)
+        largest = n_elements - math.ceil((estimate - MAX_EXPORT_BYTES) / per_element)
         raise InputError(
             source,
             key,
-            f"N = {n_elements:,} would export a function of about {estimate / 2**20:,.0f} MiB "
+            f"N = {n_elements:,} would export a function of about {estimate / 2**20:,.1f} MiB "
             f"({per_element / 1000:.1f} kB a node); the limit is {MAX_EXPORT_BYTES // 2**20} MiB: "
             f"N at most {largest:,} for this model",
         )
