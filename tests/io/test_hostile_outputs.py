@@ -164,6 +164,24 @@ def test_class_plot_dir_figure_of_a_long_case_name_fits_the_file_system(tmp_path
     assert len(names) == 2 and all(len(os.fsencode(n)) <= 255 and n.startswith("nnn") for n in names)
 
 
+@pytest.mark.parametrize("command", ["cd --plot", "convergence --csv", "batch --out"])
+def test_class_output_name_with_control_characters_is_one_line(tmp_path: Path, command: str) -> None:
+    """ "export to a name of 246 characters" (every output name): a name holding a newline or
+    an escape sequence is a valid name, written as given; a refusal naming it stays one line,
+    the characters escaped, nothing raw sent to the terminal."""
+    build, suffix = WRITERS[command]
+    states = _states(tmp_path)
+    name = "a\nb\x1b[2Jc" + suffix
+    result = run(*build(str(tmp_path / name), states))
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / name).is_file()
+    for bad in (tmp_path / name / "x.png", tmp_path / ("a\nb\x1b[2J" + "c" * 250 + suffix)):
+        result = run(*build(str(bad), states))
+        assert result.exit_code == 2 and result.stdout == "", result.output
+        line = _one_line(result.stderr)
+        assert "\x1b" not in line and "a\\nb\\x1b[2J" in line, line
+
+
 # --- full disks ---------------------------------------------------------------------------------
 
 

@@ -82,7 +82,9 @@ def interrupted_message(outputs: Sequence[str]) -> str:
     >>> interrupted_message([])
     'interrupted'
     """
-    return f"interrupted: nothing written to {', '.join(outputs)}" if outputs else "interrupted"
+    from ..io.outputs import printable
+
+    return f"interrupted: nothing written to {printable(', '.join(outputs))}" if outputs else "interrupted"
 
 
 def exit_interrupted(exc: BaseException, outputs: Sequence[str]) -> None:

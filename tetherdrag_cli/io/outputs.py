@@ -58,8 +58,24 @@ Named: TypeAlias = "str | os.PathLike[str] | tuple[str, str | os.PathLike[str] |
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
+def printable(text: str) -> str:
+    """``text`` with every character that is not printable escaped as Python writes it (a
+    newline as ``\\n``, ESC as ``\\x1b``, an undecodable byte of a file name as ``\\udcff``), so
+    that a message naming a file stays one line and sends nothing raw to the terminal.
+
+    Examples
+    --------
+    >>> printable("a\\nb\\x1b[2J.png")
+    'a\\\\nb\\\\x1b[2J.png'
+    >>> printable("résumé.csv")
+    'résumé.csv'
+    """
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class OutputError(InputError):
-    """An output that cannot or must not be written: one line, exit code 2.
+    """An output that cannot or must not be written: one line, exit code 2 (the characters of
+    a file's name that are not printable escaped: :func:`printable`).
 
     Parameters
     ----------
@@ -79,8 +95,8 @@ class OutputError(InputError):
     def __init__(self, path: str, option: str, message: str) -> None:
         self.source = path
         self.key = option
-        self.message = message
-        Exception.__init__(self, f"{option}: {message}" if option else message)
+        self.message = printable(message)
+        Exception.__init__(self, f"{option}: {self.message}" if option else self.message)
 
 
 def _named(item: Named, default: str = "") -> tuple[str, Path] | None:
@@ -375,6 +391,7 @@ __all__ = [
     "check_directory",
     "check_output",
     "current_umask",
+    "printable",
     "refuse_aliases",
     "same_file",
 ]
