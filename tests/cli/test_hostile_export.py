@@ -218,3 +218,58 @@ def test_export_never_writes_through_casadis_own_save(
     result = run("export", str(CASE), "--out", str(out))
     assert result.exit_code == 0, result.output
     assert casadi.Function.load(str(out)).name() == "tether_drag"
+
+
+@pytest.mark.parametrize(
+    "error",
+    [
+        MemoryError(),
+        RuntimeError("std::bad_alloc"),
+        NotImplementedError("Wrong number or type of arguments for function 'StringSerializer_encode'."),
+    ],
+    ids=["MemoryError", "bad_alloc", "swig"],
+)
+def test_class_export_out_of_memory_is_one_line(
+    old_export: Path, monkeypatch: pytest.MonkeyPatch, error: BaseException
+) -> None:
+    """ "export -n 100000 [...] replaces the old output with a 0.5-1 GB file" under a memory
+    limit (``ulimit -v``): CasADi's ways of running out of memory (measured at 140-200 MB for
+    N = 3000: ``std::bad_alloc``, and SWIG failing to hand over the serialised text) are one
+    line naming N, the old file kept."""
+    from tetherdrag_cli.studies import export as studies_export
+
+    def exhausted(function: object) -> str:
+        raise error
+
+    before = old_export.read_bytes()
+    monkeypatch.setattr(studies_export, "casadi_file_text", exhausted)
+    result = run("export", str(CASE), "--out", str(old_export), "-n", "20")
+    assert result.exit_code == 2
+    assert _one_line(result.stderr) == (
+        "Error: --elements: out of memory building the function of N = 20 nodes; give a smaller N"
+    )
+    assert old_export.read_bytes() == before
+
+
+def test_casadi_that_cannot_be_loaded_is_not_said_to_be_missing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Installed but not loadable (under ulimit -v: "libcasadi.so: failed to map segment from
+    # shared object") is not "pip install": the reason is given.
+    import builtins
+
+    real_import = builtins.__import__
+
+    def failing(name: str, *args: object, **kwargs: object) -> object:
+        if name == "casadi":
+            raise ImportError("libcasadi.so.3.7: failed to map segment from shared object")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", failing)
+    result = run("export", str(CASE), "--out", str(tmp_path / "never.casadi"))
+    assert result.exit_code == 2
+    assert _one_line(result.stderr) == (
+        "Error: export --format casadi: CasADi cannot be loaded "
+        "(libcasadi.so.3.7: failed to map segment from shared object)"
+    )
+    assert list(tmp_path.iterdir()) == []

@@ -68,14 +68,30 @@ class ExportSummary:
         )
 
 
-def casadi_file_bytes(function: Any) -> bytes:
-    """The bytes ``function.save(path)`` writes (CasADi's serialised function, ``Function.load``
-    reads them), made in memory so that a failed write is seen (a test holds the two equal)."""
+def casadi_file_text(function: Any) -> str:
+    """What ``function.save(path)`` writes (CasADi's serialised function, ASCII text that
+    ``Function.load`` reads), made in memory so that a failed write is seen (a test holds the
+    two equal)."""
     import casadi
 
     serializer = casadi.StringSerializer()
     serializer.pack(function)
-    return str(serializer.encode()).encode("ascii")
+    return str(serializer.encode())
+
+
+def casadi_file_bytes(function: Any) -> bytes:
+    """:func:`casadi_file_text` as the bytes of the file."""
+    return casadi_file_text(function).encode("ascii")
+
+
+def _out_of_memory(exc: BaseException) -> bool:
+    """Whether CasADi failed for lack of memory: ``MemoryError``, its ``std::bad_alloc`` (a
+    ``RuntimeError``), or SWIG's failure to convert the serialised text (a
+    ``NotImplementedError`` "Wrong number or type of arguments", seen under ``ulimit -v``)."""
+    if isinstance(exc, MemoryError):
+        return True
+    text = str(exc)
+    return "bad_alloc" in text or (isinstance(exc, NotImplementedError) and "Serializer" in text)
 
 
 def estimated_export_bytes(build: Callable[[int], Any], n_elements: int) -> tuple[int, float]:
@@ -116,18 +132,21 @@ def check_export_size(build: Callable[[int], Any], n_elements: int, source: str,
         )
 
 
-def _write_whole(out: str | Path, data: bytes) -> None:
-    """``data`` to ``out`` through :func:`~tetherdrag_cli.io.outputs.atomic_file`, its size on
-    the disk checked before it is renamed into place."""
+def _write_whole(out: str | Path, text: str) -> None:
+    """The ASCII ``text`` to ``out`` through :func:`~tetherdrag_cli.io.outputs.atomic_file`, in
+    pieces of 1 MiB (no second copy of the whole in memory), its size on the disk checked
+    before it is renamed into place."""
+    piece = 2**20
     with atomic_file(out, "wb", "--out") as handle:
-        handle.write(data)
+        for start in range(0, len(text), piece):
+            handle.write(text[start : start + piece].encode("ascii"))
         handle.flush()
         written = os.fstat(handle.fileno()).st_size
-        if written != len(data):
+        if written != len(text):
             raise OutputError(
                 str(out),
                 "--out",
-                f"cannot write {out} (wrote {written} of {len(data)} bytes); nothing written",
+                f"cannot write {out} (wrote {written} of {len(text)} bytes); nothing written",
             )
 
 
@@ -162,8 +181,10 @@ def export_case(
         )
     try:
         import casadi  # noqa: F401
-    except ImportError:
+    except ModuleNotFoundError:
         raise MissingDependency(f"export --format {fmt} needs CasADi: {FORMATS[fmt]}") from None
+    except ImportError as exc:  # installed, but it cannot be loaded (a memory limit, a broken library)
+        raise MissingDependency(f"export --format {fmt}: CasADi cannot be loaded ({exc})") from None
     if case.states is None:
         raise InputError(
             case.path,
@@ -187,12 +208,18 @@ def export_case(
     try:
         check_export_size(build, n, source, key)
         function = build(n, on_element=check)
+        check()
+        text, name = casadi_file_text(function), function.name()
+        del function  # the expression graph, before the file is written
     except UnsupportedExport as exc:
         raise InputError(case.path, "", f"cannot export: {exc}") from None
+    except (MemoryError, RuntimeError, NotImplementedError) as exc:
+        if not _out_of_memory(exc):
+            raise
+        raise InputError(
+            source, key, f"out of memory building the function of N = {n:,} nodes; give a smaller N"
+        ) from None
     check()
-    data, name = casadi_file_bytes(function), function.name()
-    del function  # the expression graph, before the file is written
-    check()
-    _write_whole(out, data)
+    _write_whole(out, text)
     law = getattr(case.environment.law, "name", type(case.environment.law).__name__)
     return ExportSummary(str(out), name, quad, n, evaluations(quad, n), used_rule, law)
