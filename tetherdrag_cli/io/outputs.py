@@ -10,15 +10,17 @@ policy is in ``docs/outputs.md``, built on the primitives of :mod:`tetherdrag_cl
 - :func:`check_output` and :func:`check_directory`: before anything is computed, an output
   must not be a directory (or, for a folder of figures, a file), must not be an existing
   non-regular file (``/dev/null``, a FIFO), must have a known suffix where the format comes from
-  it, and its nearest existing ancestor must be a directory this process may write into.
-  Missing parent directories are created when the file is written, for every output alike.
+  it, its names must fit the file system's limits (a name of at most ``NAME_MAX`` bytes, the
+  temporary file's path within ``PATH_MAX``: :func:`~tetherdrag_cli.system.files.path_problem`),
+  and its nearest existing ancestor must be a directory this process may write into. Missing
+  parent directories are created when the file is written, for every output alike.
 - :class:`Transaction`, :func:`atomic_file`, :func:`atomic_path`: each file is written to a
   temporary file created by :func:`tempfile.mkstemp` in the target's directory (an
   unpredictable name, created exclusively, so a pre-planted symbolic link is never followed),
   flushed and fsynced, given the mode ``0o666 & ~umask`` (0644 under the usual umask), and
   renamed over the target by :func:`os.replace` only when every file of the transaction is
-  complete. On any exception (a KeyboardInterrupt included) the temporary files are removed
-  and the targets are untouched.
+  complete. On any exception (a KeyboardInterrupt included) the temporary files (and the
+  directories made for them) are removed and the targets are untouched.
 - A full disk (``ENOSPC``, ``EFBIG``, ``EDQUOT``) is :class:`OutputError` "no space left
   writing X"; any other failure to write is "cannot write X (reason)".
 
@@ -34,12 +36,15 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import IO, Any, TypeAlias
 
-from ..errors import InputError
+from ..errors import InputError, printable
 from ..system.files import (
+    create_directories,
     current_umask,
     file_mode,
     fsync_path,
     is_no_space,
+    path_problem,
+    remove_directories,
     same_file,
     signals_held,
     temporary_beside,
@@ -54,7 +59,8 @@ FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
 
 
 class OutputError(InputError):
-    """An output that cannot or must not be written: one line, exit code 2.
+    """An output that cannot or must not be written: one line, exit code 2 (the characters of
+    a file's name that are not printable escaped: :func:`printable`).
 
     Parameters
     ----------
@@ -74,8 +80,8 @@ class OutputError(InputError):
     def __init__(self, path: str, option: str, message: str) -> None:
         self.source = path
         self.key = option
-        self.message = message
-        Exception.__init__(self, f"{option}: {message}" if option else message)
+        self.message = printable(message)
+        Exception.__init__(self, f"{option}: {self.message}" if option else self.message)
 
 
 def _named(item: Named, default: str = "") -> tuple[str, Path] | None:
@@ -127,6 +133,12 @@ def _nearest_existing(path: Path) -> Path:
     return here
 
 
+def _check_length(path: Path, option: str) -> None:
+    problem = path_problem(path)
+    if problem is not None:
+        raise OutputError(str(path), option, f"cannot write {path}: {problem}")
+
+
 def _check_writable_parent(path: Path, option: str) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     ancestor = _nearest_existing(parent)
@@ -161,6 +173,7 @@ def check_output(path: PathLike, option: str = "", figure: bool = False) -> Path
         parent that is not a writable directory.
     """
     p = Path(path)
+    _check_length(p, option)
     if figure and p.suffix.lower() not in FIGURE_SUFFIXES:
         raise OutputError(
             str(p), option, f"{p}: unknown plot format {p.suffix or '(no suffix)'!r}; use .png, .svg or .pdf"
@@ -182,6 +195,7 @@ def check_directory(path: PathLike, option: str = "") -> Path:
         When it exists and is not a directory, or cannot be created or written into.
     """
     p = Path(path)
+    _check_length(p, option)
     if p.exists():
         if not p.is_dir():
             raise OutputError(str(p), option, f"cannot write into {p}: exists and is not a directory")
@@ -220,6 +234,7 @@ class Transaction:
     def __init__(self) -> None:
         self._pending: list[tuple[str, Path]] = []
         self._temporaries: list[str] = []
+        self._directories: list[Path] = []  # made for the files: removed again on failure
         self.written: list[Path] = []
 
     def __enter__(self) -> Transaction:
@@ -233,6 +248,7 @@ class Transaction:
 
     def _temporary(self, target: Path, option: str) -> tuple[int, str]:
         try:
+            self._directories += create_directories(target.parent)
             fd, tmp = temporary_beside(target)
         except OSError as exc:
             raise _write_error(exc, target, option) from None
@@ -303,19 +319,22 @@ class Transaction:
                 raise _write_error(exc, target, "") from None
             directories = {target.parent for _, target in self._pending}
             self._pending = []
+            self._directories = []
         for directory in directories:  # the renames themselves reach the disk (best effort)
             with contextlib.suppress(OSError):
                 fsync_path(directory)
         return list(self.written)
 
     def discard(self) -> None:
-        """Remove every temporary file; no target is touched."""
+        """Remove every temporary file, and the directories made for them; no target is touched."""
         with signals_held():
             for tmp in self._temporaries:
                 with contextlib.suppress(OSError):
                     os.unlink(tmp)
+            remove_directories(self._directories)
             self._temporaries = []
             self._pending = []
+            self._directories = []
 
 
 @contextlib.contextmanager
