@@ -153,10 +153,11 @@ def test_class_output_path_beyond_path_max_is_one_line_before_any_output(
 
 def test_class_plot_dir_figure_of_a_long_case_name_fits_the_file_system(tmp_path: Path) -> None:
     """ "A valid 246-character output name is refused by every command": a --plot-dir figure is
-    named after its case; a case name of 300 characters gives a file name the file system takes
-    (cut to fit), the figures of two such cases stay distinct."""
-    text = re.sub(r'(?m)^name = ".*"$', f'name = "{"n" * 300}"', CASE.read_text())
-    assert "n" * 300 in text
+    named after its case; a case name of 200 characters (the most a name may have, docs/case-format.md)
+    gives a file name the file system takes (cut to fit), the figures of two such cases stay
+    distinct."""
+    text = re.sub(r'(?m)^name = ".*"$', f'name = "{"n" * 200}"', CASE.read_text())
+    assert "n" * 200 in text
     cases = [write(tmp_path, text, f"c{k}.toml") for k in range(2)]
     result = run("convergence", *cases, "--sweep", "1..2", "--plot-dir", str(tmp_path / "f"), "--json")
     assert result.exit_code == 0, result.output
