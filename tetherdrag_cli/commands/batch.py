@@ -8,7 +8,7 @@ import shlex
 import signal
 import sys
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
@@ -80,10 +80,14 @@ class _Interrupts:
     def exit(self, target: str) -> None:
         """Say that nothing was written and exit with 128 + the signal's number, at once: the
         temporary file is already removed, and a compute thread still finishing its run of
-        the reference (or loading numba) is not waited for."""
-        sys.stderr.write(f"interrupted: nothing written to {target}\n")
-        sys.stderr.flush()
-        sys.stdout.flush()
+        the reference (or loading numba) is not waited for. SIGXCPU (the CPU time limit,
+        handled as SIGTERM: ``interrupts.cpu_limit_reached``) is said as such."""
+        from .interrupts import interrupted_message
+
+        with suppress(Exception):  # a stream that cannot be written changes nothing here
+            sys.stderr.write(interrupted_message([target], self.signal) + "\n")
+            sys.stderr.flush()
+            sys.stdout.flush()
         os._exit(128 + (self.signal or signal.SIGINT))
 
 

@@ -7,6 +7,14 @@
 nothing) on stderr and exits ``128 + signal``: 130 for SIGINT, 143 for SIGTERM (129 for SIGHUP,
 a closed terminal).
 
+SIGXCPU, the CPU time limit (``ulimit -t``), is handled as SIGTERM is at that moment
+(:func:`cpu_limit_reached`, installed for the whole process by :func:`watch_cpu_limit`): it
+raises in a command wrapped here, sets ``batch``'s stop flag, and waits while files are being
+renamed (``system.files.signals_held``); the line is then "CPU time limit reached (ulimit -t):
+nothing written to FILE" and the exit code 152. As the kernel kills the process with SIGKILL
+at the hard limit, and ``ulimit -t N`` sets both limits to ``N``, :func:`watch_cpu_limit`
+lowers the soft limit to one second below the hard one: that second is for cleaning up.
+
 The files a command was to write are read from its parameters by name
 (:data:`OUTPUT_PARAMETERS`); a command with other names can list them with ``outputs=``.
 """
@@ -15,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -26,6 +35,10 @@ from ..system.files import handlers_installed
 OUTPUT_PARAMETERS = ("out", "junit", "csv_path", "plot_path", "plot_dir", "example")
 #: The signals that stop a command (SIGHUP: the terminal was closed; exit code 129).
 STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+#: What is said, instead of "interrupted", when a signal is a resource limit.
+LIMIT_MESSAGES = {"SIGXCPU": "CPU time limit reached (ulimit -t)"}
+#: Seconds of CPU time between the soft limit (SIGXCPU) and the hard one (SIGKILL), for cleaning up.
+CPU_LIMIT_MARGIN = 1
 
 
 class Interrupted(KeyboardInterrupt):
@@ -52,8 +65,8 @@ def signals_raise() -> Iterator[None]:
         yield
 
 
-def interrupted_message(outputs: Sequence[str]) -> str:
-    """The line printed on an interrupt.
+def interrupted_message(outputs: Sequence[str], signum: int | None = None) -> str:
+    """The line printed on an interrupt (by ``signum``, SIGINT if not given).
 
     Examples
     --------
@@ -61,17 +74,52 @@ def interrupted_message(outputs: Sequence[str]) -> str:
     'interrupted: nothing written to conv.png, conv.csv'
     >>> interrupted_message([])
     'interrupted'
+    >>> interrupted_message(["r.h5"], signal.SIGXCPU)
+    'CPU time limit reached (ulimit -t): nothing written to r.h5'
     """
-    return f"interrupted: nothing written to {', '.join(outputs)}" if outputs else "interrupted"
+    name = signal.Signals(signum).name if signum is not None else "SIGINT"
+    what = LIMIT_MESSAGES.get(name, "interrupted")
+    return f"{what}: nothing written to {', '.join(outputs)}" if outputs else what
 
 
 def exit_interrupted(exc: BaseException, outputs: Sequence[str]) -> None:
     """Print the message of ``exc`` (an interrupt) and exit with ``128 + signal``."""
-    signum = getattr(exc, "signum", signal.SIGINT)
+    signum = int(getattr(exc, "signum", signal.SIGINT))
     with contextlib.suppress(Exception):
-        sys.stderr.write(interrupted_message(outputs) + "\n")
+        sys.stderr.write(interrupted_message(outputs, signum) + "\n")
         sys.stderr.flush()
-    raise SystemExit(128 + int(signum))
+    raise SystemExit(128 + signum)
+
+
+def cpu_limit_reached(signum: int, frame: Any) -> None:
+    """The handler of SIGXCPU: whatever SIGTERM's handler is now, called with SIGXCPU (see the
+    module); without one (no command running), the line and exit code 152 at once."""
+    handler = signal.getsignal(signal.SIGTERM)
+    if callable(handler) and handler is not cpu_limit_reached:
+        handler(signum, frame)
+        return
+    with contextlib.suppress(Exception):
+        sys.stderr.write(interrupted_message([], signum) + "\n")
+        sys.stderr.flush()
+    os._exit(128 + signum)
+
+
+def watch_cpu_limit() -> bool:
+    """Under a CPU time limit, handle SIGXCPU (:func:`cpu_limit_reached`) and keep
+    :data:`CPU_LIMIT_MARGIN` seconds between the soft and the hard limit; returns whether there
+    is a limit. Call it from the main thread, before the command."""
+    if not hasattr(signal, "SIGXCPU"):  # pragma: no cover - not POSIX
+        return False
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_CPU)
+    if soft == resource.RLIM_INFINITY and hard == resource.RLIM_INFINITY:
+        return False
+    if hard != resource.RLIM_INFINITY and hard > CPU_LIMIT_MARGIN and soft > hard - CPU_LIMIT_MARGIN:
+        with contextlib.suppress(ValueError, OSError):
+            resource.setrlimit(resource.RLIMIT_CPU, (hard - CPU_LIMIT_MARGIN, hard))
+    signal.signal(signal.SIGXCPU, cpu_limit_reached)
+    return True
 
 
 def interruptible(
@@ -100,8 +148,10 @@ def interruptible(
 __all__ = [
     "OUTPUT_PARAMETERS",
     "Interrupted",
+    "cpu_limit_reached",
     "exit_interrupted",
     "interrupted_message",
     "interruptible",
     "signals_raise",
+    "watch_cpu_limit",
 ]

@@ -338,6 +338,8 @@ def _init_worker(environment: Environment, options: BatchOptions, parent: int) -
             ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):  # pragma: no cover - no prctl: the watcher suffices
             pass
+    if hasattr(signal, "SIGXCPU"):  # the CPU time limit (ulimit -t), inherited: the parent says it
+        signal.signal(signal.SIGXCPU, functools.partial(_worker_cpu_limit, parent))
     if os.getppid() != parent:  # the parent died before the hook was set
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -346,6 +348,16 @@ def _init_worker(environment: Environment, options: BatchOptions, parent: int) -
     from ..physics.fast import warm_up
 
     warm_up(environment)
+
+
+def _worker_cpu_limit(parent: int, signum: int, frame: Any) -> None:
+    """A worker at its CPU time limit (each process has its own, inherited: ``ulimit -t``) passes
+    the signal to its parent, which handles it as its own (one line, exit code 152, nothing
+    written), and ends at once."""
+    try:
+        os.kill(parent, signum)
+    finally:
+        os._exit(128 + signum)
 
 
 def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
@@ -483,6 +495,7 @@ def run_batch(
         m, kernel, sink = _stream(states_path, case, out_path, options, command_line, progress, computation)
         finished = True
     except BrokenExecutor as exc:
+        computation.check()  # a worker at the CPU time limit signalled this process before it ended
         raise _worker_died(exc, out_path) from None
     finally:
         computation.close(finished)
