@@ -57,13 +57,17 @@ EXIT_BAD_OUTPUT = 2
 EXIT_LIMIT = 3
 EXIT_BROKEN_PIPE = 128 + 13
 
-#: What a command may ask for less of, in the line of an exhausted limit.
+#: What a command may ask for less of, by the limit it reached, in the line that says so.
 LIMIT_HINTS = {
-    "batch": "use a smaller --chunk-size or fewer --workers",
-    "evaluate": "use fewer --elements",
-    "check": "use fewer --elements",
-    "convergence": "use a shorter --sweep",
-    "trajectory": "use fewer --elements or a shorter --sweep",
+    "memory": {
+        "batch": "use a smaller --chunk-size or fewer --workers",
+        "evaluate": "use fewer --elements",
+        "check": "use fewer --elements",
+        "convergence": "use a shorter --sweep",
+        "trajectory": "use fewer --elements or a shorter --sweep",
+    },
+    "files": {"batch": "use fewer --workers"},
+    "processes": {"batch": "use fewer --workers"},
 }
 #: The texts of a library that could not be mapped into memory (dlopen, numpy's import).
 MAPPING_FAILURES = ("failed to map segment", "cannot allocate memory", "out of memory")
@@ -170,8 +174,8 @@ def _command() -> str:
     return next((a for a in sys.argv[1:] if a in COMMANDS), "")
 
 
-def _hint(default: str) -> str:
-    return LIMIT_HINTS.get(_command(), default)
+def _hint(limit: str, default: str) -> str:
+    return LIMIT_HINTS[limit].get(_command(), default)
 
 
 def _memory(exc: BaseException) -> Failure:
@@ -189,7 +193,8 @@ def _memory(exc: BaseException) -> Failure:
     else:
         what = _one_line(f"{type(exc).__name__}: {text}") if text else type(exc).__name__
     where = f"; the address-space limit (ulimit -v) is {_mib(limit)}" if limit is not None else ""
-    hint = _hint("raise the limit")
+    # Only what a command computes grows with its options; libraries and threads need room.
+    hint = f"{_hint('memory', 'ask for less')}, or raise the limit" if size else "raise the limit"
     if "llvm" in text:
         hint += ", or set TETHERDRAG_NO_NUMBA=1 (no compiled kernel)"
     return Failure(f"Error: out of memory ({what}{where}): {hint}", EXIT_LIMIT)
@@ -216,16 +221,23 @@ def _os_failure(exc: OSError) -> Failure:
     """An ``OSError`` no layer below reported: open files, processes, or a file in one line."""
     if exc.errno in (errno.EMFILE, errno.ENFILE):
         limit = _limit("NOFILE")
-        which = "the open-file limit (ulimit -n)" if exc.errno == errno.EMFILE else "the system's open files"
-        size = f" is {limit}" if limit is not None and exc.errno == errno.EMFILE else " are exhausted"
+        if exc.errno == errno.ENFILE:
+            which = "the system's table of open files is full"
+        else:
+            which = "the open-file limit (ulimit -n)" + (
+                f" is {limit}" if limit is not None else " is reached"
+            )
+        instead = _hint("files", "")
         return Failure(
-            f"Error: too many open files: {which}{size}; raise it or {_hint('open fewer files')}", EXIT_LIMIT
+            f"Error: too many open files: {which}; raise it{' or ' + instead if instead else ''}", EXIT_LIMIT
         )
     if exc.errno == errno.EAGAIN and isinstance(exc, BlockingIOError):
         limit = _limit("NPROC")
-        size = f" (the process limit, ulimit -u, is {limit})" if limit is not None else ""
+        which = f" (the process limit, ulimit -u, is {limit})" if limit is not None else ""
+        instead = _hint("processes", "")
         return Failure(
-            f"Error: cannot start a process or thread{size}: {_hint('raise the limit')}", EXIT_LIMIT
+            f"Error: cannot start a process or thread{which}: raise the limit{' or ' + instead if instead else ''}",
+            EXIT_LIMIT,
         )
     where = f"{exc.filename}: " if exc.filename else ""
     reason = exc.strerror or _one_line(exc) or type(exc).__name__
@@ -244,6 +256,7 @@ def failure_of(exc: BaseException) -> Failure | None:
     True
     """
     from .commands.streams import StreamFailure
+    from .errors import ResourceLimitError
 
     if isinstance(exc, StreamFailure):
         if exc.broken_pipe:  # the reader has gone (`| head`): quietly, as SIGPIPE would
@@ -257,6 +270,8 @@ def failure_of(exc: BaseException) -> Failure | None:
 
         signum = int(getattr(exc, "signum", 2))
         return Failure(interrupted_message([], signum), 128 + signum)
+    if isinstance(exc, ResourceLimitError):
+        return Failure(_one_line(f"Error: {exc}"), EXIT_LIMIT)
     if _is_memory(exc):
         return _memory(exc)
     if isinstance(exc, OSError):
@@ -281,11 +296,10 @@ def _end(code: int) -> None:
 
 def _run() -> int:
     """The command, to its exit code; a failure of the process said in one line."""
-    from .commands.streams import stream_failure
-
     try:
         prepare_process()
         from .commands.group import cli
+        from .commands.streams import stream_failure
 
         try:
             cli(prog_name="tetherdrag")
@@ -305,7 +319,12 @@ def _run() -> int:
     except SystemExit:
         raise
     except BaseException as exc:
-        failure = failure_of(exc)
+        try:
+            failure = failure_of(exc)
+        except MemoryError:  # too little memory even to import what describes it
+            if not isinstance(exc, MemoryError):
+                raise exc from None
+            failure = Failure("Error: out of memory (starting the interpreter)", EXIT_LIMIT)
         if failure is None:
             raise
         return _say(failure)

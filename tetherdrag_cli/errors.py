@@ -35,6 +35,11 @@ class InputError(TetherDragError):
         super().__init__(where + message)
 
 
+class ResourceLimitError(TetherDragError):
+    """A resource limit of the process (open files, memory, processes: ``ulimit``) is too small for
+    what was asked, found before the work began. The CLI says it in one line, exit code 3."""
+
+
 class FrameUndefinedError(TetherDragError):
     """The note's tether frame (section 2.1) is undefined: the tether is parallel to y."""
 

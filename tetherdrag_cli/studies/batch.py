@@ -19,6 +19,7 @@ input tally live in :mod:`~tetherdrag_cli.studies.batch_inputs` (importable from
 
 from __future__ import annotations
 
+import errno
 import functools
 import os
 import signal
@@ -37,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..errors import InputError, TetherDragError
+from ..errors import InputError, ResourceLimitError, TetherDragError
 from ..io.case import Case
 from ..io.hdf5_codec import use_compiled_shuffle
 from ..io.hdf5io import (
@@ -364,12 +365,48 @@ def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
     return compute_chunk(states, _WORKER["environment"], _WORKER["options"])
 
 
+#: File descriptors of a pool of worker processes (``ProcessPoolExecutor``'s two queues and
+#: its wake-up pipe), of each worker (two pipes), and those the run opens beside them (the state
+#: file, the result file, a worker's kernel cache), measured on Linux with Python 3.11.
+POOL_FILES, FILES_PER_WORKER, RUN_FILES = 6, 2, 4
+
+
+def _require_open_files(workers: int) -> None:
+    """Refuse, before any work, a number of workers that the open-file limit (``ulimit -n``)
+    cannot hold (:data:`POOL_FILES`...): one line naming the limit and the workers that fit,
+    instead of a worker that dies or a result file that cannot be created half-way.
+
+    Where the limit or the open descriptors are unknown (not Linux), nothing is checked.
+    """
+    import resource
+
+    soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    if soft == resource.RLIM_INFINITY:
+        return
+    try:  # the descriptors below the limit (a new one takes the lowest free number)
+        used = sum(1 for name in os.listdir("/proc/self/fd") if int(name) < soft) - 1  # listdir's own
+    except OSError as exc:
+        if exc.errno not in (errno.EMFILE, errno.ENFILE):
+            return
+        used = soft
+    needed = used + POOL_FILES + FILES_PER_WORKER * workers + RUN_FILES
+    if needed > soft:
+        fit = (soft - used - POOL_FILES - RUN_FILES) // FILES_PER_WORKER
+        instead = f"--workers {fit}" if fit >= 2 else "--workers 1 (no worker processes)"
+        raise ResourceLimitError(
+            f"too many open files: {workers} worker processes need about {needed} open files and the "
+            f"open-file limit (ulimit -n) is {soft}; raise it or use {instead}"
+        )
+
+
 def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecutor:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     from ..physics.fast import kernel_name
     from ..system.compiled import say_untested_versions
+
+    _require_open_files(options.workers)
 
     # fork: workers start with this process's imports (numpy, h5py); spawn elsewhere.
     method = "fork" if sys.platform.startswith("linux") else "spawn"
