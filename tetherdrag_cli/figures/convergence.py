@@ -24,6 +24,7 @@ from ..errors import InputError
 from ..io.outputs import Transaction, atomic_file
 from ..physics.models import QUANTITIES
 from ..studies.convergence import Convergence
+from . import matplotlib_defaults
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -442,6 +443,7 @@ def convergence_figure(
     """
     import textwrap
 
+    matplotlib_defaults()
     from matplotlib.figure import Figure
 
     if not results:

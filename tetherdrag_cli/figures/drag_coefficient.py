@@ -14,15 +14,14 @@ from numpy.typing import NDArray
 
 from ..physics.drag_coefficient import EXPERIMENTAL_DATA, CorrelationCurve
 from ..physics.laws import CrossflowLaw, LocalFlow, NoteLaw
+from . import matplotlib_defaults
 
 #: Reynolds numbers of tethers of airborne wind energy systems (physics notes: about 1e3 to 1e5).
 TETHER_REYNOLDS = (1e3, 1e5)
 
 
 def _pyplot() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only, no display
+    matplotlib_defaults()  # files only, no display; matplotlib's own style
     import matplotlib.pyplot as plt
 
     return plt

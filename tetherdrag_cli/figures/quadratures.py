@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..studies.quadratures import QuadratureComparison
+from . import matplotlib_defaults
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -32,6 +33,7 @@ def quadrature_figure(results: Sequence[tuple[str, QuadratureComparison]], colum
     are checked against), rows the convergence study marks 'at floor' drawn hollow, and each
     tolerance a dotted line with the cheapest rule named.
     """
+    matplotlib_defaults()
     from matplotlib.figure import Figure
 
     count = len(results)

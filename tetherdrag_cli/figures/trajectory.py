@@ -15,6 +15,7 @@ import numpy as np
 from ..io.awebox_csv import Trajectory
 from ..io.outputs import Transaction, atomic_file
 from ..studies.trajectory import ORBIT_QUANTITIES, SegmentAnalysis
+from . import matplotlib_defaults
 
 #: Colours and line styles of the models, the same in every figure.
 STYLE = {
@@ -27,6 +28,7 @@ LABELS = {"upper": "upper node F_u", "lower": "lower node F_l", "total": "total 
 
 
 def _figure(width: float, height: float) -> Any:
+    matplotlib_defaults()
     from matplotlib.figure import Figure
 
     return Figure(figsize=(width, height), layout="constrained")
