@@ -171,8 +171,9 @@ def _reserve_standard_fds() -> set[int]:
 
 
 def _escaping(stream: Any) -> Any:
-    """``stream`` writing what its encoding cannot hold as backslash escapes (not failing)."""
-    if isinstance(stream, io.TextIOWrapper) and stream.errors == "strict":
+    """``stream`` writing what its encoding cannot hold as backslash escapes (not failing), as
+    Python's stderr does; ``surrogateescape`` (the C locale's) fails on characters too."""
+    if isinstance(stream, io.TextIOWrapper) and stream.errors in ("strict", "surrogateescape"):
         try:
             stream.reconfigure(errors="backslashreplace")
         except (ValueError, OSError):  # pragma: no cover - a stream that cannot be reconfigured
