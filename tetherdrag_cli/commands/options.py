@@ -76,8 +76,11 @@ def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def emit_json(payload: Any) -> None:
-    """Write machine output on stdout: strict JSON (no NaN), nothing else."""
+    """Write machine output on stdout: strict JSON (no NaN), nothing else. Flushed at once, so
+    that a stdout that cannot be written fails here, before the command's files are renamed
+    into place (``commands/streams.py``), not at the interpreter's exit."""
     sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    sys.stdout.flush()
 
 
 def json_option(text: str = "Print JSON on stdout and nothing else.") -> Decorator:
