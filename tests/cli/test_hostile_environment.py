@@ -412,3 +412,43 @@ def test_an_error_of_the_program_keeps_its_traceback() -> None:
     from tetherdrag_cli.cli import failure_of
 
     assert failure_of(ZeroDivisionError("division by zero")) is None
+
+
+def test_workers_beyond_the_open_file_limit_are_refused_before_any_work(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Issue 26: "`ulimit -n 20` with `-j 4`": the check of ``studies.batch`` itself, in this
+    process: the workers that fit are named, and no limit means no check."""
+    from tetherdrag_cli.errors import ResourceLimitError
+    from tetherdrag_cli.studies import batch
+
+    # Descriptors 0, 1, 2 open (and the one listing them): 3 workers need 3 + 6 + 2 * 3 + 4 = 19.
+    monkeypatch.setattr(os, "listdir", lambda path: ["0", "1", "2", "3"])
+    monkeypatch.setattr(resource, "getrlimit", lambda kind: (19, resource.RLIM_INFINITY))
+    batch._require_open_files(3)
+    with pytest.raises(
+        ResourceLimitError, match=r"4 worker processes need about 21 .* is 19; .* --workers 3$"
+    ):
+        batch._require_open_files(4)
+    monkeypatch.setattr(resource, "getrlimit", lambda kind: (resource.RLIM_INFINITY,) * 2)
+    batch._require_open_files(256)
+
+
+def test_a_worker_at_its_cpu_limit_tells_its_parent(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 26: "`ulimit -t 3` on `batch --reference`": a worker's SIGXCPU goes to its parent,
+    which says it (one line, 152), and the worker ends at once with 152."""
+    import signal
+
+    from tetherdrag_cli.studies import batch
+
+    calls: list[tuple[str, int, int]] = []
+    monkeypatch.setattr(os, "kill", lambda pid, signum: calls.append(("kill", pid, signum)))
+
+    def end(code: int) -> None:
+        calls.append(("exit", code, 0))
+        raise SystemExit(code)
+
+    monkeypatch.setattr(os, "_exit", end)
+    with pytest.raises(SystemExit):
+        batch._worker_cpu_limit(4321, signal.SIGXCPU, None)
+    assert calls == [("kill", 4321, signal.SIGXCPU), ("exit", EXIT_CPU_LIMIT, 0)]
