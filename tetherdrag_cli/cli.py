@@ -18,6 +18,7 @@ from __future__ import annotations
 import errno
 import os
 import re
+import signal
 import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -132,12 +133,16 @@ def prepare_process() -> None:
     """Set the process up for its environment and limits, before any command runs.
 
     The standard streams are guarded (:func:`~tetherdrag_cli.commands.streams.guard_streams`),
-    malloc is tuned (:func:`keep_freed_memory`), OpenBLAS runs one thread unless told
-    otherwise, matplotlib draws with Agg, and under a CPU time limit SIGXCPU is handled.
+    SIGXFSZ is ignored (a write beyond ``ulimit -f`` fails with EFBIG, reported like a full
+    disk, instead of killing the process), malloc is tuned (:func:`keep_freed_memory`),
+    OpenBLAS runs one thread unless told otherwise, matplotlib draws with Agg, and under a CPU
+    time limit SIGXCPU is handled.
     """
     from .commands.streams import guard_streams
 
     guard_streams()
+    if hasattr(signal, "SIGXFSZ"):  # a file-size limit (ulimit -f): a write fails (EFBIG), said
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # as any failure to write, not a silent kill
     keep_freed_memory()
     os.environ.setdefault(*BLAS_THREADS)  # before numpy is imported (read when OpenBLAS loads)
     os.environ[MATPLOTLIB_BACKEND[0]] = MATPLOTLIB_BACKEND[1]

@@ -167,6 +167,25 @@ def test_class_stdout_pipe_closed_by_its_reader_exits_quietly_141(args: list[str
     assert proc.stderr == ""
 
 
+@pytest.mark.parametrize("unbuffered", ["", "1"], ids=["buffered", "PYTHONUNBUFFERED"])
+def test_class_stdout_beyond_the_file_size_limit_is_one_line(unbuffered: str, tmp_path: Path) -> None:
+    """Issue 26: "stdout on `/dev/full` or closed": stdout redirected to a file under ``ulimit -f``
+    was killed by SIGXFSZ without a word, and with PYTHONUNBUFFERED the rest of a short write was
+    dropped and the command exited 0 with a truncated file. Now: one line, exit code 2."""
+    out = tmp_path / "out.json"
+
+    def redirected_and_limited() -> None:
+        fd = os.open(out, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(fd, 1)
+        os.close(fd)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))
+
+    env = {"PYTHONUNBUFFERED": unbuffered}
+    proc = run_process("cd", "--json", cwd=tmp_path, env=env, preexec=redirected_and_limited, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert one_line(proc.stderr) == "Error: stdout: cannot write (File too large); the output is incomplete"
+
+
 def test_class_stderr_that_cannot_be_written_keeps_the_exit_code(tmp_path: Path) -> None:
     """Issue 26 ("one line and the right exit code wanted"): a message that cannot be written
     to stderr (``2> /dev/full``) is lost, not turned into a traceback that cannot be written
@@ -276,8 +295,9 @@ lines.linewidth: not-a-number
         {"MPLBACKEND": "nonexistent"},
         {"MPLCONFIGDIR": "/proc/no-such-directory", "HOME": "/nonexistent"},
         {"matplotlibrc": HOSTILE_MATPLOTLIBRC},
+        {"matplotlibrc": "FIFO", "MATPLOTLIBRC": "/dev/zero"},
     ],
-    ids=["MPLBACKEND", "MPLCONFIGDIR", "matplotlibrc"],
+    ids=["MPLBACKEND", "MPLCONFIGDIR", "matplotlibrc", "matplotlibrc-FIFO"],
 )
 def test_class_matplotlib_environment_does_not_break_figures(
     environment: dict[str, str], tmp_path: Path
@@ -285,10 +305,13 @@ def test_class_matplotlib_environment_does_not_break_figures(
     """Issue 26: "`MPLBACKEND=nonexistent`" (a traceback from every command that draws), and its
     class: an unwritable MPLCONFIGDIR, no usable HOME, a matplotlibrc in the working directory
     whose values break drawing (LaTeX that is not installed, an empty colour cycle, a dpi of a
-    million). Figures are drawn by Agg with matplotlib's own defaults: one line, "wrote"."""
+    million), and one that is a FIFO or /dev/zero (read for ever). Figures are drawn by Agg with
+    matplotlib's own defaults: one line, "wrote"."""
     env = dict(environment)
     rc = env.pop("matplotlibrc", None)
-    if rc is not None:
+    if rc == "FIFO":
+        os.mkfifo(tmp_path / "matplotlibrc")
+    elif rc is not None:
         (tmp_path / "matplotlibrc").write_text(rc)
     proc = run_process("cd", "--plot", "cd.png", cwd=tmp_path, env=env, timeout=60)
     assert proc.returncode == 0, proc.stderr

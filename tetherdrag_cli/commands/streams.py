@@ -18,6 +18,8 @@
   receives what a library prints) and is a stream whose first write fails with EBADF.
 - Text the stream's encoding cannot hold (``PYTHONIOENCODING=ascii``, ``LC_ALL=C`` without
   UTF-8 mode) is written with backslash escapes (``\\u03b5``) instead of failing.
+- An unbuffered stdout (``PYTHONUNBUFFERED``) gets a buffer, flushed after each write: Python's
+  own dropped the rest of a short write (``ulimit -f``) and the command exited 0.
 """
 
 from __future__ import annotations
@@ -70,10 +72,20 @@ class GuardedStream:
     closed_error : OSError, optional
         The stream was closed when the process started: the first write that is not empty
         fails with this error.
+    flush_each : bool
+        Flush after each write (the stream was unbuffered).
     """
 
-    def __init__(self, stream: Any, name: str, fatal: bool, closed_error: OSError | None = None) -> None:
+    def __init__(
+        self,
+        stream: Any,
+        name: str,
+        fatal: bool,
+        closed_error: OSError | None = None,
+        flush_each: bool = False,
+    ) -> None:
         self._stream = stream
+        self._flush_each = flush_each
         self._name = name
         self._fatal = fatal
         self._closed_error = closed_error
@@ -121,7 +133,10 @@ class GuardedStream:
             self._fail(self._closed_error)
             return len(data)
         try:
-            return int(self._stream.write(data))
+            written = int(self._stream.write(data))
+            if self._flush_each:
+                self._stream.flush()
+            return written
         except OSError as exc:
             if data:  # an empty write loses nothing (/dev/full fails even that; click tries it)
                 self._fail(exc)
@@ -170,15 +185,33 @@ def _reserve_standard_fds() -> set[int]:
     return missing
 
 
-def _escaping(stream: Any) -> Any:
-    """``stream`` writing what its encoding cannot hold as backslash escapes (not failing), as
-    Python's stderr does; ``surrogateescape`` (the C locale's) fails on characters too."""
-    if isinstance(stream, io.TextIOWrapper) and stream.errors in ("strict", "surrogateescape"):
-        try:
-            stream.reconfigure(errors="backslashreplace")
-        except (ValueError, OSError):  # pragma: no cover - a stream that cannot be reconfigured
-            pass
-    return stream
+def _prepared(stream: Any) -> tuple[Any, bool]:
+    """``stream`` made ready to be guarded, and whether each write is to be flushed.
+
+    What its encoding cannot hold is written as backslash escapes (not failing), as Python's
+    stderr does (``surrogateescape``, the C locale's, fails on characters too). A stream
+    without a buffer (``PYTHONUNBUFFERED``, ``python -u``) lost the rest of a short write (at
+    ``ulimit -f``, on a full disk) without a word: it gets a buffer that writes everything or
+    fails, flushed after each write as before.
+    """
+    if not isinstance(stream, io.TextIOWrapper):
+        return stream, False
+    errors = "backslashreplace" if stream.errors in ("strict", "surrogateescape") else stream.errors
+    if isinstance(stream.buffer, io.RawIOBase):
+        stream.flush()
+        rebuilt = io.TextIOWrapper(
+            io.BufferedWriter(stream.buffer),
+            encoding=stream.encoding,
+            errors=errors,
+            line_buffering=stream.line_buffering,
+            write_through=True,
+        )
+        return rebuilt, True
+    try:
+        stream.reconfigure(errors=errors)
+    except (ValueError, OSError):  # pragma: no cover - a stream that cannot be reconfigured
+        pass
+    return stream, False
 
 
 def _guard(stream: Any, fd: int, name: str, fatal: bool, missing: set[int]) -> Any:
@@ -188,7 +221,8 @@ def _guard(stream: Any, fd: int, name: str, fatal: bool, missing: set[int]) -> A
         closed = OSError(errno.EBADF, os.strerror(errno.EBADF))
         null = io.TextIOWrapper(io.FileIO(os.devnull, "w"), encoding="utf-8", errors="backslashreplace")
         return GuardedStream(null, name, fatal, closed_error=closed)
-    return GuardedStream(_escaping(stream), name, fatal)
+    prepared, flush_each = _prepared(stream)
+    return GuardedStream(prepared, name, fatal, flush_each=flush_each)
 
 
 def stream_failure() -> StreamFailure | None:
