@@ -437,6 +437,30 @@ def test_an_error_of_the_program_keeps_its_traceback() -> None:
     assert failure_of(ZeroDivisionError("division by zero")) is None
 
 
+def test_cpu_limit_in_a_command_without_handlers_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 26: "`ulimit -t 3` on `batch --reference`", for a command with no signal handling of
+    its own (SIGTERM's handler the default): SIGXCPU raises ``Interrupted`` all the same, and the
+    command group ends it in one line and 152 (click said "Aborted!", exit code 1)."""
+    import signal
+
+    import click
+    from click.testing import CliRunner
+
+    from tetherdrag_cli.commands import export as export_module
+    from tetherdrag_cli.commands.group import cli
+    from tetherdrag_cli.commands.interrupts import cpu_limit_reached
+
+    @click.command()
+    def stuck() -> None:
+        cpu_limit_reached(signal.SIGXCPU, None)
+
+    monkeypatch.setattr(export_module, "export", stuck)
+    monkeypatch.setattr(signal, "getsignal", lambda signum: signal.SIG_DFL)
+    result = CliRunner().invoke(cli, ["export"])
+    assert result.exit_code == EXIT_CPU_LIMIT
+    assert one_line(result.stderr) == "CPU time limit reached (ulimit -t)"
+
+
 def test_workers_beyond_the_open_file_limit_are_refused_before_any_work(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:

@@ -40,7 +40,9 @@ class LazyGroup(click.Group):
     """A group whose commands live in their own modules, imported when used or listed.
 
     A misspelt command name gets a suggestion (``tetherdrag evalute``: did you mean
-    'evaluate'?), and every usage error, of the group or of a command, is one line.
+    'evaluate'?), and every usage error, of the group or of a command, is one line. An
+    interrupt that a command does not handle itself (SIGINT, or SIGXCPU: the CPU time limit)
+    is one line and ``128 + signal`` too (:mod:`~tetherdrag_cli.commands.interrupts`).
     """
 
     def make_context(
@@ -56,6 +58,10 @@ class LazyGroup(click.Group):
             return super().invoke(ctx)
         except click.UsageError as exc:
             raise _one_line(exc) from None
+        except KeyboardInterrupt as exc:  # a command without its own handling (click: "Aborted!", 1)
+            from .interrupts import exit_interrupted
+
+            exit_interrupted(exc, [])
 
     def resolve_command(
         self, ctx: click.Context, args: list[str]

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import os
 import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -93,15 +92,13 @@ def exit_interrupted(exc: BaseException, outputs: Sequence[str]) -> None:
 
 def cpu_limit_reached(signum: int, frame: Any) -> None:
     """The handler of SIGXCPU: whatever SIGTERM's handler is now, called with SIGXCPU (see the
-    module); without one (no command running), the line and exit code 152 at once."""
+    module); without one (no command of this module's running), :class:`Interrupted` all the
+    same, which the command group (or the top level) ends in the line and exit code 152."""
     handler = signal.getsignal(signal.SIGTERM)
     if callable(handler) and handler is not cpu_limit_reached:
         handler(signum, frame)
         return
-    with contextlib.suppress(Exception):
-        sys.stderr.write(interrupted_message([], signum) + "\n")
-        sys.stderr.flush()
-    os._exit(128 + signum)
+    raise Interrupted(signum)
 
 
 def watch_cpu_limit() -> bool:
