@@ -215,11 +215,11 @@ def _is_memory(exc: BaseException) -> bool:
         return True
     if isinstance(exc, ImportError | OSError) and any(t in text for t in MAPPING_FAILURES):
         return True
-    # Under an address-space limit, anything else unexpected (a library that did not load, an
-    # interpreter error) is most likely the limit: said as such, not as a traceback. An error
-    # of the system with its errno (a file's) is itself.
-    system_error = isinstance(exc, OSError) and exc.errno is not None
-    return address_space_limit() is not None and not system_error
+    # Under an address-space limit, what fails to load (a library: ImportError, or llvmlite's
+    # OSError without an errno) and the interpreter's own errors are most likely the limit. An
+    # error of the program (ValueError...) is not: its traceback is a bug report.
+    loading = isinstance(exc, ImportError | SystemError) or (isinstance(exc, OSError) and exc.errno is None)
+    return address_space_limit() is not None and loading
 
 
 def _os_failure(exc: OSError) -> Failure:

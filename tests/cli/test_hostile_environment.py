@@ -425,16 +425,13 @@ def test_class_errors_of_the_process_reach_the_top_as_one_line(
     assert failure.line.startswith(line) and "\n" not in failure.line and failure.code == code
 
 
-@pytest.mark.skipif(
-    resource.getrlimit(resource.RLIMIT_AS)[0] != resource.RLIM_INFINITY,
-    reason="under ulimit -v anything unexpected is said as the limit",
-)
 def test_an_error_of_the_program_keeps_its_traceback() -> None:
-    """A bug is not hidden as an environment problem: without a limit, ``failure_of`` leaves
-    an exception of the program alone (the top level raises it again)."""
+    """A bug is not hidden as an environment problem, with or without ``ulimit -v``:
+    ``failure_of`` leaves an exception of the program alone (the top level raises it again)."""
     from tetherdrag_cli.cli import failure_of
 
     assert failure_of(ZeroDivisionError("division by zero")) is None
+    assert failure_of(ValueError("a bug")) is None
 
 
 def test_cpu_limit_in_a_command_without_handlers_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
