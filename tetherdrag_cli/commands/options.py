@@ -87,7 +87,9 @@ def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def emit_json(payload: Any) -> None:
-    """Write machine output on stdout: strict JSON (no NaN), nothing else.
+    """Write machine output on stdout: strict JSON (no NaN), nothing else. Flushed at once, so
+    that a stdout that cannot be written fails here, before the command's files are renamed
+    into place (``commands/streams.py``), not at the interpreter's exit.
 
     Every string (a case name, a file name, a message) goes through the sanitiser
     (:func:`~tetherdrag_cli.errors.printable`), as on the terminal: a control character is the
@@ -95,6 +97,7 @@ def emit_json(payload: Any) -> None:
     as text, never a lone surrogate that a strict JSON reader refuses.
     """
     sys.stdout.write(json.dumps(_printable_strings(payload), indent=2, allow_nan=False) + "\n")
+    sys.stdout.flush()
 
 
 def _printable_strings(value: Any) -> Any:

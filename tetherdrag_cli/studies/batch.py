@@ -19,6 +19,7 @@ input tally live in :mod:`~tetherdrag_cli.studies.batch_inputs` (importable from
 
 from __future__ import annotations
 
+import errno
 import functools
 import os
 import signal
@@ -37,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import __version__
-from ..errors import InputError, TetherDragError, printable
+from ..errors import InputError, ResourceLimitError, TetherDragError, printable
 from ..io.case import Case
 from ..io.hdf5_codec import use_compiled_shuffle
 from ..io.hdf5io import (
@@ -338,6 +339,8 @@ def _init_worker(environment: Environment, options: BatchOptions, parent: int) -
             ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):  # pragma: no cover - no prctl: the watcher suffices
             pass
+    if hasattr(signal, "SIGXCPU"):  # the CPU time limit (ulimit -t), inherited: the parent says it
+        signal.signal(signal.SIGXCPU, functools.partial(_worker_cpu_limit, parent))
     if os.getppid() != parent:  # the parent died before the hook was set
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -348,8 +351,52 @@ def _init_worker(environment: Environment, options: BatchOptions, parent: int) -
     warm_up(environment)
 
 
+def _worker_cpu_limit(parent: int, signum: int, frame: Any) -> None:
+    """A worker at its CPU time limit (each process has its own, inherited: ``ulimit -t``) passes
+    the signal to its parent, which handles it as its own (one line, exit code 152, nothing
+    written), and ends at once."""
+    try:
+        os.kill(parent, signum)
+    finally:
+        os._exit(128 + signum)
+
+
 def _worker_chunk(states: SegmentStates) -> dict[str, NDArray[Any]]:
     return compute_chunk(states, _WORKER["environment"], _WORKER["options"])
+
+
+#: File descriptors of a pool of worker processes (``ProcessPoolExecutor``'s two queues and
+#: its wake-up pipe), of each worker (two pipes), and those the run opens beside them (the state
+#: file, the result file, a worker's kernel cache), measured on Linux with Python 3.11.
+POOL_FILES, FILES_PER_WORKER, RUN_FILES = 6, 2, 4
+
+
+def _require_open_files(workers: int) -> None:
+    """Refuse, before any work, a number of workers that the open-file limit (``ulimit -n``)
+    cannot hold (:data:`POOL_FILES`...): one line naming the limit and the workers that fit,
+    instead of a worker that dies or a result file that cannot be created half-way.
+
+    Where the limit or the open descriptors are unknown (not Linux), nothing is checked.
+    """
+    import resource
+
+    soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    if soft == resource.RLIM_INFINITY:
+        return
+    try:  # the descriptors below the limit (a new one takes the lowest free number)
+        used = sum(1 for name in os.listdir("/proc/self/fd") if int(name) < soft) - 1  # listdir's own
+    except OSError as exc:
+        if exc.errno not in (errno.EMFILE, errno.ENFILE):
+            return
+        used = soft
+    needed = used + POOL_FILES + FILES_PER_WORKER * workers + RUN_FILES
+    if needed > soft:
+        fit = (soft - used - POOL_FILES - RUN_FILES) // FILES_PER_WORKER
+        instead = f"--workers {fit}" if fit >= 2 else "--workers 1 (no worker processes)"
+        raise ResourceLimitError(
+            f"too many open files: {workers} worker processes need about {needed} open files and the "
+            f"open-file limit (ulimit -n) is {soft}; raise it or use {instead}"
+        )
 
 
 def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecutor:
@@ -358,6 +405,8 @@ def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecuto
 
     from ..physics.fast import kernel_name
     from ..system.compiled import say_untested_versions
+
+    _require_open_files(options.workers)
 
     # fork: workers start with this process's imports (numpy, h5py); spawn elsewhere.
     method = "fork" if sys.platform.startswith("linux") else "spawn"
@@ -483,6 +532,7 @@ def run_batch(
         m, kernel, sink = _stream(states_path, case, out_path, options, command_line, progress, computation)
         finished = True
     except BrokenExecutor as exc:
+        computation.check()  # a worker at the CPU time limit signalled this process before it ended
         raise _worker_died(exc, out_path) from None
     finally:
         computation.close(finished)
