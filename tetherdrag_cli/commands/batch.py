@@ -333,14 +333,14 @@ def _run(
     strict: bool,
 ) -> None:
     """The batch itself: inputs checked, :func:`~tetherdrag_cli.studies.batch.run_batch`, summary."""
-    from ..io.case import load_case
+    from ..io.case import load_case_file
     from ..io.outputs import check_output, refuse_aliases
     from ..studies.batch import options_for
 
     _require_regular(states)
     refuse_aliases([("--out", out)], [("STATES", states), ("--case", template)])
     target = check_output(out, "--out")
-    case = load_case(template, require_segment=False)
+    case = load_case_file(template, require_segment=False)
     refuse_aliases([("--out", out)], case_inputs("--case", [case]))  # and the files it refers to
     options = options_for(case, **overrides)
     _prepare_output(target)

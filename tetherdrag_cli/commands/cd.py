@@ -10,6 +10,8 @@ import click
 from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
+    REYNOLDS_RANGE,
+    SMOOTHING_RANGE,
     FiniteFloatRange,
     LazyChoice,
     case_inputs,
@@ -118,7 +120,7 @@ def _print_table(table_re: Any, table: list[Any]) -> None:
 )
 @click.option(
     "--smoothing",
-    type=FiniteFloatRange(min=0.0, min_open=True),
+    type=FiniteFloatRange(*SMOOTHING_RANGE),
     default=0.1,
     show_default=True,
     help="Step width in log10(Re) of awebox-piecewise (awebox's reynolds_smoothing).",
@@ -126,7 +128,7 @@ def _print_table(table_re: Any, table: list[Any]) -> None:
 @click.option(
     "--range",
     "re_range",
-    type=(FiniteFloatRange(min=0.0, min_open=True), FiniteFloatRange(min=0.0, min_open=True)),
+    type=(FiniteFloatRange(*REYNOLDS_RANGE), FiniteFloatRange(*REYNOLDS_RANGE)),
     default=(1.0, 1e7),
     show_default=True,
     metavar="LOW HIGH",

@@ -13,6 +13,8 @@ import click
 from .interrupts import interruptible
 from .options import (
     INPUT_FILE,
+    PLOT_WIDTH_RANGE,
+    FiniteFloatRange,
     InputFailure,
     case_inputs,
     exit_if_strict,
@@ -88,10 +90,10 @@ def _figure_files(cases: Sequence[Case], directory: str, fmt: str) -> list[Path]
 @click.option(
     "--plot-width",
     metavar="IN",
-    type=click.FloatRange(2.0, 40.0),
+    type=FiniteFloatRange(*PLOT_WIDTH_RANGE),
     default=None,
     help="Figure width in inches; 3.5 or less lays a panel out for a journal column "
-    "(legend below, smaller type). Default 10 per panel.",
+    "(legend below, smaller type), as does any width under 5.5 per panel. Default 10 per panel.",
 )
 @click.option(
     "--plot-format",

@@ -44,14 +44,14 @@ def export(
       tetherdrag export cases/crosswind-main-tether.toml --out drag.casadi
       tetherdrag export cases/crosswind-main-tether.toml --out drag.casadi -q graded -n 8 --rule lever
     """
-    from ..io.case import load_case
+    from ..io.case import load_case_file
     from ..io.outputs import check_output, refuse_aliases
     from ..studies.export import MissingDependency, export_case
     from .console import make_console
 
     refuse_aliases([("--out", out)], [("CASE", case)])
     check_output(out, "--out")
-    loaded = load_case(case)
+    loaded = load_case_file(case)
     refuse_aliases([("--out", out)], case_inputs("CASE", [loaded]))  # and its wind file
     try:
         summary = export_case(loaded, out, fmt, quadrature[0] if quadrature else None, elements, rule)

@@ -52,6 +52,15 @@ class FiniteFloatRange(click.FloatRange):
             raise InputFailure(f"{name}: {exc.message}") from None
 
 
+#: Reynolds numbers ``cd --range`` accepts: those of a case's C_D table (``[drag] points`` in
+#: ``io.case.RANGES``; repeated so that ``--help`` needs no numpy, a test checks they agree).
+REYNOLDS_RANGE = (1e-6, 1e12)
+#: Step widths in log10(Re) ``cd --smoothing`` accepts: those of ``[drag] smoothing``.
+SMOOTHING_RANGE = (1e-6, 10.0)
+#: Figure widths [in] ``--plot-width`` accepts (``figures.convergence.MIN_WIDTH`` and up).
+PLOT_WIDTH_RANGE = (3.0, 40.0)
+
+
 #: The type of every input file argument: no check by click (whose "is a directory" is a usage
 #: error of several lines); the readers refuse what is not a regular file, in one line.
 INPUT_FILE = click.Path(dir_okay=True, file_okay=True)

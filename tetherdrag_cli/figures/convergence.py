@@ -399,6 +399,12 @@ def _power_of_two_locator(first: float, last: float, step: int = 2) -> Any:
 
 #: A journal's column width [in].
 COLUMN_WIDTH = 3.5
+#: The narrowest panel [in] that holds its legend beside the plot (matplotlib's constrained
+#: layout collapses the axes below it, with a warning): a narrower figure gets fewer panels per
+#: row, and below it one panel per row with the legend under it, as at ``COLUMN_WIDTH``.
+WIDE_PANEL_WIDTH = 5.5
+#: The narrowest figure [in] whose panel the layout still fits (``--plot-width``'s lower bound).
+MIN_WIDTH = 3.0
 
 
 def convergence_figure(
@@ -419,8 +425,10 @@ def convergence_figure(
         The cases' descriptions, added to the titles; the conditions (rule, epsilon, L, the
         predicted order's cause) go in a smaller subtitle.
     width : float, optional
-        Width of the figure [in]; at ``COLUMN_WIDTH`` or less, one panel per row with its legend
-        below it, in smaller type (a journal column). Default: 9 in per panel.
+        Width of the figure [in], at least ``MIN_WIDTH``; at ``COLUMN_WIDTH`` or less, one panel
+        per row with its legend below it, in smaller type (a journal column); as many panels per
+        row (up to ``columns``) as are ``WIDE_PANEL_WIDTH`` wide, the legend beside each, else
+        one per row with the legend below. Default: 10 in per panel.
 
     Returns
     -------
@@ -451,8 +459,10 @@ def convergence_figure(
             raise ValueError(
                 f"{name}: the errors are undefined (the reference drag is zero): nothing to plot"
             )
-    small = width is not None and width <= COLUMN_WIDTH + 1e-9
-    cols = 1 if small else min(columns, len(results))
+    cols = min(columns, len(results))
+    if width is not None:
+        cols = max(1, min(cols, math.floor(width / WIDE_PANEL_WIDTH + 1e-9)))
+    small = width is not None and (width <= COLUMN_WIDTH + 1e-9 or width / cols < WIDE_PANEL_WIDTH - 1e-9)
     rows = math.ceil(len(results) / cols)
     w = width if width is not None else 10.0 * cols
     fig = Figure(figsize=(w, (5.6 if small else 5.0) * rows), layout="constrained")

@@ -37,6 +37,7 @@ from ..physics.registry import non_negative, positive
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
 from .inputs import MAX_CASE_BYTES, read_input_text
+from .toml_limits import MAX_TOML_DEPTH, check_document, check_toml_text
 
 #: Default number of elements of 'multi' when ``[models] elements`` is absent.
 DEFAULT_ELEMENTS = 10
@@ -46,8 +47,6 @@ MAX_ELEMENTS = 1_000_000
 DEFAULT_EPSILON = 1e-6
 #: Most points accepted in a wind table or a C_D table (inline or in a file).
 MAX_TABLE_POINTS = 100_000
-#: Deepest nesting of tables and arrays accepted in a case file (a case needs 3).
-MAX_TOML_DEPTH = 32
 
 
 @dataclass(frozen=True)
@@ -411,29 +410,24 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     text = read_input_text(path, "a case file", MAX_CASE_BYTES)
     if not text.strip():
         raise InputError(source, "", "file is empty")
+    return parse_toml(text, source)
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """Parse TOML ``text`` from ``source``, its size bounded first
+    (:func:`~tetherdrag_cli.io.toml_limits.check_toml_text`); every failure an :class:`InputError`."""
+    check_toml_text(text, source)
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(source, "", f"invalid TOML: {exc}") from None
-    except RecursionError:
+    except ValueError as exc:  # Python's limit on the digits of an integer (4300 by default)
+        raise InputError(
+            source, "", f"an integer too long to read ({str(exc).split(':')[0].lower()}), "
+            "far beyond the range of a number"
+        ) from None  # fmt: skip
+    except RecursionError:  # pragma: no cover - the nesting is bounded before
         raise InputError(source, "", f"nested too deeply (at most {MAX_TOML_DEPTH} levels)") from None
-    if _depth(data) > MAX_TOML_DEPTH:
-        raise InputError(source, "", f"nested too deeply (at most {MAX_TOML_DEPTH} levels)")
-    return data
-
-
-def _depth(data: Any) -> int:
-    """Nesting depth of parsed TOML (tables and arrays), without recursion."""
-    deepest = 0
-    stack = [(data, 1)]
-    while stack:
-        value, level = stack.pop()
-        deepest = max(deepest, level)
-        if isinstance(value, dict):
-            stack.extend((v, level + 1) for v in value.values())
-        elif isinstance(value, list):
-            stack.extend((v, level + 1) for v in value)
-    return deepest - 1
 
 
 def _node(table: _Table, key: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -573,6 +567,7 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     InputError
         On the first problem found, naming ``source`` and the key.
     """
+    check_document(data, source)
     top = _Table(source, "", data)
     top.misspelt_first(TOP_LEVEL)
     name = top.string("name", Path(source).stem)
@@ -667,12 +662,30 @@ def load_case(source: str | Path | Mapping[str, Any], require_segment: bool = Tr
     if isinstance(source, Mapping):
         return case_from_dict(dict(source), "<dict>", require_segment)
     if isinstance(source, str) and _is_toml_text(source):
-        try:
-            data = tomllib.loads(source)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError("<string>", "", f"invalid TOML: {exc}") from None
-        return case_from_dict(data, "<string>", require_segment)
-    return case_from_dict(read_toml(source), str(source), require_segment)
+        return case_from_dict(parse_toml(source, "<string>"), "<string>", require_segment)
+    return load_case_file(source, require_segment)
+
+
+def load_case_file(path: str | Path, require_segment: bool = True) -> Case:
+    """Read and validate the case file ``path``: always a file name, never TOML text (a command's
+    argument ``a=b.toml`` that does not exist is ``file not found``, not a TOML error).
+
+    Raises
+    ------
+    InputError
+        On the first problem found, naming the file and the key.
+
+    Examples
+    --------
+    >>> load_case_file("cases/note-worked-example.toml").n_elements
+    4
+    >>> try:
+    ...     load_case_file("no = such.toml")
+    ... except InputError as exc:
+    ...     print(exc)
+    no = such.toml: file not found
+    """
+    return case_from_dict(read_toml(path), str(path), require_segment)
 
 
 def _is_toml_text(text: str) -> bool:
@@ -685,12 +698,13 @@ def _is_toml_text(text: str) -> bool:
         return True
 
 
-def load_cases(paths: list[str], require_segment: bool = True) -> list[Case]:
-    """Read and validate every case before any is computed; raise on the first bad one.
+def load_cases(paths: Sequence[str | Path], require_segment: bool = True) -> list[Case]:
+    """Read and validate every case file (:func:`load_case_file`: names of files, never TOML
+    text) before any is computed; raise on the first bad one.
 
     Examples
     --------
     >>> [c.name for c in load_cases(["cases/note-worked-example.toml", "cases/near-parallel-tether.toml"])]
     ['note-worked-example', 'near-parallel-tether']
     """
-    return [load_case(p, require_segment) for p in paths]
+    return [load_case_file(p, require_segment) for p in paths]

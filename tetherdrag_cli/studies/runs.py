@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..io.awebox_csv import Trajectory, read_awebox_csv
-from ..io.case import Case, load_case
+from ..io.case import Case, load_case_file
 from ..physics.plausibility import input_warnings
 from .audit import TrajectoryAudit, audit_trajectory
 from .convergence import Convergence, Progress, convergence_case
@@ -99,7 +99,7 @@ def load_trajectory(
     (Trajectory, Case, str or None)
         The trajectory, the template and the companion file read (``None`` if none).
     """
-    case = load_case(template, require_segment=False)
+    case = load_case_file(template, require_segment=False)
     if quadrature is not None:
         case = dataclasses.replace(case, quadrature=quadrature)
     companion = companion_path(export, awebox_outputs)

@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import InputError, TetherDragError
 
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
-from ..io.case import Case, _Table, load_case
+from ..io.case import Case, _Table, load_case_file
 from ..physics.finite import require_finite_evaluation
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
 from ..physics.plausibility import input_warnings
@@ -376,7 +376,7 @@ def run_case(
         return stop(test)
 
     try:
-        case = load_case(path)
+        case = load_case_file(path)
         files = case.files
         bounds = validate_tolerances(case)
     except InputError as exc:
