@@ -90,9 +90,14 @@ def test_a_name_that_does_not_split_without_nodes_and_parents(tmp_path: Path) ->
         cols[f"x_dq121_{k}"] = ["0.0"] * 3
     with pytest.raises(InputError, match=r"column x_q121_0: cannot split the name into node and parent"):
         read(tmp_path, cols)
-    # A nodes column that is not a list of integers is no help either (it is ignored).
-    cols["nodes"], cols["parent"] = ["1", "twelve"], ["0", "1"]
+    # nodes and parent columns of different lengths are no help either (they are ignored).
+    cols["nodes"], cols["parent"] = ["1", "12"], ["0"]
     with pytest.raises(InputError, match=r"column x_q121_0: cannot split"):
+        read(tmp_path, cols)
+    # A nodes column that is not a list of node numbers is refused, naming its cell (it was
+    # ignored before issue 26, as the nodes/parent columns of different lengths still are).
+    cols["nodes"], cols["parent"] = ["1", "twelve"], ["0", "1"]
+    with pytest.raises(InputError, match=r"column nodes, row 3: must be a node number .*, got 'twelve'$"):
         read(tmp_path, cols)
 
 

@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..physics.awebox_models import KiteAerodynamics
+from ..physics.plausibility import MAX_REPRESENTABLE
 from ..physics.segment import SegmentStates
 from .inputs import MAX_EXPORT_BYTES, read_input_text
 
@@ -115,12 +116,19 @@ class Trajectory:
         )
 
 
+#: Longest numeric cell read [characters]: a float64 needs at most 24 (``-1.2345678901234567e-308``).
+MAX_CELL_CHARS = 100
+#: Largest node number of the ``nodes``, ``parent`` and ``kites`` columns.
+MAX_NODE_NUMBER = 1_000_000
+
+
 def _read_table(path: str) -> tuple[list[str], list[list[str]]]:
     text = read_input_text(path, "an awebox CSV export", MAX_EXPORT_BYTES)
+    reader = csv.reader(io.StringIO(text, newline=""))
     try:
-        rows = list(csv.reader(io.StringIO(text, newline="")))
-    except csv.Error as exc:
-        raise InputError(path, "", f"not a readable CSV file ({exc})") from None
+        rows = list(reader)
+    except csv.Error as exc:  # a field beyond the csv module's limit (131072 characters)
+        raise InputError(path, f"line {reader.line_num}", f"not a readable CSV file ({exc})") from None
     if not rows or not any(cell.strip() for cell in rows[0]):
         raise InputError(path, "", "file is empty")
     header = [c.strip() for c in rows[0]]
@@ -138,6 +146,7 @@ def _column(path: str, header: list[str], body: list[list[str]], name: str) -> N
     out = np.empty(len(body))
     for i, row in enumerate(body):
         cell = row[j].strip() if j < len(row) else ""
+        _check_length(path, name, i + 2, cell)
         try:
             value = float(cell)
         except ValueError:
@@ -147,7 +156,29 @@ def _column(path: str, header: list[str], body: list[list[str]], name: str) -> N
         if not math.isfinite(value):
             raise InputError(path, f"column {name}, row {i + 2}", f"not finite: {cell!r}")
         out[i] = value
+    beyond = np.flatnonzero(~(np.abs(out) <= MAX_REPRESENTABLE))
+    if beyond.size:  # refused before any overflow inside the models
+        i = int(beyond[0])
+        raise InputError(path, f"column {name}, row {i + 2}", _beyond(float(out[i])))
     return out
+
+
+def _beyond(value: float) -> str:
+    """Why a number beyond ``MAX_REPRESENTABLE`` is refused."""
+    return (
+        f"{value:g} is beyond {MAX_REPRESENTABLE:g} in magnitude, the largest the models compute "
+        "without overflowing float64"
+    )
+
+
+def _check_length(path: str, name: str, row: int, cell: str) -> None:
+    """Refuse a cell longer than any number's text (``MAX_CELL_CHARS``), before it is parsed."""
+    if len(cell) > MAX_CELL_CHARS:
+        raise InputError(
+            path,
+            f"column {name}, row {row}",
+            f"a cell of {len(cell)} characters (a number takes at most {MAX_CELL_CHARS})",
+        )
 
 
 def _first_row(path: str, header: list[str], body: list[list[str]], name: str) -> float | None:
@@ -155,6 +186,7 @@ def _first_row(path: str, header: list[str], body: list[list[str]], name: str) -
         return None
     j = header.index(name)
     cell = body[0][j].strip() if j < len(body[0]) else ""
+    _check_length(path, name, 2, cell)
     try:
         value = float(cell)
     except ValueError:
@@ -164,19 +196,30 @@ def _first_row(path: str, header: list[str], body: list[list[str]], name: str) -
     return value
 
 
-def _list_column(header: list[str], body: list[list[str]], name: str) -> list[int] | None:
+def _list_column(path: str, header: list[str], body: list[list[str]], name: str) -> list[int] | None:
+    """The node numbers of column ``name`` (``nodes``, ``parent``, ``kites``) from the first row
+    down to its first empty cell; None without the column. Each must be an integer from 0 to
+    :data:`MAX_NODE_NUMBER` (``1`` or ``1.0``)."""
     if name not in header:
         return None
     j = header.index(name)
     out = []
-    for row in body:
+    for i, row in enumerate(body):
         cell = row[j].strip() if j < len(row) else ""
         if not cell:
             break
+        _check_length(path, name, i + 2, cell)
         try:
-            out.append(int(float(cell)))
+            value = float(cell)
         except ValueError:
-            return None
+            value = math.nan
+        if not (value.is_integer() and 0 <= value <= MAX_NODE_NUMBER):
+            raise InputError(
+                path,
+                f"column {name}, row {i + 2}",
+                f"must be a node number (an integer from 0 to {MAX_NODE_NUMBER}), got {cell!r}",
+            )
+        out.append(int(value))
     return out
 
 
@@ -186,8 +229,8 @@ def _architecture(
     names = sorted({m.group(1) for c in header if (m := _POSITION.match(c))})
     if not names:
         raise InputError(path, "column x_q{node}{parent}_0", "missing: no node positions found")
-    nodes = _list_column(header, body, "nodes")
-    parents = _list_column(header, body, "parent")
+    nodes = _list_column(path, header, body, "nodes")
+    parents = _list_column(path, header, body, "parent")
     parent_map: dict[int, int] = {}
     if nodes and parents and len(nodes) == len(parents):
         parent_map = dict(zip(nodes, parents, strict=True))
@@ -204,7 +247,7 @@ def _architecture(
                 f"column x_q{name}_0",
                 "cannot split the name into node and parent (no nodes/parent columns)",
             )
-    kites = _list_column(header, body, "kites")
+    kites = _list_column(path, header, body, "kites")
     if not kites:
         parents_set = {p for _, p in pairs}
         kites = [n for n, _ in pairs if n not in parents_set]
@@ -311,6 +354,9 @@ def read_awebox_csv(path: str | Path, companion: str | Path | None = None) -> Tr
     pairs, kites = _architecture(source, header, body)
     diam_t = _first_row(source, header, body, "theta_diam_t_0")
     diam_s = _first_row(source, header, body, "theta_diam_s_0")
+    for name, diameter in (("theta_diam_t_0", diam_t), ("theta_diam_s_0", diam_s)):
+        if diameter is not None and diameter > MAX_REPRESENTABLE:
+            raise InputError(source, f"column {name}, row 2", _beyond(diameter))
     positions = {0: np.zeros((len(time), 3))}
     velocities = {0: np.zeros((len(time), 3))}
     segments = []

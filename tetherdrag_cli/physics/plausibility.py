@@ -324,3 +324,107 @@ def input_warnings(
     if evaluation is not None:
         messages += reynolds_warnings(evaluation, state)
     return messages
+
+
+#: The largest magnitude [m, m/s] of a node coordinate, of a node velocity component and of a
+#: diameter that the models compute in float64 without an overflow anywhere inside. Derived
+#: from the float range: the largest intermediate of every formula is the squared norm of the
+#: moment, ``|tau|^2 ~ (rho C_D d L^2 |u_a|^2)^2``. With every length and speed at this bound
+#: (L up to 3.5e12 m; the wind of a power law with exponent < 1 up to 1e18 m/s at such heights;
+#: the ISA density up to 1e31 kg/m^3 far below the ground; rho C_D up to 1e7 from a case's
+#: ranges) ``|tau|^2`` stays below about 1e216, 1e92 below float64's largest number (1.8e308),
+#: as ``tests/cli/test_hostile_numbers.py`` checks with overflows raised. Beyond it, a state
+#: is refused (:func:`find_unrepresentable`), not computed: its forces would overflow to inf
+#: or its errors to NaN. Every real tether is 1e7 times inside: the plausibility rules above
+#: warn from 10 km and 300 m/s.
+MAX_REPRESENTABLE = 1e12
+
+
+@dataclass(frozen=True)
+class Unrepresentable:
+    """The first value of some states that the models cannot compute in float64.
+
+    Parameters
+    ----------
+    quantity : str
+        ``"upper position"``, ``"lower position"``, ``"upper velocity"``, ``"lower velocity"``
+        or ``"diameter"``: the array, as the callers name their inputs.
+    state : int
+        The state (row) holding it, from 0.
+    component : int or None
+        Its component (0, 1, 2) in a vector; None for the diameter.
+    value : float
+        The value [m, m/s].
+    problem : str
+        Why it is refused, in a few words, with the bound.
+    """
+
+    quantity: str
+    state: int
+    component: int | None
+    value: float
+    problem: str
+
+    def describe(self, component: bool = True) -> str:
+        """The value (with its component unless ``component`` is false: the caller names it)
+        and the problem: ``1e+150 m/s (component 2) is beyond ...``."""
+        unit = "m/s" if "velocity" in self.quantity else "m"
+        part = f" (component {self.component + 1})" if component and self.component is not None else ""
+        return f"{self.value:g} {unit}{part} is {self.problem}"
+
+
+def find_unrepresentable(states: SegmentStates, environment: Environment) -> Unrepresentable | None:
+    """The first input of ``states`` the models cannot compute, or None when there is none.
+
+    A coordinate, a velocity component or a diameter beyond :data:`MAX_REPRESENTABLE` (or NaN),
+    and a node above the air model's ``height_limit`` (the ISA troposphere's 40 km, where its
+    density stops being defined) are refused: the case files' ranges keep every case far
+    inside, this is what a state file or a trajectory must respect. Whole-array reductions
+    first; only states that fail them are looked at one by one.
+
+    Examples
+    --------
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+    >>> env = Environment(UniformWind(10.0), UniformAir(1.225), ConstantDragCoefficient(1.0))
+    >>> s = SegmentStates.from_arrays([0, 0, 100], [0, 0, 0], [0, 1e150, 0], [0, 0, 0], 0.005)
+    >>> found = find_unrepresentable(s, env)
+    >>> found.quantity, found.state, found.component, found.problem
+    ('upper velocity', 0, 1, 'beyond 1e+12 in magnitude, the largest the models compute without overflowing float64')
+    """
+    arrays = {
+        "upper position": states.upper_position,
+        "lower position": states.lower_position,
+        "upper velocity": states.upper_velocity,
+        "lower velocity": states.lower_velocity,
+        "diameter": states.diameter[:, None],
+    }
+    problem = f"beyond {MAX_REPRESENTABLE:g} in magnitude, the largest the models compute without overflowing float64"
+    for quantity, values in arrays.items():
+        if not len(values) or max(float(values.max()), -float(values.min())) <= MAX_REPRESENTABLE:
+            continue  # a NaN fails the comparison: looked at below
+        bad = ~(np.abs(values) <= MAX_REPRESENTABLE)
+        if bad.any():
+            state, component = (int(k) for k in np.argwhere(bad)[0])
+            vector = quantity != "diameter"
+            return Unrepresentable(
+                quantity, state, component if vector else None, float(values[state, component]), problem
+            )
+    limit = getattr(environment.air, "height_limit", None)  # (highest node [m], what it is)
+    if limit is None:
+        return None
+    for quantity, positions in (
+        ("upper position", states.upper_position),
+        ("lower position", states.lower_position),
+    ):
+        heights = positions[:, 2]
+        if len(heights) and float(heights.max()) > limit[0]:
+            state = int(np.flatnonzero(heights > limit[0])[0])
+            return Unrepresentable(
+                quantity,
+                state,
+                2,
+                float(heights[state]),
+                f"a height above {limit[0]:g} m, the highest {limit[1]}",
+            )
+    return None

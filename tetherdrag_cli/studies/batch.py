@@ -57,6 +57,7 @@ from ..physics.models import (
     node_forces,
     normalised_errors,
 )
+from ..physics.plausibility import find_unrepresentable
 from ..physics.quadrature import evaluations, quadrature_rule
 from ..physics.reference import reference_load
 from ..physics.segment import SegmentStates
@@ -389,12 +390,28 @@ def _end_workers(pool: Executor) -> None:
         process.join(timeout=1.0)
 
 
-def _chunks(reader: StateReader, size: int, rule: str) -> Iterator[tuple[int, SegmentStates]]:
+def _chunks(
+    reader: StateReader, size: int, rule: str, environment: Environment
+) -> Iterator[tuple[int, SegmentStates]]:
     for start in range(0, reader.n_states, size):
         chunk = reader.read(start, min(start + size, reader.n_states))
+        found = find_unrepresentable(chunk.states, environment)
+        if found is not None:  # refused before any overflow inside the models
+            name = STATE_DATASETS[found.quantity]
+            raise InputError(reader.path, f"/states/{name} row {chunk.start + found.state}", found.describe())
         if rule in FRAME_RULES:
             _check_note_frame(reader.path, chunk.start, chunk.states, rule)
         yield chunk.start, chunk.states
+
+
+#: The dataset of the state file holding each quantity of ``plausibility.find_unrepresentable``.
+STATE_DATASETS = {
+    "upper position": "q_upper",
+    "lower position": "q_lower",
+    "upper velocity": "dq_upper",
+    "lower velocity": "dq_lower",
+    "diameter": "diameter",
+}
 
 
 def _check_note_frame(path: str, start: int, states: SegmentStates, rule: str = "document") -> None:
@@ -541,6 +558,7 @@ class _Computation:
         from ..physics.fast import warm_up
 
         self.options = options
+        self.environment = environment
         self.stop = stop
         self.pool: Executor
         self.task: Callable[[SegmentStates], dict[str, NDArray[Any]]]
@@ -582,7 +600,7 @@ class _Computation:
         options = self.options
         tallies: deque[Future[None]] = deque()
         pending: deque[tuple[int, Future[dict[str, NDArray[Any]]]]] = deque()
-        for start, states in _chunks(reader, options.chunk_size, options.rule):
+        for start, states in _chunks(reader, options.chunk_size, options.rule, self.environment):
             self.check()
             pending.append((start, self.pool.submit(self.task, states)))
             if self.tallier is None:

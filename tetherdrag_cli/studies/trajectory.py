@@ -26,6 +26,7 @@ from ..physics.models import (
     NodeForces,
     normalised_errors,
 )
+from ..physics.plausibility import find_unrepresentable
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 from .asymptotics import predict_order
@@ -288,6 +289,25 @@ def _sweep(
     return out, needed
 
 
+def _refuse_unrepresentable(
+    trajectory: Trajectory, segment: Segment, states: SegmentStates, case: Case
+) -> None:
+    """Refuse, naming the export's column and row, an instant the models cannot compute
+    (:func:`~tetherdrag_cli.physics.plausibility.find_unrepresentable`: a node above the air
+    model's height limit, a number beyond what float64 holds through the formulas)."""
+    found = find_unrepresentable(states, case.environment)
+    if found is None:
+        return
+    node = segment.node if found.quantity.startswith("upper") else segment.parent
+    names = {s.node: s.name for s in trajectory.segments}
+    if found.quantity == "diameter":
+        column, row = ("theta_diam_s_0" if segment.kind == "secondary" else "theta_diam_t_0"), 2
+    else:
+        kind = "x_dq" if "velocity" in found.quantity else "x_q"
+        column, row = f"{kind}{names.get(node, node)}_{found.component}", found.state + 2
+    raise InputError(trajectory.path, f"column {column}, row {row}", found.describe(component=False))
+
+
 def analyse_segment(
     trajectory: Trajectory,
     segment: Segment,
@@ -301,6 +321,7 @@ def analyse_segment(
 ) -> SegmentAnalysis:
     """Evaluate one segment of a trajectory at every instant (see :class:`SegmentAnalysis`)."""
     states = trajectory.states(segment)
+    _refuse_unrepresentable(trajectory, segment, states, case)
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
     where = f"{trajectory.path} (segment {segment.name})"
