@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import click
@@ -118,7 +119,7 @@ def check_table(case: Case, result: CheckResult, i: int = 0) -> Any:
         cells = []
         for c in (*CRITERIA, "power"):
             x = float(r.residual(c)[i])
-            text = "n/a" if x != x else f"{x:.2e}"
+            text = f"{x:.2e}" if math.isfinite(x) else "n/a"
             if c == "power":
                 text += " =" if r.defined[i] and r.power_matched[i] else "  "
             elif c not in r.promises:

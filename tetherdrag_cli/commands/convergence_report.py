@@ -32,6 +32,12 @@ STATUS_TEXT = {
 }
 
 
+#: The note under a table that shows an undefined relative error or floor.
+UNDEFINED_NOTE = (
+    "undefined, '-': the reference drag is zero (|D_ref| = 0), so an error relative to it is undefined"
+)
+
+
 def _num(x: float) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
@@ -166,7 +172,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
             str(int(n)),
             "split = single" if n == 1 else "multi",
             *(_e(float(s.error[q][i])) for q in QUANTITIES),
-            f"{floor:.1e}",
+            f"{floor:.1e}" if math.isfinite(floor) else "-",
             STATUS_TEXT[str(s.status[i])],
         )
     sweep_notes = "\n".join(
@@ -177,6 +183,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
             f"near floor: an error < {NEAR_FLOOR:g} x its floor (excluded from the fit); "
             f"AT FLOOR: an error < {AT_FLOOR:g} x its floor",
         ]
+        + ([UNDEFINED_NOTE] if (s.status == "undefined").any() else [])
     )
 
     title = f"{case.name}: order of convergence, observed (error ~ C N_E^-p) and predicted"

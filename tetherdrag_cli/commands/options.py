@@ -85,8 +85,20 @@ def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def emit_json(payload: Any) -> None:
-    """Write machine output on stdout: strict JSON (no NaN), nothing else."""
-    sys.stdout.write(json.dumps(payload, indent=2, allow_nan=False) + "\n")
+    """Write machine output on stdout: strict JSON, nothing else. A number that is undefined
+    (NaN, an infinity: an error relative to a zero drag) is ``null``, wherever it is."""
+    sys.stdout.write(json.dumps(_strict(payload), indent=2, allow_nan=False) + "\n")
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with every non-finite float (a Python or numpy float) replaced by ``None``."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def json_option(text: str = "Print JSON on stdout and nothing else.") -> Decorator:

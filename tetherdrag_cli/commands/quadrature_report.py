@@ -6,6 +6,7 @@ given several quadrature rules.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -53,6 +54,10 @@ def comparison_json(case: Case, comparison: QuadratureComparison, study_json: St
     return {"case": case.name, "path": case.path, "quadratures": quadratures, "cheapest": cheapest}
 
 
+def _error_text(x: float) -> str:
+    return f"{x:.2e}" if math.isfinite(x) else "undefined"
+
+
 def comparison_tables(case: Case, comparison: QuadratureComparison) -> list[Any]:
     """A table of every rule's errors by evaluations, and one of the cheapest rule per tolerance."""
     from rich.table import Table
@@ -69,7 +74,11 @@ def comparison_tables(case: Case, comparison: QuadratureComparison) -> list[Any]
     worst = {name: comparison.worst_error(name) for name in names}
     costs = {name: comparison.evaluations(name) for name in names}
     for i, n in enumerate(sweep.n_elements):
-        errors.add_row(str(int(n)), *(f"{worst[q][i]:.2e} ({costs[q][i]})" for q in names))
+        errors.add_row(str(int(n)), *(f"{_error_text(worst[q][i])} ({costs[q][i]})" for q in names))
+    if not all(math.isfinite(float(x)) for q in names for x in worst[q]):
+        from .convergence_report import UNDEFINED_NOTE
+
+        errors.caption, errors.caption_justify = UNDEFINED_NOTE, "left"
     cheap = Table(title=f"{case.name}: the fewest drag evaluations per segment", title_justify="left")
     for col in ("tolerance", "cheapest rule", "N", "evaluations", "midpoint needs"):
         cheap.add_column(col, justify="left" if col == "cheapest rule" else "right")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 from .options import emit_json
@@ -76,6 +77,13 @@ def trajectory_json(traj: Any, case: Any, analyses: list[Any], companion: str | 
     }
 
 
+#: The note under the orbit's errors when some are undefined.
+UNDEFINED_ORBIT = (
+    "undefined: the reference drag is zero (|D_ref| = 0) at every instant (largest) or at some (cycle mean): "
+    "an error relative to it is undefined there"
+)
+
+
 def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
     """Per segment: the errors along the orbit, the drag power and, with a sweep, the N_E needed."""
     from rich.markup import escape
@@ -101,16 +109,18 @@ def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
                     str(models[name].n_elements) if j == 0 else "",
                     models[name].rule if j == 0 else "",
                     q,
-                    f"{e.max:.3e}",
-                    f"{e.time_of_max:.4f}",
-                    f"{e.mean:.3e}",
+                    f"{e.max:.3e}" if math.isfinite(e.max) else "undefined",
+                    f"{e.time_of_max:.4f}" if math.isfinite(e.max) else "-",
+                    f"{e.mean:.3e}" if math.isfinite(e.mean) else "undefined",
                     end_section=j == len(errs) - 1 and k < len(a.errors) - 1,
                 )
         ref = a.evaluation.reference
+        undefined = any(not math.isfinite(e.mean) for errs in a.errors.values() for e in errs.values())
         t.caption = (
             "errors: |x - x_ref| / |D_ref| at each instant; cycle mean: time-weighted (trapezoidal)\n"
             f"reference: largest error estimate {float(ref.error_estimate.max()):.2e}"
             + ("" if ref.converged.all() else f", NOT CONVERGED at {int((~ref.converged).sum())} instants")
+            + (f"\n{UNDEFINED_ORBIT}" if undefined else "")
         )
         t.caption_justify = "left"
         console.print(t)
@@ -147,11 +157,15 @@ def trajectory_tables(traj: Any, analyses: list[Any], console: Any) -> None:
                 n.add_row(f"{tol:g}", *cells)
             ns = a.sweep["n_elements"]
             pred = a.sweep.get("predicted_order", {})
+            unanswered = sorted(
+                {ans.note for row in a.needed.values() for ans in row.values() if ans.n_elements is None}
+            )
             n.caption = (
                 f"sweep N_E = {', '.join(str(k) for k in ns)}; each answer evaluated: the smallest N_E of its "
                 "bracket (every N, or bisection); '(beyond)': past the sweep, found from the error model "
                 "then evaluated; '~ (model)': the error model only\n"
                 f"predicted order at the worst instant: {pred.get('cause', '-')}"
+                + "".join(f"\nn/a: {note}" for note in unanswered)
             )
             n.caption_justify = "left"
             console.print(n)
@@ -204,7 +218,7 @@ def awebox_audit_tables(audit: Any, console: Any) -> None:
     from ..studies.audit import CONSERVED_TOLERANCE, REPRODUCED_TOLERANCE
 
     def cell(x: float | None) -> str:
-        return "n/a" if x is None else f"{x:.2e}"
+        return "n/a" if x is None or not math.isfinite(x) else f"{x:.2e}"
 
     if all(not seg.models for seg in audit.segments):
         console.print(

@@ -30,6 +30,7 @@ from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE
 from .convergence import DEFAULT_TOLERANCES, Convergence, ElementsNeeded, convergence_study
+from .sweep import worst_defined
 
 #: The sweep of a comparison when none is given: every N up to 16 (the rules that converge fast
 #: are decided there), then roughly doubling to 1024 (the midpoint's tail).
@@ -219,7 +220,7 @@ def orbit_quadratures(
             forces = model_forces(states, environment, n, epsilon, rule, ["multi"], quad)["multi"]
             err = normalised_errors(forces, reference, states.length)
             for q in ORBIT_QUANTITIES:
-                rows[q].append(float(np.nanmax(err[q])))
+                rows[q].append(worst_defined(err[q]))
         worst[name] = {q: np.array(v) for q, v in rows.items()}
     cheapest = []
     for tol in tolerances:

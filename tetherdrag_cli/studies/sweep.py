@@ -119,4 +119,18 @@ __all__ = [
     "local_slopes",
     "normalised",
     "normalised_difference",
+    "worst_defined",
 ]
+
+
+def worst_defined(errors: NDArray[np.float64]) -> float:
+    """The largest of ``errors`` where it is defined (finite: ``|D_ref| > 0``); NaN when it is
+    defined nowhere (no drag at any instant), without numpy's warning on an all-NaN slice.
+
+    Examples
+    --------
+    >>> worst_defined(np.array([0.1, np.nan, 0.3])), worst_defined(np.array([np.nan]))
+    (0.3, nan)
+    """
+    defined = errors[np.isfinite(errors)]
+    return float(defined.max()) if defined.size else math.nan

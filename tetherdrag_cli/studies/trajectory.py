@@ -33,6 +33,7 @@ from .asymptotics import predict_order
 from .convergence import BRUTE_FORCE_WORK as BRUTE_WORK
 from .convergence import NEEDED_QUANTITIES, check_below, first_below
 from .memory import evaluate_in_chunks, model_forces_in_chunks
+from .sweep import worst_defined
 
 #: Quantities whose error along the orbit is reported.
 ORBIT_QUANTITIES = ("upper", "lower", "total")
@@ -179,6 +180,8 @@ def elements_needed(
     """
     ns = np.asarray(n_elements, dtype=float)
     errs = np.asarray(max_error, dtype=float)
+    if not np.isfinite(errs).any():
+        return SweepAnswer(None, False, note="the errors are undefined (|D_ref| = 0 at every instant)")
     ok = np.flatnonzero(errs <= tolerance)
     if ok.size:
         return SweepAnswer(int(ns[ok[0]]), False)
@@ -223,8 +226,8 @@ def _sweep(
                 states, case.environment, ModelOptions(k, case.epsilon, rule, ("multi",), case.quadrature)
             )["multi"]
             err = normalised_errors(forces, reference, states.length)
-            out = {q: float(np.nanmax(err[q])) for q in QUANTITIES}
-            out["all"] = float(np.nanmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
+            out = {q: worst_defined(err[q]) for q in QUANTITIES}
+            out["all"] = worst_defined(np.stack([err[q] for q in QUANTITIES]).max(axis=0))
             cache[k] = out
         return cache[k]
 
@@ -235,7 +238,8 @@ def _sweep(
         states, case.environment, ModelOptions(ns[-1], case.epsilon, rule, ("multi",), case.quadrature)
     )["multi"]
     err = normalised_errors(forces, reference, states.length)
-    at = int(np.nanargmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
+    largest = np.stack([err[q] for q in QUANTITIES]).max(axis=0)
+    at = int(np.nanargmax(largest)) if np.isfinite(largest).any() else 0
     predicted = predict_order(states.take([at]), case.environment, rule)
     out: dict[str, object] = {
         "n_elements": ns,
