@@ -10,7 +10,8 @@ time linear in its length, and refuses before parsing:
 - arrays and inline tables nested more than :data:`MAX_TOML_DEPTH` levels deep;
 - more than :data:`MAX_TOML_ENTRIES` entries (keys, table headers and array elements in all;
   the largest case, a 100,000-point wind table of vectors beside a 100,000-point C_D table,
-  has about 600,000).
+  has about 600,000), or more than :data:`MAX_TOML_ITEMS` keys, tables, arrays, strings and
+  comments (that case has about 200,000), each of which takes the parser a step of its own.
 
 :func:`check_document` then checks the parsed tables: nesting (of tables, arrays and dotted keys
 together) at most :data:`MAX_TOML_DEPTH` levels, and no integer beyond the range of a float
@@ -31,6 +32,9 @@ from ..errors import InputError
 MAX_TOML_DEPTH = 32
 #: Most entries (keys, table headers, array elements) a case file may hold.
 MAX_TOML_ENTRIES = 1_000_000
+#: Most keys, table headers, arrays, inline tables, strings and comments a case file may hold
+#: (the largest case, tables of 100,000 vectors and 100,000 C_D points, has about 200,000).
+MAX_TOML_ITEMS = 250_000
 
 # What the scan looks at, by context: in a key (or a table header) the dots count; in a value
 # at the top level only the start of an array or inline table and the end of the line matter;
@@ -40,6 +44,7 @@ _KEY = re.compile(r"\"\"\"|'''|[\"'#\[\]{},=.\n]")
 _TOP_VALUE = re.compile(r"\"\"\"|'''|[\"'#\[{\n]")
 _INLINE = re.compile(r"\"\"\"|'''|[\"'#\[\]{},]")
 _ARRAY = re.compile(r"\"\"\"|'''|[\"'#\[\]{}]")
+_BLANK = re.compile(r"[ \t\r\n]*")
 _QUOTES = frozenset(('"', "'", '"""', "'''"))
 _BASIC_END = re.compile(r'(?:[^"\\\n]|\\.)*"')
 _ML_BASIC_END = re.compile(r'(?:[^"\\]|\\.|"(?!""))*"""', re.DOTALL)
@@ -55,6 +60,7 @@ class _Scan:
         self.header = False
         self.parts = 1  # parts of the key being read
         self.entries = 0
+        self.items = 0
 
     def fail(self, pos: int, problem: str) -> InputError:
         line = self.text.count("\n", 0, pos) + 1
@@ -97,12 +103,24 @@ class _Scan:
                 pos, f"too many entries (more than {MAX_TOML_ENTRIES:,} keys, tables and array elements)"
             )
 
+    def count_item(self, pos: int) -> None:
+        """One key, table header, array, inline table, string or comment: what the scan (and the
+        parser) takes one step each for."""
+        self.items += 1
+        if self.items > MAX_TOML_ITEMS:
+            raise self.fail(
+                pos,
+                f"too many items (more than {MAX_TOML_ITEMS:,} keys, tables, arrays, strings and comments)",
+            )
+        self.count_entries(1, pos)
+
     def structure(self, token: str, pos: int) -> int:
         """Follow one structural token (a new line, ``. = , [ { ] }``) that ends at ``pos``;
         the position to go on from."""
         if token == "\n":
             if not self.stack:  # a new line at the top level: a key or a header follows
                 self.in_key, self.header, self.parts = True, False, 1
+            return _BLANK.match(self.text, pos).end()  # type: ignore[union-attr]  # blank lines at once
         elif token == ".":
             self.parts += 1
             if self.parts > MAX_TOML_DEPTH:
@@ -111,11 +129,11 @@ class _Scan:
                     f"{MAX_TOML_DEPTH} parts"
                 )  # fmt: skip
         elif token in "=,":
-            self.count_entries(1, pos)
+            self.count_item(pos) if token == "=" else self.count_entries(1, pos)
             self.in_key = token == "," and self.stack[-1:] == ["{"]
             self.parts = 1
         elif token in "[{":
-            self.count_entries(1, pos)
+            self.count_item(pos)
             if token == "[" and self.in_key and not self.stack:  # a table header [a.b] or [[a.b]]
                 self.header, self.parts = True, 1
                 return pos + 1 if self.text.startswith("[", pos) else pos
@@ -167,6 +185,8 @@ def check_toml_text(text: str, source: str) -> None:
         if pattern is _ARRAY:  # the commas up to the token: the array's elements, counted at once
             scan.count_entries(text.count(",", pos, m.start()), m.start())
         token, pos = m.group(), m.end()
+        if token in _QUOTES or token == "#":
+            scan.count_item(pos)
         if token in _QUOTES:
             end = scan.skip_string(token, pos)
             if end is None:
