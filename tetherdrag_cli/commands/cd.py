@@ -132,7 +132,7 @@ def _print_table(table_re: Any, table: list[Any]) -> None:
     default=(1.0, 1e7),
     show_default=True,
     metavar="LOW HIGH",
-    help="Reynolds numbers to tabulate and plot.",
+    help="Reynolds numbers to tabulate and plot, from 1e-6 to 1e12 (those a C_D table takes).",
 )
 @plot_option("Write a log-log figure to FILE (.png, .svg, .pdf).")
 @json_option()
