@@ -148,8 +148,7 @@ def _e(x: float) -> str:
 
 
 def convergence_tables(case: Case, c: Convergence) -> list[Any]:
-    """Rich renderables: the sweep, the observed orders, and the elements needed, each a table
-    followed by its notes (printed at the console's width, not the table's)."""
+    """Rich renderables: the sweep, the orders, the elements needed: tables, each with its notes."""
     from rich.table import Table
     from rich.text import Text
 
