@@ -59,10 +59,11 @@ def test_a_directory_is_one_line(tmp_path: Path, which: str) -> None:
 
 def test_a_non_finite_result_names_its_row_and_writes_nothing(tmp_path: Path) -> None:
     # A kite speed of 1e160 m/s is finite in the file, but its square overflows a double, so
-    # the drag of row 6 is infinite: the run stops there and no result file is left.
+    # the drag of row 6 would be infinite: since issue 26 the row is refused before it is
+    # computed (beyond the float64 bound of plausibility.MAX_REPRESENTABLE), no result file left.
     states = states_file(tmp_path / "s.h5", upper_speed=1e160, bad_row=6)
     result = batch(str(states), "--case", CASE, "--out", "r.h5", cwd=tmp_path)
-    one_line(result, "s.h5", "non-finite result", "row 6")
+    one_line(result, "s.h5", "/states/dq_upper row 6", "beyond 1e+12 in magnitude")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.h5"]
 
 
