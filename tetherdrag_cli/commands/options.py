@@ -63,6 +63,15 @@ class FiniteFloatRange(click.FloatRange):
             raise InputFailure(f"{name}: {exc.message}") from None
 
 
+#: Reynolds numbers ``cd --range`` accepts: those of a case's C_D table (``[drag] points`` in
+#: ``io.case.RANGES``; repeated so that ``--help`` needs no numpy, a test checks they agree).
+REYNOLDS_RANGE = (1e-6, 1e12)
+#: Step widths in log10(Re) ``cd --smoothing`` accepts: those of ``[drag] smoothing``.
+SMOOTHING_RANGE = (1e-6, 10.0)
+#: Figure widths [in] ``--plot-width`` accepts (``figures.convergence.MIN_WIDTH`` and up).
+PLOT_WIDTH_RANGE = (3.0, 40.0)
+
+
 #: The type of every input file argument: no check by click (whose "is a directory" is a usage
 #: error of several lines); the readers refuse what is not a regular file, in one line.
 INPUT_FILE = click.Path(dir_okay=True, file_okay=True)
@@ -87,27 +96,31 @@ def handle_input_errors(func: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def emit_json(payload: Any) -> None:
-    """Write machine output on stdout: strict JSON (no NaN), nothing else. Flushed at once, so
-    that a stdout that cannot be written fails here, before the command's files are renamed
-    into place (``commands/streams.py``), not at the interpreter's exit.
+    """Write machine output on stdout: strict JSON, nothing else. Flushed at once, so that a
+    stdout that cannot be written fails here, before the command's files are renamed into place
+    (``commands/streams.py``), not at the interpreter's exit.
 
-    Every string (a case name, a file name, a message) goes through the sanitiser
-    (:func:`~tetherdrag_cli.errors.printable`), as on the terminal: a control character is the
-    text of its escape (``"x\\x1b[2J"``), and a file name that is not UTF-8 holds ``\\udcff``
-    as text, never a lone surrogate that a strict JSON reader refuses.
+    A number that is undefined (NaN, an infinity: an error relative to a zero drag) is ``null``,
+    wherever it is. Every string (a case name, a file name, a message) goes through the
+    sanitiser (:func:`~tetherdrag_cli.errors.printable`), as on the terminal: a control
+    character is the text of its escape (``"x\\x1b[2J"``), and a file name that is not UTF-8
+    holds ``\\udcff`` as text, never a lone surrogate that a strict JSON reader refuses.
     """
-    sys.stdout.write(json.dumps(_printable_strings(payload), indent=2, allow_nan=False) + "\n")
+    sys.stdout.write(json.dumps(_strict(payload), indent=2, allow_nan=False) + "\n")
     sys.stdout.flush()
 
 
-def _printable_strings(value: Any) -> Any:
-    """``value`` (parsed-JSON-like: dicts, lists, scalars) with every string made printable."""
+def _strict(value: Any) -> Any:
+    """``value`` (parsed-JSON-like: dicts, lists, scalars) with every string made printable and
+    every non-finite float (a Python or numpy float) replaced by ``None``."""
     if isinstance(value, str):
         return printable(value)
     if isinstance(value, dict):
-        return {_printable_strings(k): _printable_strings(v) for k, v in value.items()}
+        return {_strict(k): _strict(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_printable_strings(v) for v in value]
+        return [_strict(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
     return value
 
 

@@ -26,12 +26,14 @@ from ..physics.models import (
     NodeForces,
     normalised_errors,
 )
+from ..physics.plausibility import find_unrepresentable
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
 from .asymptotics import predict_order
 from .convergence import BRUTE_FORCE_WORK as BRUTE_WORK
 from .convergence import NEEDED_QUANTITIES, check_below, first_below
 from .memory import evaluate_in_chunks, model_forces_in_chunks
+from .sweep import worst_defined
 
 #: Quantities whose error along the orbit is reported.
 ORBIT_QUANTITIES = ("upper", "lower", "total")
@@ -178,6 +180,8 @@ def elements_needed(
     """
     ns = np.asarray(n_elements, dtype=float)
     errs = np.asarray(max_error, dtype=float)
+    if not np.isfinite(errs).any():
+        return SweepAnswer(None, False, note="the errors are undefined (|D_ref| = 0 at every instant)")
     ok = np.flatnonzero(errs <= tolerance)
     if ok.size:
         return SweepAnswer(int(ns[ok[0]]), False)
@@ -222,8 +226,8 @@ def _sweep(
                 states, case.environment, ModelOptions(k, case.epsilon, rule, ("multi",), case.quadrature)
             )["multi"]
             err = normalised_errors(forces, reference, states.length)
-            out = {q: float(np.nanmax(err[q])) for q in QUANTITIES}
-            out["all"] = float(np.nanmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
+            out = {q: worst_defined(err[q]) for q in QUANTITIES}
+            out["all"] = worst_defined(np.stack([err[q] for q in QUANTITIES]).max(axis=0))
             cache[k] = out
         return cache[k]
 
@@ -234,7 +238,8 @@ def _sweep(
         states, case.environment, ModelOptions(ns[-1], case.epsilon, rule, ("multi",), case.quadrature)
     )["multi"]
     err = normalised_errors(forces, reference, states.length)
-    at = int(np.nanargmax(np.stack([err[q] for q in QUANTITIES]).max(axis=0)))
+    largest = np.stack([err[q] for q in QUANTITIES]).max(axis=0)
+    at = int(np.nanargmax(largest)) if np.isfinite(largest).any() else 0
     predicted = predict_order(states.take([at]), case.environment, rule)
     out: dict[str, object] = {
         "n_elements": ns,
@@ -288,6 +293,25 @@ def _sweep(
     return out, needed
 
 
+def _refuse_unrepresentable(
+    trajectory: Trajectory, segment: Segment, states: SegmentStates, case: Case
+) -> None:
+    """Refuse, naming the export's column and row, an instant the models cannot compute
+    (:func:`~tetherdrag_cli.physics.plausibility.find_unrepresentable`: a node above the air
+    model's height limit, a number beyond what float64 holds through the formulas)."""
+    found = find_unrepresentable(states, case.environment)
+    if found is None:
+        return
+    node = segment.node if found.quantity.startswith("upper") else segment.parent
+    names = {s.node: s.name for s in trajectory.segments}
+    if found.quantity == "diameter":
+        column, row = ("theta_diam_s_0" if segment.kind == "secondary" else "theta_diam_t_0"), 2
+    else:
+        kind = "x_dq" if "velocity" in found.quantity else "x_q"
+        column, row = f"{kind}{names.get(node, node)}_{found.component}", found.state + 2
+    raise InputError(trajectory.path, f"column {column}, row {row}", found.describe(component=False))
+
+
 def analyse_segment(
     trajectory: Trajectory,
     segment: Segment,
@@ -301,6 +325,7 @@ def analyse_segment(
 ) -> SegmentAnalysis:
     """Evaluate one segment of a trajectory at every instant (see :class:`SegmentAnalysis`)."""
     states = trajectory.states(segment)
+    _refuse_unrepresentable(trajectory, segment, states, case)
     n = elements if elements is not None else case.n_elements
     used_rule = rule if rule is not None else case.rule
     where = f"{trajectory.path} (segment {segment.name})"
