@@ -104,10 +104,17 @@ def test_class_a_csv_cell_of_200000_characters_is_one_line(tmp_path: Path) -> No
 def test_class_awebox_cells_are_quoted_as_bounded_excerpts(tmp_path: Path) -> None:
     """Issue 26: no error message of any reader (awebox CSV included) quotes more than a bounded,
     sanitised excerpt of content."""
-    cells = {"time": ["0.0", "1.0"], "x_q10_0": ["1", "bad\x1b]0;x\x07" + "y" * 5000]}
+    cells = {"time": ["0.0", "1.0"], "x_q10_0": ["1", "bad\x1b]0;x\x07" + "y" * 50]}
     write_export(tmp_path / "export.csv", cells)
     with pytest.raises(InputError, match=r"column x_q10_0, row 3: not a number: 'bad\\x1b\]0;x\\x07y+\.\.\.' "
-                                         r"\(5009 characters\)$"):  # fmt: skip
+                                         r"\(59 characters\)$"):  # fmt: skip
+        read_awebox_csv(tmp_path / "export.csv")
+    # A cell longer than any number (100 characters) is refused by its length, nothing quoted.
+    cells["x_q10_0"][1] = "bad\x1b]0;x\x07" + "y" * 5000
+    write_export(tmp_path / "export.csv", cells)
+    with pytest.raises(
+        InputError, match=r"column x_q10_0, row 3: a cell of 5009 characters \(a number takes at most 100\)$"
+    ):
         read_awebox_csv(tmp_path / "export.csv")
 
 

@@ -15,7 +15,7 @@ import pytest
 from conftest import CASES, DRAG_CASE, write
 from input_files import write_export
 
-from tetherdrag_cli.errors import InputError
+from tetherdrag_cli.errors import InputError, printable
 from tetherdrag_cli.io.awebox_csv import MAX_CELL_CHARS, read_awebox_csv
 from tetherdrag_cli.io.case import load_case, load_case_file, load_cases
 from tetherdrag_cli.io.toml_limits import MAX_TOML_DEPTH, MAX_TOML_ENTRIES, MAX_TOML_ITEMS, check_toml_text
@@ -207,7 +207,8 @@ def test_class_missing_path_is_not_read_as_toml(tmp_path: Path, name: str) -> No
     for load in (load_case_file, lambda p: load_cases([p])[0]):
         with pytest.raises(InputError) as info:
             load(path)
-        assert str(info.value) == f"{path}: file not found"
+        assert str(info.value) == f"{printable(path)}: file not found"  # one line, escaped
+        assert "\n" not in str(info.value)
 
 
 # ---------------------------------------------------------------- awebox CSV exports
