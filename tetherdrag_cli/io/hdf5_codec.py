@@ -284,17 +284,50 @@ def _adler32(data: Any) -> int:
     return int(isal_zlib.adler32(data))
 
 
-def _inflate() -> Callable[[bytes, int], bytes]:
+def _inflater() -> Callable[[], Any]:
+    """A new inflating engine (ISA-L's, zlib's without it), ``decompress(data, max_length)``."""
     try:
         from isal import isal_zlib
     except ImportError:  # pragma: no cover - isal is a dependency
         import zlib
 
-        return lambda data, size: zlib.decompress(data, bufsize=size)
-    return lambda data, size: isal_zlib.decompress(data, bufsize=size)
+        return zlib.decompressobj
+    return isal_zlib.decompressobj
 
 
-_INFLATE = _inflate()
+def _inflate_at_most(data: bytes, size: int) -> bytes:
+    """``data`` inflated, at most ``size + 1`` bytes of it: a stream that inflates to more is
+    found by its length, without inflating the rest (a deflate bomb stays a few bytes)."""
+    return bytes(_INFLATER().decompress(data, size + 1))
+
+
+#: Bytes inflated at a time by :func:`inflated_size_within`.
+INFLATE_PIECE = 1 << 20
+
+
+def inflated_size_within(data: bytes, limit: int) -> bool:
+    """Whether the deflate (zlib) stream at the start of ``data`` inflates to at most ``limit``
+    bytes, inflated :data:`INFLATE_PIECE` bytes at a time and nothing kept. A stream that does
+    not inflate passes: the reader that inflates it reports it."""
+    engine = _INFLATER()
+    total = 0
+    pending = data
+    try:
+        while pending:
+            total += len(engine.decompress(pending, INFLATE_PIECE))
+            if total > limit:
+                return False
+            if engine.eof:
+                break
+            pending = engine.unconsumed_tail
+    except MemoryError:
+        raise
+    except Exception:  # not a deflate stream: HDF5's filter reports it
+        return True
+    return True
+
+
+_INFLATER = _inflater()
 #: HDF5's filter identifiers of the filters read directly.
 FILTER_DEFLATE = 1
 FILTER_SHUFFLE = 2
@@ -326,6 +359,8 @@ class DirectRows:
         # bytes may be read with os.pread in any thread (:meth:`locate`); else HDF5 reads them.
         self._fd: int | None = None
         self._where: dict[int, tuple[int, int]] = {}
+        #: Called with the rows before HDF5 reads them itself (a chunk with a filter skipped).
+        self.before_hdf5_reads: Callable[[int, int], None] | None = None
 
     @staticmethod
     def open(dataset: Any) -> DirectRows | None:
@@ -342,6 +377,9 @@ class DirectRows:
             return None
         if filters not in ([], [FILTER_DEFLATE], [FILTER_SHUFFLE, FILTER_DEFLATE]):
             return None
+        stored = dataset.id.get_type()
+        if not (stored.equal(h5py.h5t.IEEE_F64LE) or stored.equal(h5py.h5t.IEEE_F64BE)):
+            return None  # another layout of 8-byte floats: HDF5 converts it
         return DirectRows(dataset, int(dataset.chunks[0]), FILTER_SHUFFLE in filters, bool(filters))
 
     def locate(self, fd: int) -> bool:
@@ -388,9 +426,13 @@ class DirectRows:
         count = self.chunk_rows * int(np.prod(self.row_shape, dtype=np.int64))
         size = count * self.dtype.itemsize
         try:
-            raw = _INFLATE(data, size) if self.deflate else data
+            raw = _inflate_at_most(data, size) if self.deflate else data
+        except MemoryError:  # not corrupt: the reader says what ran out
+            raise
         except Exception as exc:
-            raise CorruptChunkError(f"chunk {index} does not inflate ({exc})") from None
+            raise CorruptChunkError(f"chunk {index} does not inflate ({exc or type(exc).__name__})") from None
+        if len(raw) > size:
+            raise CorruptChunkError(f"chunk {index} inflates to more than the {size:,} bytes it holds (a deflate bomb?)")
         if len(raw) != size:
             raise CorruptChunkError(f"chunk {index} has {len(raw)} bytes, expected {size}")
         return raw
@@ -442,6 +484,8 @@ class DirectRows:
         # Chunks not located (not stored, or stored with a filter skipped) are HDF5's to read.
         stored: dict[int, bytes | None] = {i: None if i in self._where else self.chunk_bytes(i) for i in todo}
         if any(data is not None and len(data) == 0 for data in stored.values()):
+            if self.before_hdf5_reads is not None:
+                self.before_hdf5_reads(start, stop)
             self.dataset.read_direct(out, np.s_[start:stop])
             return waited
         native = self.dtype == np.dtype(np.float64)

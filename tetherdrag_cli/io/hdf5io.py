@@ -22,8 +22,10 @@ arrays between files and memory and checks them; it computes no physics.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
+import stat
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -35,9 +37,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InputError
+from ..errors import InputError, did_you_mean
 from ..physics.segment import SegmentStates
 from ..system.files import is_no_space, publish, temporary_beside
+from .hdf5_checks import InflateGuard, LinkedFiles, file_kind, memory_limit_text, shown
 from .hdf5_codec import (
     DEFLATE_LEVEL,
     CorruptChunkError,
@@ -107,6 +110,86 @@ def _name(dataset: str) -> str:
     return f"/{STATE_GROUP}/{dataset}"
 
 
+def _open_state_file(path: str) -> Any:
+    """The state file opened for reading, once it is known to be a regular HDF5 file (a FIFO
+    would block the open). A file another process holds open for writing is refused: HDF5's
+    file lock, or the mark a writer leaves in a file of the newer format (SWMR or not)."""
+    import h5py
+
+    p = Path(path)
+    try:
+        info = os.stat(p)
+    except FileNotFoundError:
+        if p.is_symlink():
+            raise InputError(path, "", f"a dangling symbolic link (to {os.readlink(p)!r})") from None
+        raise InputError(path, "", "file not found") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, "", f"cannot open ({getattr(exc, 'strerror', None) or exc})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(path, "", "is a directory, not an HDF5 state file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(path, "", f"not a regular file ({file_kind(info.st_mode)}), not an HDF5 state file")
+    if not os.access(p, os.R_OK):
+        raise InputError(path, "", "cannot open (permission denied)")
+    if not h5py.is_hdf5(path):
+        raise InputError(path, "", "not an HDF5 file")
+    try:
+        return h5py.File(path, "r", rdcc_nbytes=READ_CACHE_BYTES)
+    except OSError as exc:
+        text = str(exc)
+        if "unable to lock file" in text:
+            raise InputError(
+                path, "", "is open for writing by another process (HDF5's file lock): run again once it is closed"
+            ) from None
+        if "already open for write" in text:
+            raise InputError(
+                path,
+                "",
+                "is marked as open for writing (a writer is running, SWMR or not, or one ended "
+                "without closing it: then 'h5clear -s FILE' clears the mark)",
+            ) from None
+        first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
+        raise InputError(path, "", f"cannot open ({shown(first, 300)})") from None
+
+
+def _kind_of(obj: Any, h5py: Any) -> str:
+    if isinstance(obj, h5py.Dataset):
+        return "a dataset"
+    if isinstance(obj, h5py.Group):
+        return "a group"
+    if isinstance(obj, h5py.Datatype):
+        return "a named datatype"
+    return "an object of another kind"  # pragma: no cover - h5py knows no other kind
+
+
+def _check_dataset(path: str, name: str, ds: Any, rows: int | None, h5py: Any) -> int:
+    """The checks of one dataset of ``/states``: a float64 dataset of shape (M, 3) (``diameter``:
+    (M,)), M >= 1 and that of the datasets before it (``rows``); returns its M."""
+    key = _name(name)
+    if not isinstance(ds, h5py.Dataset):
+        raise InputError(path, key, f"must be a dataset, got {_kind_of(ds, h5py)}")
+    try:
+        dtype = ds.dtype
+    except Exception:  # an HDF5 type with no numpy equivalent
+        raise InputError(path, key, "must be float64, got an HDF5 type h5py cannot read") from None
+    if dtype.kind != "f" or dtype.itemsize != 8:
+        raise InputError(path, key, f"must be float64, got {shown(dtype)}")
+    expected = "(M,)" if name == DIAMETER_DATASET else "(M, 3)"
+    if ds.shape is None:
+        raise InputError(path, key, f"must have shape {expected}, got a null dataspace (no values)")
+    shape = tuple(int(n) for n in ds.shape)
+    ok = len(shape) == 1 if name == DIAMETER_DATASET else len(shape) == 2 and shape[1] == 3
+    if not ok:
+        raise InputError(path, key, f"must have shape {expected}, got {shape}")
+    if rows is None:
+        if shape[0] == 0:
+            raise InputError(path, key, "has no rows")
+        return shape[0]
+    if shape[0] != rows:
+        raise InputError(path, key, f"has {shape[0]} rows, {_name(VECTOR_DATASETS[0])} has {rows}")
+    return rows
+
+
 def _vector_text(row: NDArray[Any]) -> str:
     return "[" + ", ".join(f"{float(v):.17g}" for v in np.ravel(row)) + "]"
 
@@ -141,34 +224,33 @@ class StateReader:
         import h5py
 
         self.path = str(path)
-        p = Path(path)
-        if not p.exists():
-            if p.is_symlink():
-                raise InputError(self.path, "", f"a dangling symbolic link (to {os.readlink(p)!r})")
-            raise InputError(self.path, "", "file not found")
-        if p.is_dir():
-            raise InputError(self.path, "", "is a directory, not an HDF5 state file")
-        if not h5py.is_hdf5(self.path):
-            raise InputError(self.path, "", "not an HDF5 file")
-        try:
-            self._file = h5py.File(self.path, "r", rdcc_nbytes=READ_CACHE_BYTES)
-        except OSError as exc:
-            raise InputError(self.path, "", f"cannot open ({exc})") from None
+        self._file = _open_state_file(self.path)
+        self._linked = LinkedFiles(self.path, self._file, READ_CACHE_BYTES)
         try:
             self._datasets, self.has_diameter = self._check_structure(h5py)
+            if not self.has_diameter and default_diameter is None:
+                raise InputError(
+                    self.path,
+                    _name(DIAMETER_DATASET),
+                    "missing, and the template has no [segment] diameter to use instead",
+                )
+        except MemoryError:
+            self._close_files()
+            raise InputError(self.path, "", f"out of memory checking its structure{memory_limit_text()}") from None
         except BaseException:
-            self._file.close()
+            self._close_files()
             raise
-        if not self.has_diameter and default_diameter is None:
-            self._file.close()
-            raise InputError(
-                self.path,
-                _name(DIAMETER_DATASET),
-                "missing, and the template has no [segment] diameter to use instead",
-            )
         self.default_diameter = default_diameter
         self.n_states = int(self._datasets[VECTOR_DATASETS[0]].shape[0])
         self._direct = {name: DirectRows.open(ds) for name, ds in self._datasets.items()}
+        self._guards: dict[str, InflateGuard] = {}
+        for name, ds in self._datasets.items():
+            guard = InflateGuard.open(ds)
+            if guard is not None:
+                self._guards[name] = guard
+                direct = self._direct[name]
+                if direct is not None:
+                    direct.before_hdf5_reads = functools.partial(self._check_inflation, name)
         self._locate_chunks()
         self._pool: ThreadPoolExecutor | None = None
         if any(self._direct.values()):
@@ -176,59 +258,49 @@ class StateReader:
 
     def _locate_chunks(self) -> None:
         """Let the datasets read directly read their chunks' bytes in the pool's threads
-        (``os.pread`` on HDF5's descriptor of the file), where the file allows it."""
-        try:
-            if self._file.driver != "sec2" or self._file.userblock_size != 0:
-                return
-            fd = int(self._file.id.get_vfd_handle())
-        except Exception:  # pragma: no cover - no descriptor to share: HDF5 reads the chunks
-            return
+        (``os.pread`` on HDF5's descriptor of each dataset's file), where the file allows it."""
         for direct in self._direct.values():
-            if direct is not None:
-                direct.locate(fd)
+            if direct is None:
+                continue
+            try:
+                file = direct.dataset.file
+                if file.driver != "sec2" or file.userblock_size != 0:
+                    continue
+                fd = int(file.id.get_vfd_handle())
+            except Exception:  # pragma: no cover - no descriptor to share: HDF5 reads the chunks
+                continue
+            direct.locate(fd)
+
+    def _check_inflation(self, name: str, start: int, stop: int) -> None:
+        """Before HDF5 inflates rows ``start:stop`` of a dataset itself: its chunks there
+        inflate to no more than they hold (:class:`~.hdf5_checks.InflateGuard`)."""
+        where = f"{_name(name)} rows {start} to {stop - 1}"
+        self._guards[name].check_rows(start, stop, lambda message: InputError(self.path, where, message))
 
     def _check_structure(self, h5py: Any) -> tuple[dict[str, Any], bool]:
-        group = self._file.get(STATE_GROUP)
-        if group is None:
-            raise InputError(self.path, f"/{STATE_GROUP}", "missing (a required group)")
+        key = f"/{STATE_GROUP}"
+        if self._file.get(STATE_GROUP, getlink=True) is None:
+            raise InputError(self.path, key, "missing (a required group)")
+        group, _ = self._linked.resolve(self._file, key, key)
         if not isinstance(group, h5py.Group):
-            raise InputError(self.path, f"/{STATE_GROUP}", "must be a group, got a dataset")
+            raise InputError(self.path, key, f"must be a group, got {_kind_of(group, h5py)}")
         known = (*VECTOR_DATASETS, DIAMETER_DATASET)
-        for name in sorted(group):
+        for name in group:  # by name, stopping at the first unknown one (a group may hold millions)
             if name not in known:
-                raise InputError(self.path, _name(name), f"unknown dataset (expected {', '.join(known)})")
+                hint = did_you_mean(name, known)
+                raise InputError(
+                    self.path, _name(shown(name)), f"unknown dataset (expected {', '.join(known)}){hint}"
+                )
         datasets: dict[str, Any] = {}
         rows: int | None = None
         for name in known:
-            if name not in group:
+            if group.get(name, getlink=True) is None:
                 if name == DIAMETER_DATASET:
                     continue
                 raise InputError(self.path, _name(name), "missing (a required dataset)")
-            try:
-                ds = group[name]
-            except (KeyError, OSError):  # a soft or external link to nothing
-                link = group.get(name, getlink=True)
-                target = str(getattr(link, "path", "?"))
-                if getattr(link, "filename", None):
-                    target = f"{link.filename}:{target}"
-                raise InputError(self.path, _name(name), f"a dangling link (to {target!r})") from None
-            if not isinstance(ds, h5py.Dataset):
-                raise InputError(self.path, _name(name), "must be a dataset, got a group")
-            if ds.dtype.kind != "f" or ds.dtype.itemsize != 8:
-                raise InputError(self.path, _name(name), f"must be float64, got {ds.dtype}")
-            shape = tuple(ds.shape) if ds.shape is not None else ()  # None: an empty dataspace
-            expected = "(M,)" if name == DIAMETER_DATASET else "(M, 3)"
-            ok = len(shape) == 1 if name == DIAMETER_DATASET else len(shape) == 2 and shape[1] == 3
-            if not ok:
-                raise InputError(self.path, _name(name), f"must have shape {expected}, got {shape}")
-            if rows is None:
-                rows = shape[0]
-                if rows == 0:
-                    raise InputError(self.path, _name(name), "has no rows")
-            elif shape[0] != rows:
-                raise InputError(
-                    self.path, _name(name), f"has {shape[0]} rows, {_name(VECTOR_DATASETS[0])} has {rows}"
-                )
+            ds, _ = self._linked.resolve(group, name, _name(name))
+            rows = _check_dataset(self.path, name, ds, rows, h5py)
+            self._linked.check_stored(ds, _name(name))
             datasets[name] = ds
         return datasets, DIAMETER_DATASET in datasets
 
@@ -239,11 +311,15 @@ class StateReader:
         self.close()
 
     def close(self) -> None:
-        """Close the file."""
+        """Close the file (and the files its links led to)."""
         if getattr(self, "_pool", None) is not None:
             assert self._pool is not None
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        self._close_files()
+
+    def _close_files(self) -> None:
+        self._linked.close()
         self._file.close()
 
     def _rows_into(self, name: str, start: int, stop: int, out: NDArray[np.float64]) -> Callable[[], None]:
@@ -257,11 +333,18 @@ class StateReader:
                 return call()
             except CorruptChunkError as exc:
                 raise InputError(self.path, where, f"corrupted: {exc}") from None
+            except MemoryError:
+                need = (stop - start) * 13 * 8 / 2**20
+                raise InputError(
+                    self.path, where, f"out of memory reading them ({need:,.1f} MiB of rows){memory_limit_text()}"
+                ) from None
             except OSError as exc:  # HDF5 cannot read or inflate a chunk
                 message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
                 raise InputError(self.path, where, f"cannot be read ({message})") from None
 
         if direct is None:
+            if name in self._guards:
+                self._check_inflation(name, start, stop)
             guarded(lambda: self._datasets[name].read_direct(out, np.s_[start:stop]))
             return waited
         finish = guarded(lambda: direct.begin_into(start, stop, out, self._pool))
@@ -272,7 +355,12 @@ class StateReader:
         n = stop - start
         # One block for the chunk: the four (n, 3) datasets, then the diameters. Chunks read
         # directly inflate in the pool for every dataset at once, straight into their rows.
-        block = np.empty(13 * n, dtype=np.float64)
+        try:
+            block = np.empty(13 * n, dtype=np.float64)
+        except MemoryError:
+            raise InputError(
+                self.path, f"rows {start} to {stop - 1}", f"out of memory ({13 * n * 8 / 2**20:,.1f} MiB of rows){memory_limit_text()}"
+            ) from None
         vectors = block[: 12 * n].reshape(4, n, 3)
         arrays = {name: vectors[k] for k, name in enumerate(VECTOR_DATASETS)}
         diameter = block[12 * n :]
@@ -285,6 +373,14 @@ class StateReader:
         waits = [self._rows_into(name, start, stop, out) for name, out in targets.items()]
         for wait in waits:
             wait()
+        changed = self._linked.changed()
+        if changed is not None:
+            raise InputError(
+                shown(changed),
+                "",
+                "changed while it was being read (another process wrote to it): refused, nothing "
+                "written; run again once the writer has closed it",
+            )
         bad = None if rows_look_good(arrays, diameter) else first_bad_row(arrays, diameter, self.has_diameter)
         if bad is not None:
             dataset, row, message = bad
