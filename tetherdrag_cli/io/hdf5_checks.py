@@ -119,6 +119,17 @@ def search_path(name: str, primary: str, variable: str, prefix: str | None) -> l
     return list(dict.fromkeys(candidates))
 
 
+def _max_open_files() -> int:
+    """Files :class:`LinkedFiles` may open: half the process's limit (HDF5 opens more), at least 8."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    except (ImportError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return 512
+    return 512 if soft == resource.RLIM_INFINITY else max(8, soft // 2)
+
+
 def memory_limit_text() -> str:
     """``"; the process may use at most N MiB (ulimit -v)"`` when it has such a limit."""
     try:
@@ -153,6 +164,9 @@ class LinkedFiles:
         self._by_inode: dict[tuple[int, int], Any] = {}
         self._watched: list[tuple[str, Any, tuple[int, int, int, int]]] = []
         self._own: list[Any] = []
+        self._named: dict[tuple[str, str], Any] = {}
+        self._chunk_sets: dict[tuple[int, int, str], tuple[set[tuple[int, ...]], str]] = {}
+        self.max_files = _max_open_files()
         self._add(file.filename, file)
 
     def _add(self, name: str, file: Any) -> None:
@@ -180,6 +194,17 @@ class LinkedFiles:
             except Exception:  # pragma: no cover - closing what is read only
                 pass
 
+    def stored_chunks(self, dataset: Any, chunks: tuple[int, ...], chunk_bytes: int, key: str) -> set[tuple[int, ...]]:
+        """The stored chunks of a dataset (:func:`_chunks_of`, once per dataset), or its problem."""
+        info = file_stat(dataset.file)
+        name = (info.st_dev, info.st_ino, dataset.name)
+        if name not in self._chunk_sets:
+            self._chunk_sets[name] = _chunks_of(dataset, chunks, chunk_bytes)
+        stored, problem = self._chunk_sets[name]
+        if problem:
+            raise self.fail(key, problem)
+        return stored
+
     def fail(self, key: str, message: str) -> InputError:
         return InputError(self.path, key, message)
 
@@ -189,6 +214,8 @@ class LinkedFiles:
         directory (a FIFO would block the open) is refused before anything is opened."""
         import h5py
 
+        if (primary, name) in self._named:
+            return self._named[primary, name]
         found: tuple[str, os.stat_result] | None = None
         for candidate in search_path(name, primary, variable, prefix):
             try:
@@ -210,13 +237,19 @@ class LinkedFiles:
         candidate, info = found
         known = self._by_inode.get((info.st_dev, info.st_ino))
         if known is not None:
+            self._named[primary, name] = known
             return known
+        if len(self._own) >= self.max_files:
+            raise self.fail(
+                key, f"its links name more than {self.max_files} files, half of what this process may open (ulimit -n)"
+            )
         try:
             file = h5py.File(candidate, "r", rdcc_nbytes=self.cache_bytes)
         except OSError as exc:
             raise self.fail(key, f"{shown(candidate)!r} cannot be opened ({_first_line(exc)})") from None
         self._own.append(file)
         self._add(candidate, file)
+        self._named[primary, name] = file
         return file
 
     def resolve(self, start: Any, path: str, key: str, hops: int = 0) -> tuple[Any, int]:
@@ -264,7 +297,8 @@ class LinkedFiles:
         layout = dataset.id.get_create_plist().get_layout()
         if layout == h5py.h5d.VIRTUAL:
             if depth >= MAX_VIRTUAL_DEPTH:
-                raise self.fail(key, f"virtual datasets nested more than {MAX_VIRTUAL_DEPTH} deep (or a loop)")
+                message = f"virtual datasets nested more than {MAX_VIRTUAL_DEPTH} deep (or a loop)"
+                raise _TooDeep(self.path, key, message)
             VirtualCheck(self, dataset, key, depth).check(box)
         elif layout == h5py.h5d.CHUNKED:
             _check_chunks(self, dataset, key, box)
@@ -273,6 +307,10 @@ class LinkedFiles:
         guard = InflateGuard.open(dataset)
         if depth > 0 and guard is not None:  # a source HDF5 reads itself: inflated here first
             guard.check(box, lambda message: self.fail(key, message))
+
+
+class _TooDeep(InputError):
+    """Virtual datasets nested too deep: said once, not once per level."""
 
 
 def _first_line(exc: BaseException) -> str:
@@ -351,40 +389,39 @@ def _check_chunks(files: LinkedFiles, dataset: Any, key: str, box: tuple[tuple[i
             f"{MAX_CHUNK_BYTES >> 20} MiB read at a time; rewrite it with smaller chunks "
             "(e.g. h5repack -l CHUNK=32768x3 IN OUT)",
         )
-    first = [lo // c for lo, c in zip(box[0], chunks, strict=True)]
-    counts = [(hi - 1) // c + 1 - a for hi, c, a in zip(box[1], chunks, first, strict=True)]
-    present: set[int] = set()  # stored chunks within the box, by their index in it (row-major)
+    stored = files.stored_chunks(dataset, chunks, chunk_bytes, key)
+    ranges = [range(lo // c, (hi - 1) // c + 1) for lo, hi, c in zip(*box, chunks, strict=True)]
+    # In row-major order, the first chunk not stored comes within len(stored) + 1 steps.
+    missing = next((index for index in itertools.product(*ranges) if index not in stored), None)
+    if missing is not None:
+        required = math.prod(len(r) for r in ranges)
+        found = sum(1 for index in stored if all(i in r for i, r in zip(index, ranges, strict=True)))
+        row = missing[0] * chunks[0]
+        raise files.fail(
+            key,
+            f"only {found:,} of its {required:,} chunks are stored (the first missing one holds rows "
+            f"{row:,} to {min(row + chunks[0], box[1][0]) - 1:,}): they would read as its fill value",
+        )
+
+
+def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple[set[tuple[int, ...]], str]:
+    """The indices of the stored chunks of a dataset, and the first problem of one (stored
+    larger than it may be, or beyond the end of its file), ``""`` if none."""
+    stored: set[tuple[int, ...]] = set()
     problems: list[str] = []
     file_size = file_stat(dataset.file).st_size
     limit = chunk_bytes + chunk_bytes // 16 + CHUNK_SLACK_BYTES
 
     def visit(info: Any) -> None:
-        linear = 0
-        for offset, size, low, count in zip(info.chunk_offset, chunks, first, counts, strict=True):
-            index = int(offset) // size - low
-            if not 0 <= index < count:
-                break
-            linear = linear * count + index
-        else:
-            present.add(linear)
-        where = f"its chunk at {tuple(int(o) for o in info.chunk_offset)}"
+        offset = tuple(int(o) for o in info.chunk_offset)
+        stored.add(tuple(o // c for o, c in zip(offset, chunks, strict=True)))
         if not problems and int(info.size) > limit:
-            problems.append(f"{where} stores {int(info.size):,} bytes, more than the {chunk_bytes:,} it holds")
+            problems.append(f"its chunk at {offset} stores {int(info.size):,} bytes, more than the {chunk_bytes:,} it holds")
         elif not problems and int(info.byte_offset) + int(info.size) > file_size:
-            problems.append(f"{where} lies beyond the end of the file: truncated")
+            problems.append(f"its chunk at {offset} lies beyond the end of the file: truncated")
 
     dataset.id.chunk_iter(visit)
-    if problems:
-        raise files.fail(key, problems[0])
-    required = math.prod(counts)
-    if len(present) < required:
-        missing = next(i for i in itertools.count() if i not in present)
-        row = (first[0] + missing // math.prod(counts[1:])) * chunks[0]
-        raise files.fail(
-            key,
-            f"only {len(present):,} of its {required:,} chunks are stored (the first missing one "
-            f"holds rows {row:,} to {min(row + chunks[0], box[1][0]) - 1:,}): they would read as its fill value",
-        )
+    return stored, problems[0] if problems else ""
 
 
 class VirtualCheck:
@@ -405,7 +442,10 @@ class VirtualCheck:
         plist = self.dataset.id.get_create_plist()
         shape = tuple(int(n) for n in self.dataset.shape)
         lows, highs = [], []
-        for index in range(plist.get_virtual_count()):
+        count = plist.get_virtual_count()
+        if count > MAX_MAPPING_BLOCKS:
+            raise self.fail(f"of {count:,} mappings, more than the {MAX_MAPPING_BLOCKS:,} checked")
+        for index in range(count):
             file_name = _decoded(plist.get_virtual_filename(index))
             dataset_name = _decoded(plist.get_virtual_dsetname(index))
             if "%" in file_name or "%" in dataset_name:
@@ -453,7 +493,12 @@ class VirtualCheck:
             box = (tuple(int(v) for v in low.min(axis=0)), tuple(int(v) for v in high.max(axis=0)))
             if len(box[1]) != len(source_shape) or any(h > n for h, n in zip(box[1], source_shape, strict=True)):
                 raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} has shape {source_shape}, smaller than its mapping")
-        self.files.check_stored(source, self.key, box, self.depth + 1)
+        try:
+            self.files.check_stored(source, self.key, box, self.depth + 1)
+        except _TooDeep:
+            raise
+        except InputError as exc:
+            raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r}: {exc.message}") from None
 
     def boxes(self, space: Any, extent: tuple[int, ...], clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The blocks of a selection as lower and upper corners (upper exclusive), (n, rank)."""
