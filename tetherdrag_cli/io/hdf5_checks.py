@@ -21,6 +21,7 @@ import itertools
 import math
 import os
 import stat
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -392,7 +393,7 @@ def _check_chunks(files: LinkedFiles, dataset: Any, key: str, box: tuple[tuple[i
     stored = files.stored_chunks(dataset, chunks, chunk_bytes, key)
     ranges = [range(lo // c, (hi - 1) // c + 1) for lo, hi, c in zip(*box, chunks, strict=True)]
     # In row-major order, the first chunk not stored comes within len(stored) + 1 steps.
-    missing = next((index for index in itertools.product(*ranges) if index not in stored), None)
+    missing = next((index for index in _row_major(ranges) if index not in stored), None)
     if missing is not None:
         required = math.prod(len(r) for r in ranges)
         found = sum(1 for index in stored if all(i in r for i, r in zip(index, ranges, strict=True)))
@@ -402,6 +403,17 @@ def _check_chunks(files: LinkedFiles, dataset: Any, key: str, box: tuple[tuple[i
             f"only {found:,} of its {required:,} chunks are stored (the first missing one holds rows "
             f"{row:,} to {min(row + chunks[0], box[1][0]) - 1:,}): they would read as its fill value",
         )
+
+
+def _row_major(ranges: list[range]) -> Iterator[tuple[int, ...]]:
+    """The indices of the grid ``ranges`` in row-major order, lazily (``itertools.product``
+    would first hold every range whole: 33 million numbers for a dataset of 2^40 rows)."""
+    if not ranges:
+        yield ()
+        return
+    for first in ranges[0]:
+        for rest in _row_major(ranges[1:]):
+            yield (first, *rest)
 
 
 def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple[set[tuple[int, ...]], str]:
@@ -594,7 +606,7 @@ class InflateGuard:
     def check(self, box: tuple[tuple[int, ...], ...], fail: Any) -> None:
         """Check the chunks within ``box``; ``fail(message)`` is the error to raise."""
         ranges = [range(lo // c, (hi - 1) // c + 1) for lo, hi, c in zip(*box, self.chunks, strict=True)]
-        for index in itertools.product(*ranges):
+        for index in _row_major(ranges):
             if index in self.checked:
                 continue
             offset = tuple(i * c for i, c in zip(index, self.chunks, strict=True))
