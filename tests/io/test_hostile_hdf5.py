@@ -104,19 +104,32 @@ def source(name: str, shape: tuple[int, int] = (M, 3), file: str = "src.h5") -> 
 @pytest.mark.parametrize(
     ("mapping", "expected"),
     [
-        (lambda lay: lay.__setitem__(slice(None), source("q", file="gone.h5")), "source file 'gone.h5' is missing"),
-        (lambda lay: lay.__setitem__(slice(None), source("nothing")), "source 'nothing' in 'src.h5' is missing"),
+        (
+            lambda lay: lay.__setitem__(slice(None), source("q", file="gone.h5")),
+            "source file 'gone.h5' is missing",
+        ),
+        (
+            lambda lay: lay.__setitem__(slice(None), source("nothing")),
+            "source 'nothing' in 'src.h5' is missing",
+        ),
         (lambda lay: lay.__setitem__(slice(None), source("half")), "holds 1,500 of the 3,000 values"),
         (lambda lay: lay.__setitem__(slice(0, 500), source("half", (500, 3))), "leave part of it unmapped"),
         (lambda lay: lay.__setitem__(slice(0, None, 2), source("q")[::2]), "leave part of it unmapped"),
         (lambda lay: lay.__setitem__(slice(None), source("chunky")), "only 5 of its 10 chunks are stored"),
     ],
-    ids=["source-file-missing", "source-dataset-missing", "source-too-small", "half-mapped", "strided-half", "source-half-written"],
+    ids=[
+        "source-file-missing",
+        "source-dataset-missing",
+        "source-too-small",
+        "half-mapped",
+        "strided-half",
+        "source-half-written",
+    ],
 )
 def test_class_virtual_dataset_missing_source_is_refused(
     tmp_path: Path, sources: Path, mapping: Callable[[h5py.VirtualLayout], None], expected: str
 ) -> None:
-    """"HDF5 virtual datasets whose source file is missing read as their fill values: batch
+    """ "HDF5 virtual datasets whose source file is missing read as their fill values: batch
     computes 1000 states from them and exits 0. A dataset that is not all there (virtual with
     missing sources, ...) is refused, naming it." """
     path = _virtual(tmp_path / "v.h5", mapping)
@@ -124,7 +137,7 @@ def test_class_virtual_dataset_missing_source_is_refused(
 
 
 def test_class_virtual_dataset_missing_source_through_the_command(tmp_path: Path, sources: Path) -> None:
-    """"... batch computes 1000 states from them and exits 0." """
+    """ "... batch computes 1000 states from them and exits 0." """
     path = _virtual(tmp_path / "v.h5", lambda lay: lay.__setitem__(slice(None), source("q", file="gone.h5")))
     one_line_cli(path, tmp_path, "/states/q_lower", "'gone.h5' is missing")
 
@@ -140,12 +153,29 @@ def test_complete_virtual_datasets_and_links_read_as_h5py_reads(
     files = [
         _virtual(tmp_path / "whole.h5", lambda lay: lay.__setitem__(slice(None), source("q"))),
         _virtual(tmp_path / "strided.h5", halves),
-        states_file(tmp_path / "elink.h5", "q_lower", make=lambda f, n: f.__setitem__(n, h5py.ExternalLink("src.h5", "/q"))),
-        states_file(tmp_path / "soft.h5", "q_lower", make=lambda f, n: (f.__setitem__("data/q", STATES["q_lower"]), f.__setitem__(n, h5py.SoftLink("/data/q")))),
+        states_file(
+            tmp_path / "elink.h5",
+            "q_lower",
+            make=lambda f, n: f.__setitem__(n, h5py.ExternalLink("src.h5", "/q")),
+        ),
+        states_file(
+            tmp_path / "soft.h5",
+            "q_lower",
+            make=lambda f, n: (
+                f.__setitem__("data/q", STATES["q_lower"]),
+                f.__setitem__(n, h5py.SoftLink("/data/q")),
+            ),
+        ),
     ]
     (tmp_path / "raw.bin").write_bytes(STATES["q_lower"].astype("<f8").tobytes())
     monkeypatch.chdir(tmp_path)  # external raw files are named relative to the working directory
-    files.append(states_file(tmp_path / "external.h5", "q_lower", make=lambda f, n: f.create_dataset(n, (M, 3), "<f8", external=[("raw.bin", 0, M * 24)])))
+    files.append(
+        states_file(
+            tmp_path / "external.h5",
+            "q_lower",
+            make=lambda f, n: f.create_dataset(n, (M, 3), "<f8", external=[("raw.bin", 0, M * 24)]),
+        )
+    )
     for path in files:
         with StateReader(path) as reader:
             chunk = reader.read(0, M)
@@ -153,12 +183,16 @@ def test_complete_virtual_datasets_and_links_read_as_h5py_reads(
 
 
 @pytest.mark.parametrize("compression", [None, "gzip"])
-def test_class_chunked_dataset_with_unwritten_chunks_is_refused(tmp_path: Path, compression: str | None) -> None:
-    """"A gzip or plain chunked dataset with only half its chunks written" (a traceback today);
+def test_class_chunked_dataset_with_unwritten_chunks_is_refused(
+    tmp_path: Path, compression: str | None
+) -> None:
+    """ "A gzip or plain chunked dataset with only half its chunks written" (a traceback today);
     "chunked with unwritten chunks ... is refused, naming it." """
 
     def make(f: h5py.File, name: str) -> None:
-        f.create_dataset(name, (M, 3), "f8", chunks=(100, 3), compression=compression)[:500] = STATES["q_lower"][:500]
+        f.create_dataset(name, (M, 3), "f8", chunks=(100, 3), compression=compression)[:500] = STATES[
+            "q_lower"
+        ][:500]
 
     path = states_file(tmp_path / "half.h5", "q_lower", make=make)
     refused(path, "/states/q_lower", "only 5 of its 10 chunks are stored", "rows 500 to 599")
@@ -167,8 +201,10 @@ def test_class_chunked_dataset_with_unwritten_chunks_is_refused(tmp_path: Path, 
 
 @pytest.mark.parametrize("rows", [2**40, 10**9])
 @pytest.mark.parametrize("chunked", [True, False])
-def test_class_declared_huge_dataset_with_nothing_stored_is_refused(tmp_path: Path, rows: int, chunked: bool) -> None:
-    """"a dataset declared (2^40, 3) or (1e9, 3) with nothing stored" (a traceback today): one line."""
+def test_class_declared_huge_dataset_with_nothing_stored_is_refused(
+    tmp_path: Path, rows: int, chunked: bool
+) -> None:
+    """ "a dataset declared (2^40, 3) or (1e9, 3) with nothing stored" (a traceback today): one line."""
     path = tmp_path / "huge.h5"
     with h5py.File(path, "w") as f:
         for name in VECTOR_DATASETS:
@@ -182,7 +218,7 @@ def test_class_declared_huge_dataset_with_nothing_stored_is_refused(tmp_path: Pa
 def test_class_external_storage_missing_is_refused(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, size: int | None, expected: str
 ) -> None:
-    """"A dataset that is not all there (..., external storage missing) is refused, naming it."
+    """ "A dataset that is not all there (..., external storage missing) is refused, naming it."
     A short external file would read as zeros."""
     monkeypatch.chdir(tmp_path)
     if size is not None:
@@ -198,23 +234,33 @@ def test_class_external_storage_missing_is_refused(
 def _fifo_states(tmp_path: Path, how: str) -> Path:
     os.mkfifo(tmp_path / "pipe.h5")
     if how == "external-link":
-        return states_file(tmp_path / "s.h5", "q_lower", make=lambda f, n: f.__setitem__(n, h5py.ExternalLink("pipe.h5", "/q")))
+        return states_file(
+            tmp_path / "s.h5",
+            "q_lower",
+            make=lambda f, n: f.__setitem__(n, h5py.ExternalLink("pipe.h5", "/q")),
+        )
     if how == "external-link-group":
         with h5py.File(tmp_path / "s.h5", "w") as f:
             f["states"] = h5py.ExternalLink("pipe.h5", "/states")
         return tmp_path / "s.h5"
     if how == "virtual-source":
-        return _virtual(tmp_path / "s.h5", lambda lay: lay.__setitem__(slice(None), source("q", file="pipe.h5")))
+        return _virtual(
+            tmp_path / "s.h5", lambda lay: lay.__setitem__(slice(None), source("q", file="pipe.h5"))
+        )
     make = lambda f, n: f.create_dataset(n, (M, 3), "<f8", external=[("pipe.h5", 0, M * 24)])  # noqa: E731
     return states_file(tmp_path / "s.h5", "q_lower", make=make)
 
 
-@pytest.mark.parametrize("how", ["external-link", "external-link-group", "virtual-source", "external-storage"])
+@pytest.mark.parametrize(
+    "how", ["external-link", "external-link-group", "virtual-source", "external-storage"]
+)
 def test_class_link_to_a_fifo_does_not_hang(tmp_path: Path, how: str) -> None:
-    """"An HDF5 external link (or a virtual-dataset source) pointing at a FIFO blocks forever,
+    """ "An HDF5 external link (or a virtual-dataset source) pointing at a FIFO blocks forever,
     and SIGINT/SIGTERM do not stop it." Linked files are opened only when they are regular."""
     path = _fifo_states(tmp_path, how)
-    result = run_process("batch", path, "--case", CASE, "--out", tmp_path / "r.h5", "--quiet", cwd=tmp_path, timeout=20)
+    result = run_process(
+        "batch", path, "--case", CASE, "--out", tmp_path / "r.h5", "--quiet", cwd=tmp_path, timeout=20
+    )
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and str(path) in lines[0] and "a FIFO" in lines[0], result.stderr
@@ -223,7 +269,7 @@ def test_class_link_to_a_fifo_does_not_hang(tmp_path: Path, how: str) -> None:
 
 @pytest.mark.parametrize("where", ["dataset", "group", "two-links"])
 def test_class_soft_link_loop_is_one_line(tmp_path: Path, where: str) -> None:
-    """"An HDF5 soft-link loop" (a traceback today): one line naming the file and the link."""
+    """ "An HDF5 soft-link loop" (a traceback today): one line naming the file and the link."""
     path = tmp_path / "loop.h5"
     if where == "dataset":
         states_file(path, "q_lower", make=lambda f, n: f.__setitem__(n, h5py.SoftLink(f"/{n}")))
@@ -272,22 +318,34 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 
 @pytest.mark.parametrize("chunks", [(32768, 3), (32768, 1)], ids=["read-directly", "read-by-hdf5"])
 def test_class_deflate_bomb_is_refused_in_bounded_memory(tmp_path: Path, chunks: tuple[int, int]) -> None:
-    """"A deflate bomb (a 1 MB chunk that inflates to 1 GiB) is inflated whole before the size
+    """ "A deflate bomb (a 1 MB chunk that inflates to 1 GiB) is inflated whole before the size
     check: peak RSS 1155 MiB against the documented ~200 MB." Scaled: 256 KB that inflate to
     256 MiB, in a dataset read chunk by chunk here and in one HDF5 reads itself."""
     path = _bomb_file(tmp_path / "bomb.h5", chunks)
     message = refused(path, "/states/q_lower", "inflates to more than", "bytes it holds")
     assert "deflate bomb" in message
-    command = [sys.executable, "-m", "tetherdrag_cli", "batch", str(path), "--case", CASE, "--out", str(tmp_path / "r.h5")]
+    command = [
+        sys.executable,
+        "-m",
+        "tetherdrag_cli",
+        "batch",
+        str(path),
+        "--case",
+        CASE,
+        "--out",
+        str(tmp_path / "r.h5"),
+    ]
     env = {**os.environ, "TETHERDRAG_NO_NUMBA": "1", "TETHERDRAG_PLAIN": "1"}
-    peak = subprocess.run([sys.executable, "-c", PEAK_RSS, *command], capture_output=True, text=True, env=env, timeout=60)
+    peak = subprocess.run(
+        [sys.executable, "-c", PEAK_RSS, *command], capture_output=True, text=True, env=env, timeout=60
+    )
     peak_mib = int(peak.stdout.strip()) / 1024  # ru_maxrss is in KiB on Linux
     assert peak_mib < BOMB_MIB * 0.75, f"peak RSS {peak_mib:.0f} MiB"
     assert not (tmp_path / "r.h5").exists()
 
 
 def test_class_chunks_declared_too_large_are_refused_before_reading(tmp_path: Path) -> None:
-    """"Check the declared size/memory estimate before any read (the chunk shape x dtype size
+    """ "Check the declared size/memory estimate before any read (the chunk shape x dtype size
     bounded)": a chunk declared 96 MiB is refused, nothing inflated."""
     path = tmp_path / "big.h5"
     with h5py.File(path, "w") as f:
@@ -298,7 +356,7 @@ def test_class_chunks_declared_too_large_are_refused_before_reading(tmp_path: Pa
 
 
 def test_class_memory_error_names_what_ran_out(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """"under ulimit -v 3G the message has an empty reason": a MemoryError while inflating
+    """ "under ulimit -v 3G the message has an empty reason": a MemoryError while inflating
     says that memory ran out, for which rows."""
     path = tmp_path / "s.h5"
     with h5py.File(path, "w") as f:
@@ -320,7 +378,12 @@ def test_class_memory_error_names_what_ran_out(tmp_path: Path, monkeypatch: pyte
 def _growing(path: Path, **options: object) -> Path:
     with h5py.File(path, "w", **options) as f:  # type: ignore[arg-type]
         for name, value in STATES.items():
-            f.create_dataset(f"states/{name}", data=value, chunks=(100, *value.shape[1:]), maxshape=(None, *value.shape[1:]))
+            f.create_dataset(
+                f"states/{name}",
+                data=value,
+                chunks=(100, *value.shape[1:]),
+                maxshape=(None, *value.shape[1:]),
+            )
     return path
 
 
@@ -334,14 +397,19 @@ with h5py.File(sys.argv[1], "a", locking=False) as f:
 
 
 def test_class_rows_appended_while_reading_are_refused(tmp_path: Path) -> None:
-    """"Rows appended to the states file by another process while batch reads it are taken or
+    """ "Rows appended to the states file by another process while batch reads it are taken or
     dropped at random; decide": the rows are those of the file at open, and a file written while
     it is read (a writer that does not take HDF5's lock) is refused at the next chunk."""
     path = _growing(tmp_path / "s.h5")
     with StateReader(path) as reader:
         assert reader.n_states == M
         reader.read(0, 100)
-        subprocess.run([sys.executable, "-c", APPEND, str(path)], check=True, timeout=60, env={**os.environ, "HDF5_USE_FILE_LOCKING": "FALSE"})
+        subprocess.run(
+            [sys.executable, "-c", APPEND, str(path)],
+            check=True,
+            timeout=60,
+            env={**os.environ, "HDF5_USE_FILE_LOCKING": "FALSE"},
+        )
         with pytest.raises(InputError, match="changed while it was being read"):
             reader.read(100, 200)
 
@@ -361,11 +429,18 @@ f.close()
     ("libver", "mode", "expected"),
     [("", "plain", "open for writing by another process"), ("latest", "swmr", "marked as open for writing")],
 )
-def test_class_file_open_for_writing_is_refused(tmp_path: Path, libver: str, mode: str, expected: str) -> None:
-    """"... or refuse a file open for writing: HDF5 file locking / SWMR flags": a file another
+def test_class_file_open_for_writing_is_refused(
+    tmp_path: Path, libver: str, mode: str, expected: str
+) -> None:
+    """ "... or refuse a file open for writing: HDF5 file locking / SWMR flags": a file another
     process has open for writing (HDF5's lock, or the SWMR mark) is refused in one line."""
     path = _growing(tmp_path / "s.h5", **({"libver": libver} if libver else {}))
-    writer = subprocess.Popen([sys.executable, "-c", HOLD, str(path), libver, mode], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    writer = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(path), libver, mode],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert writer.stdout is not None and writer.stdout.readline().strip() == "open"
         out = tmp_path / "r.h5"
@@ -394,14 +469,18 @@ def test_class_file_open_for_writing_is_refused(tmp_path: Path, libver: str, mod
     ],
     ids=["strings", "compound", "scalar", "null", "group", "named-type", "dangling"],
 )
-def test_class_odd_objects_are_one_line(tmp_path: Path, make: Callable[[h5py.File, str], None], expected: str) -> None:
-    """"Also any other HDF5 way to get a traceback": types, shapes and objects of other kinds."""
+def test_class_odd_objects_are_one_line(
+    tmp_path: Path, make: Callable[[h5py.File, str], None], expected: str
+) -> None:
+    """ "Also any other HDF5 way to get a traceback": types, shapes and objects of other kinds."""
     path = states_file(tmp_path / "odd.h5", "q_lower", make=make)
     refused(path, "/states/q_lower", expected)
 
 
 def test_class_names_with_control_characters_are_escaped(tmp_path: Path) -> None:
     """A dataset name holding a newline and a terminal escape is shown escaped, on one line."""
-    path = states_file(tmp_path / "odd.h5", "q_lower", make=lambda f, n: f.__setitem__("states/x\n\x1b[2Jy", 1.0))
+    path = states_file(
+        tmp_path / "odd.h5", "q_lower", make=lambda f, n: f.__setitem__("states/x\n\x1b[2Jy", 1.0)
+    )
     message = refused(path, "unknown dataset")
     assert "\x1b" not in message and "\\x1b" in message

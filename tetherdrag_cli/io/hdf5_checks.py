@@ -144,6 +144,52 @@ def memory_limit_text() -> str:
     return f"; the process may use at most {soft / 2**20:,.0f} MiB (ulimit -v)"
 
 
+def open_for_reading(path: str, cache_bytes: int) -> Any:
+    """The state file ``path`` opened for reading (``cache_bytes`` of chunk cache per dataset),
+    once it is known to be a regular HDF5 file (a FIFO would block the open). A file another process holds open for writing is refused: HDF5's
+    file lock, or the mark a writer leaves in a file of the newer format (SWMR or not)."""
+    from pathlib import Path
+
+    import h5py
+
+    p = Path(path)
+    try:
+        info = os.stat(p)
+    except FileNotFoundError:
+        if p.is_symlink():
+            raise InputError(path, "", f"a dangling symbolic link (to {os.readlink(p)!r})") from None
+        raise InputError(path, "", "file not found") from None
+    except (OSError, ValueError) as exc:
+        raise InputError(path, "", f"cannot open ({getattr(exc, 'strerror', None) or exc})") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(path, "", "is a directory, not an HDF5 state file")
+    if not stat.S_ISREG(info.st_mode):
+        raise InputError(path, "", f"not a regular file ({file_kind(info.st_mode)}), not an HDF5 state file")
+    if not os.access(p, os.R_OK):
+        raise InputError(path, "", "cannot open (permission denied)")
+    if not h5py.is_hdf5(path):
+        raise InputError(path, "", "not an HDF5 file")
+    try:
+        return h5py.File(path, "r", rdcc_nbytes=cache_bytes)
+    except OSError as exc:
+        text = str(exc)
+        if "unable to lock file" in text:
+            raise InputError(
+                path,
+                "",
+                "is open for writing by another process (HDF5's file lock): run again once it is closed",
+            ) from None
+        if "already open for write" in text:
+            raise InputError(
+                path,
+                "",
+                "is marked as open for writing (a writer is running, SWMR or not, or one ended "
+                "without closing it: then 'h5clear -s FILE' clears the mark)",
+            ) from None
+        first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
+        raise InputError(path, "", f"cannot open ({shown(first, 300)})") from None
+
+
 class LinkedFiles:
     """The files a state file's datasets come from: the state file itself, the targets of its
     external links and the sources of its virtual datasets, each checked before it is opened,
@@ -195,7 +241,9 @@ class LinkedFiles:
             except Exception:  # pragma: no cover - closing what is read only
                 pass
 
-    def stored_chunks(self, dataset: Any, chunks: tuple[int, ...], chunk_bytes: int, key: str) -> set[tuple[int, ...]]:
+    def stored_chunks(
+        self, dataset: Any, chunks: tuple[int, ...], chunk_bytes: int, key: str
+    ) -> set[tuple[int, ...]]:
         """The stored chunks of a dataset (:func:`_chunks_of`, once per dataset), or its problem."""
         info = file_stat(dataset.file)
         name = (info.st_dev, info.st_ino, dataset.name)
@@ -242,7 +290,8 @@ class LinkedFiles:
             return known
         if len(self._own) >= self.max_files:
             raise self.fail(
-                key, f"its links name more than {self.max_files} files, half of what this process may open (ulimit -n)"
+                key,
+                f"its links name more than {self.max_files} files, half of what this process may open (ulimit -n)",
             )
         try:
             file = h5py.File(candidate, "r", rdcc_nbytes=self.cache_bytes)
@@ -286,7 +335,9 @@ class LinkedFiles:
                 raise self.fail(key, "a link of a user-defined class: not followed")
         return node, hops
 
-    def check_stored(self, dataset: Any, key: str, box: tuple[tuple[int, ...], ...] | None = None, depth: int = 0) -> None:
+    def check_stored(
+        self, dataset: Any, key: str, box: tuple[tuple[int, ...], ...] | None = None, depth: int = 0
+    ) -> None:
         """Refuse ``dataset`` (within ``box``, lower and upper corners; all of it by default)
         unless every element of it is stored: see the module's docstring."""
         import h5py
@@ -341,13 +392,18 @@ def _check_contiguous(files: LinkedFiles, dataset: Any, key: str) -> None:
     offset = dataset.id.get_offset()
     size = file_stat(dataset.file).st_size
     if offset is not None and int(offset) + needed > size:
-        raise files.fail(key, f"stored beyond the end of the file (bytes {int(offset):,} to {int(offset) + needed:,} of {size:,}): truncated")
+        raise files.fail(
+            key,
+            f"stored beyond the end of the file (bytes {int(offset):,} to {int(offset) + needed:,} of {size:,}): truncated",
+        )
 
 
 def _check_external(files: LinkedFiles, dataset: Any, key: str, plist: Any, needed: int) -> None:
     from h5py import h5f
 
-    prefix = os.environ.get("HDF5_EXTFILE_PREFIX") or _decoded(dataset.id.get_access_plist().get_efile_prefix())
+    prefix = os.environ.get("HDF5_EXTFILE_PREFIX") or _decoded(
+        dataset.id.get_access_plist().get_efile_prefix()
+    )
     directory = expand_prefix(prefix, dataset.file.filename)
     left = needed
     for index in range(plist.get_external_count()):
@@ -362,7 +418,10 @@ def _check_external(files: LinkedFiles, dataset: Any, key: str, plist: Any, need
         except (OSError, ValueError):
             raise files.fail(key, f"its external raw data file {shown(path)!r} is missing") from None
         if not stat.S_ISREG(info.st_mode):
-            raise files.fail(key, f"its external raw data file {shown(path)!r} is {file_kind(info.st_mode)}, not a regular file: refused, not opened")
+            raise files.fail(
+                key,
+                f"its external raw data file {shown(path)!r} is {file_kind(info.st_mode)}, not a regular file: refused, not opened",
+            )
         if info.st_size < int(offset) + take:
             raise files.fail(
                 key,
@@ -428,7 +487,9 @@ def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple
         offset = tuple(int(o) for o in info.chunk_offset)
         stored.add(tuple(o // c for o, c in zip(offset, chunks, strict=True)))
         if not problems and int(info.size) > limit:
-            problems.append(f"its chunk at {offset} stores {int(info.size):,} bytes, more than the {chunk_bytes:,} it holds")
+            problems.append(
+                f"its chunk at {offset} stores {int(info.size):,} bytes, more than the {chunk_bytes:,} it holds"
+            )
         elif not problems and int(info.byte_offset) + int(info.size) > file_size:
             problems.append(f"its chunk at {offset} lies beyond the end of the file: truncated")
 
@@ -461,7 +522,9 @@ class VirtualCheck:
             file_name = _decoded(plist.get_virtual_filename(index))
             dataset_name = _decoded(plist.get_virtual_dsetname(index))
             if "%" in file_name or "%" in dataset_name:
-                raise self.fail(f"whose mapping {index} names its sources by a pattern ({shown(file_name)!r}): not read")
+                raise self.fail(
+                    f"whose mapping {index} names its sources by a pattern ({shown(file_name)!r}): not read"
+                )
             low, high = self.boxes(plist.get_virtual_vspace(index), shape)
             if not _overlaps(low, high, box):
                 continue
@@ -481,16 +544,22 @@ class VirtualCheck:
         if file_name == ".":
             source_file = own
         else:
-            prefix = os.environ.get("HDF5_VDS_PREFIX") or _decoded(self.dataset.id.get_access_plist().get_virtual_prefix())
+            prefix = os.environ.get("HDF5_VDS_PREFIX") or _decoded(
+                self.dataset.id.get_access_plist().get_virtual_prefix()
+            )
             source_file = self.files.open_named(
                 own.filename, file_name, "HDF5_VDS_PREFIX", expand_prefix(prefix, own.filename), self.key
             )
             if source_file is None:
-                raise self.fail(f"whose source file {shown(file_name)!r} is missing: it would read as its fill value")
+                raise self.fail(
+                    f"whose source file {shown(file_name)!r} is missing: it would read as its fill value"
+                )
         try:
             source, _ = self.files.resolve(source_file["/"], dataset_name, self.key)
         except InputError as exc:
-            raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} is {exc.message}") from None
+            raise self.fail(
+                f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} is {exc.message}"
+            ) from None
         if not isinstance(source, h5py.Dataset):
             raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} is not a dataset")
         source_shape = tuple(int(n) for n in source.shape or ())
@@ -498,19 +567,27 @@ class VirtualCheck:
         if selection.get_select_type() == h5py.h5s.SEL_ALL:
             needed = plist.get_virtual_vspace(index).get_select_npoints()
             if math.prod(source_shape) < needed:
-                raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} holds {math.prod(source_shape):,} of the {needed:,} values mapped")
+                raise self.fail(
+                    f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} holds {math.prod(source_shape):,} of the {needed:,} values mapped"
+                )
             box = (tuple(0 for _ in source_shape), source_shape)
         else:
             low, high = self.boxes(selection, source_shape, clip=False)
             box = (tuple(int(v) for v in low.min(axis=0)), tuple(int(v) for v in high.max(axis=0)))
-            if len(box[1]) != len(source_shape) or any(h > n for h, n in zip(box[1], source_shape, strict=True)):
-                raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} has shape {source_shape}, smaller than its mapping")
+            if len(box[1]) != len(source_shape) or any(
+                h > n for h, n in zip(box[1], source_shape, strict=True)
+            ):
+                raise self.fail(
+                    f"whose source {shown(dataset_name)!r} in {shown(file_name)!r} has shape {source_shape}, smaller than its mapping"
+                )
         try:
             self.files.check_stored(source, self.key, box, self.depth + 1)
         except _TooDeep:
             raise
         except InputError as exc:
-            raise self.fail(f"whose source {shown(dataset_name)!r} in {shown(file_name)!r}: {exc.message}") from None
+            raise self.fail(
+                f"whose source {shown(dataset_name)!r} in {shown(file_name)!r}: {exc.message}"
+            ) from None
 
     def boxes(self, space: Any, extent: tuple[int, ...], clip: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The blocks of a selection as lower and upper corners (upper exclusive), (n, rank)."""
@@ -524,7 +601,9 @@ class VirtualCheck:
             return np.zeros((0, rank), dtype=np.int64), np.zeros((0, rank), dtype=np.int64)
         if kind == h5s.SEL_POINTS:
             if space.get_select_npoints() > MAX_MAPPING_BLOCKS:
-                raise self.fail(f"whose mapping selects more than {MAX_MAPPING_BLOCKS:,} single points: too fragmented to check")
+                raise self.fail(
+                    f"whose mapping selects more than {MAX_MAPPING_BLOCKS:,} single points: too fragmented to check"
+                )
             points = np.asarray(space.get_select_elem_pointlist(), dtype=np.int64).reshape(-1, rank)
             return points, points + 1
         if space.is_regular_hyperslab():
@@ -537,7 +616,9 @@ class VirtualCheck:
                     high = [min(h, n) for h, n in zip(high, extent, strict=True)]
                 return np.array([start], dtype=np.int64), np.array([high], dtype=np.int64)
         if space.get_select_hyper_nblocks() > MAX_MAPPING_BLOCKS:
-            raise self.fail(f"whose mapping has more than {MAX_MAPPING_BLOCKS:,} blocks: too fragmented to check")
+            raise self.fail(
+                f"whose mapping has more than {MAX_MAPPING_BLOCKS:,} blocks: too fragmented to check"
+            )
         blocks = np.asarray(space.get_select_hyper_blocklist(), dtype=np.int64).reshape(-1, 2, rank)
         return blocks[:, 0, :], blocks[:, 1, :] + 1
 
@@ -594,9 +675,12 @@ class InflateGuard:
             return None
         position = filters.index(FILTER_DEFLATE)
         chunk_bytes = math.prod(int(c) for c in dataset.chunks) * _item_bytes(dataset)
-        return InflateGuard(dataset, position, chunk_bytes + CHUNK_SLACK_BYTES) if all(
-            f == FILTER_FLETCHER32 for f in filters[position + 1 :]
-        ) and filters.count(FILTER_DEFLATE) == 1 else _Unguardable(dataset)
+        return (
+            InflateGuard(dataset, position, chunk_bytes + CHUNK_SLACK_BYTES)
+            if all(f == FILTER_FLETCHER32 for f in filters[position + 1 :])
+            and filters.count(FILTER_DEFLATE) == 1
+            else _Unguardable(dataset)
+        )
 
     def check_rows(self, start: int, stop: int, fail: Any) -> None:
         """Check the chunks holding rows ``start:stop`` (every column)."""
@@ -612,7 +696,9 @@ class InflateGuard:
             offset = tuple(i * c for i, c in zip(index, self.chunks, strict=True))
             mask, data = self.dataset.id.read_direct_chunk(offset)
             if not mask & (1 << self.deflate_bit) and not inflated_size_within(bytes(data), self.limit):
-                raise fail(f"its chunk at {offset} inflates to more than the {self.limit - CHUNK_SLACK_BYTES:,} bytes it holds (a deflate bomb?)")
+                raise fail(
+                    f"its chunk at {offset} inflates to more than the {self.limit - CHUNK_SLACK_BYTES:,} bytes it holds (a deflate bomb?)"
+                )
             self.checked.add(index)
 
 
@@ -623,5 +709,7 @@ class _Unguardable(InflateGuard):
         super().__init__(dataset, 0, 0)
 
     def check(self, box: tuple[tuple[int, ...], ...], fail: Any) -> None:
-        raise fail("its filters deflate twice, or after another filter than fletcher32: not read "
-                   "(the size its chunks inflate to cannot be checked first)")
+        raise fail(
+            "its filters deflate twice, or after another filter than fletcher32: not read "
+            "(the size its chunks inflate to cannot be checked first)"
+        )

@@ -432,7 +432,9 @@ class DirectRows:
         except Exception as exc:
             raise CorruptChunkError(f"chunk {index} does not inflate ({exc or type(exc).__name__})") from None
         if len(raw) > size:
-            raise CorruptChunkError(f"chunk {index} inflates to more than the {size:,} bytes it holds (a deflate bomb?)")
+            raise CorruptChunkError(
+                f"chunk {index} inflates to more than the {size:,} bytes it holds (a deflate bomb?)"
+            )
         if len(raw) != size:
             raise CorruptChunkError(f"chunk {index} has {len(raw)} bytes, expected {size}")
         return raw

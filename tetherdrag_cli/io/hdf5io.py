@@ -25,7 +25,6 @@ from __future__ import annotations
 import functools
 import math
 import os
-import stat
 from collections import deque
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -40,7 +39,7 @@ from numpy.typing import NDArray
 from ..errors import InputError, did_you_mean
 from ..physics.segment import SegmentStates
 from ..system.files import is_no_space, publish, temporary_beside
-from .hdf5_checks import InflateGuard, LinkedFiles, file_kind, memory_limit_text, shown
+from .hdf5_checks import InflateGuard, LinkedFiles, memory_limit_text, open_for_reading, shown
 from .hdf5_codec import (
     DEFLATE_LEVEL,
     CorruptChunkError,
@@ -108,48 +107,6 @@ ABANDONED_FILES: list[Any] = []
 
 def _name(dataset: str) -> str:
     return f"/{STATE_GROUP}/{dataset}"
-
-
-def _open_state_file(path: str) -> Any:
-    """The state file opened for reading, once it is known to be a regular HDF5 file (a FIFO
-    would block the open). A file another process holds open for writing is refused: HDF5's
-    file lock, or the mark a writer leaves in a file of the newer format (SWMR or not)."""
-    import h5py
-
-    p = Path(path)
-    try:
-        info = os.stat(p)
-    except FileNotFoundError:
-        if p.is_symlink():
-            raise InputError(path, "", f"a dangling symbolic link (to {os.readlink(p)!r})") from None
-        raise InputError(path, "", "file not found") from None
-    except (OSError, ValueError) as exc:
-        raise InputError(path, "", f"cannot open ({getattr(exc, 'strerror', None) or exc})") from None
-    if stat.S_ISDIR(info.st_mode):
-        raise InputError(path, "", "is a directory, not an HDF5 state file")
-    if not stat.S_ISREG(info.st_mode):
-        raise InputError(path, "", f"not a regular file ({file_kind(info.st_mode)}), not an HDF5 state file")
-    if not os.access(p, os.R_OK):
-        raise InputError(path, "", "cannot open (permission denied)")
-    if not h5py.is_hdf5(path):
-        raise InputError(path, "", "not an HDF5 file")
-    try:
-        return h5py.File(path, "r", rdcc_nbytes=READ_CACHE_BYTES)
-    except OSError as exc:
-        text = str(exc)
-        if "unable to lock file" in text:
-            raise InputError(
-                path, "", "is open for writing by another process (HDF5's file lock): run again once it is closed"
-            ) from None
-        if "already open for write" in text:
-            raise InputError(
-                path,
-                "",
-                "is marked as open for writing (a writer is running, SWMR or not, or one ended "
-                "without closing it: then 'h5clear -s FILE' clears the mark)",
-            ) from None
-        first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
-        raise InputError(path, "", f"cannot open ({shown(first, 300)})") from None
 
 
 def _kind_of(obj: Any, h5py: Any) -> str:
@@ -224,7 +181,7 @@ class StateReader:
         import h5py
 
         self.path = str(path)
-        self._file = _open_state_file(self.path)
+        self._file = open_for_reading(self.path, READ_CACHE_BYTES)
         self._linked = LinkedFiles(self.path, self._file, READ_CACHE_BYTES)
         try:
             self._datasets, self.has_diameter = self._check_structure(h5py)
@@ -236,7 +193,9 @@ class StateReader:
                 )
         except MemoryError:
             self._close_files()
-            raise InputError(self.path, "", f"out of memory checking its structure{memory_limit_text()}") from None
+            raise InputError(
+                self.path, "", f"out of memory checking its structure{memory_limit_text()}"
+            ) from None
         except BaseException:
             self._close_files()
             raise
@@ -336,7 +295,9 @@ class StateReader:
             except MemoryError:
                 need = (stop - start) * 13 * 8 / 2**20
                 raise InputError(
-                    self.path, where, f"out of memory reading them ({need:,.1f} MiB of rows){memory_limit_text()}"
+                    self.path,
+                    where,
+                    f"out of memory reading them ({need:,.1f} MiB of rows){memory_limit_text()}",
                 ) from None
             except OSError as exc:  # HDF5 cannot read or inflate a chunk
                 message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -359,7 +320,9 @@ class StateReader:
             block = np.empty(13 * n, dtype=np.float64)
         except MemoryError:
             raise InputError(
-                self.path, f"rows {start} to {stop - 1}", f"out of memory ({13 * n * 8 / 2**20:,.1f} MiB of rows){memory_limit_text()}"
+                self.path,
+                f"rows {start} to {stop - 1}",
+                f"out of memory ({13 * n * 8 / 2**20:,.1f} MiB of rows){memory_limit_text()}",
             ) from None
         vectors = block[: 12 * n].reshape(4, n, 3)
         arrays = {name: vectors[k] for k, name in enumerate(VECTOR_DATASETS)}
