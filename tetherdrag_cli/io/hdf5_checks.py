@@ -212,7 +212,7 @@ class LinkedFiles:
         self._watched: list[tuple[str, Any, tuple[int, int, int, int]]] = []
         self._own: list[Any] = []
         self._named: dict[tuple[str, str], Any] = {}
-        self._chunk_sets: dict[tuple[int, int, str], tuple[set[tuple[int, ...]], str]] = {}
+        self._chunk_sets: dict[tuple[int, int, str], tuple[np.ndarray, str]] = {}
         self.max_files = _max_open_files()
         self._add(file.filename, file)
 
@@ -241,9 +241,7 @@ class LinkedFiles:
             except Exception:  # pragma: no cover - closing what is read only
                 pass
 
-    def stored_chunks(
-        self, dataset: Any, chunks: tuple[int, ...], chunk_bytes: int, key: str
-    ) -> set[tuple[int, ...]]:
+    def stored_chunks(self, dataset: Any, chunks: tuple[int, ...], chunk_bytes: int, key: str) -> np.ndarray:
         """The stored chunks of a dataset (:func:`_chunks_of`, once per dataset), or its problem."""
         info = file_stat(dataset.file)
         name = (info.st_dev, info.st_ino, dataset.name)
@@ -449,19 +447,28 @@ def _check_chunks(files: LinkedFiles, dataset: Any, key: str, box: tuple[tuple[i
             f"{MAX_CHUNK_BYTES >> 20} MiB read at a time; rewrite it with smaller chunks "
             "(e.g. h5repack -l CHUNK=32768x3 IN OUT)",
         )
+    grid = [-(-int(n) // c) for n, c in zip(dataset.shape, chunks, strict=True)]
+    if math.prod(grid) >= 2**62:
+        raise files.fail(key, f"a grid of {math.prod(grid):,} chunks: too many to check")
     stored = files.stored_chunks(dataset, chunks, chunk_bytes, key)
     ranges = [range(lo // c, (hi - 1) // c + 1) for lo, hi, c in zip(*box, chunks, strict=True)]
-    # In row-major order, the first chunk not stored comes within len(stored) + 1 steps.
-    missing = next((index for index in _row_major(ranges) if index not in stored), None)
-    if missing is not None:
-        required = math.prod(len(r) for r in ranges)
-        found = sum(1 for index in stored if all(i in r for i, r in zip(index, ranges, strict=True)))
-        row = missing[0] * chunks[0]
-        raise files.fail(
-            key,
-            f"only {found:,} of its {required:,} chunks are stored (the first missing one holds rows "
-            f"{row:,} to {min(row + chunks[0], box[1][0]) - 1:,}): they would read as its fill value",
-        )
+    required = math.prod(len(r) for r in ranges)
+    index = np.unravel_index(stored, grid) if stored.size else [np.zeros(0, dtype=np.int64)] * len(grid)
+    inside = np.ones(stored.size, dtype=bool)
+    for axis, r in zip(index, ranges, strict=True):
+        inside &= (axis >= r.start) & (axis < r.stop)
+    found = int(inside.sum())
+    if found == required:
+        return
+    # The first missing chunk in row-major order comes within found + 1 steps.
+    present = {tuple(int(a[k]) for a in index) for k in np.flatnonzero(inside)}
+    missing = next(i for i in _row_major(ranges) if i not in present)
+    row = missing[0] * chunks[0]
+    raise files.fail(
+        key,
+        f"only {found:,} of its {required:,} chunks are stored (the first missing one holds rows "
+        f"{row:,} to {min(row + chunks[0], box[1][0]) - 1:,}): they would read as its fill value",
+    )
 
 
 def _row_major(ranges: list[range]) -> Iterator[tuple[int, ...]]:
@@ -475,17 +482,24 @@ def _row_major(ranges: list[range]) -> Iterator[tuple[int, ...]]:
             yield (first, *rest)
 
 
-def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple[set[tuple[int, ...]], str]:
-    """The indices of the stored chunks of a dataset, and the first problem of one (stored
-    larger than it may be, or beyond the end of its file), ``""`` if none."""
-    stored: set[tuple[int, ...]] = set()
+def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple[np.ndarray, str]:
+    """The stored chunks of a dataset, by their row-major index in its grid of chunks (sorted,
+    8 bytes each), and the first problem of one (stored larger than it may be, or beyond the
+    end of its file), ``""`` if none."""
+    from array import array
+
+    grid = [-(-int(n) // c) for n, c in zip(dataset.shape, chunks, strict=True)]
+    stored = array("q")
     problems: list[str] = []
     file_size = file_stat(dataset.file).st_size
     limit = chunk_bytes + chunk_bytes // 16 + CHUNK_SLACK_BYTES
 
     def visit(info: Any) -> None:
         offset = tuple(int(o) for o in info.chunk_offset)
-        stored.add(tuple(o // c for o, c in zip(offset, chunks, strict=True)))
+        linear = 0
+        for o, c, n in zip(offset, chunks, grid, strict=True):
+            linear = linear * n + o // c
+        stored.append(linear)
         if not problems and int(info.size) > limit:
             problems.append(
                 f"its chunk at {offset} stores {int(info.size):,} bytes, more than the {chunk_bytes:,} it holds"
@@ -494,7 +508,7 @@ def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple
             problems.append(f"its chunk at {offset} lies beyond the end of the file: truncated")
 
     dataset.id.chunk_iter(visit)
-    return stored, problems[0] if problems else ""
+    return np.unique(np.frombuffer(stored, dtype=np.int64)), problems[0] if problems else ""
 
 
 class VirtualCheck:
