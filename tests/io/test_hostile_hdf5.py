@@ -484,3 +484,115 @@ def test_class_names_with_control_characters_are_escaped(tmp_path: Path) -> None
     )
     message = refused(path, "unknown dataset")
     assert "\x1b" not in message and "\\x1b" in message
+
+
+# ---- more of the same classes: other links, layouts and limits ---------------------------------
+
+
+def _unlimited(f: h5py.File, name: str) -> None:
+    with h5py.File(Path(f.filename).parent / "grow.h5", "w") as g:
+        g.create_dataset("q", data=STATES["q_lower"], maxshape=(None, 3), chunks=(100, 3))
+    layout = h5py.VirtualLayout(shape=(M, 3), maxshape=(None, 3), dtype="f8")
+    grow = h5py.VirtualSource("grow.h5", "q", shape=(M, 3), maxshape=(None, 3))
+    layout[: h5py.h5s.UNLIMITED, :] = grow[: h5py.h5s.UNLIMITED, :]
+    f.create_virtual_dataset(name, layout)
+
+
+def _mapping(f: h5py.File, name: str, mapped: h5py.VirtualSource) -> None:
+    layout = h5py.VirtualLayout((M, 3), "f8")
+    layout[:] = mapped
+    f.create_virtual_dataset(name, layout)
+
+
+def _deflate_then_shuffle(f: h5py.File, name: str) -> None:
+    plist = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+    plist.set_chunk((100, 3))
+    plist.set_deflate(1)
+    plist.set_shuffle()  # after deflate: the stored bytes are no deflate stream
+    space = h5py.h5s.create_simple((M, 3))
+    h5py.h5d.create(f.id, name.encode(), h5py.h5t.IEEE_F64LE, space, dcpl=plist)
+    f[name][:] = STATES["q_lower"]
+
+
+def _oversized_chunk(f: h5py.File, name: str) -> None:
+    ds = f.create_dataset(name, data=STATES["q_lower"], chunks=(100, 3))
+    ds.id.write_direct_chunk((0, 0), bytes(100_000), filter_mask=0)
+
+
+OTHERS = {
+    "virtual-loop": (
+        lambda f, n: _mapping(f, n, source("/states/q_lower", file=".")),
+        "nested more than 4 deep",
+    ),
+    "virtual-same-file-group": (
+        lambda f, n: (f.create_group("g"), _mapping(f, n, source("/g", file="."))),
+        "is not a dataset",
+    ),
+    "virtual-beyond-source": (
+        lambda f, n: (
+            f.__setitem__("small", STATES["q_lower"][:5]),
+            _mapping(f, n, source("/small", (2 * M, 3), ".")[M:]),
+        ),
+        "smaller than its mapping",
+    ),
+    "virtual-unlimited": (_unlimited, "of unlimited extent"),
+    "link-through-a-dataset": (
+        lambda f, n: f.__setitem__(n, h5py.SoftLink("/states/q_upper/x")),
+        "which is not a group",
+    ),
+    "deflate-then-shuffle": (_deflate_then_shuffle, "deflate twice, or after another filter"),
+    "chunk-larger-than-it-holds": (_oversized_chunk, "stores 100,000 bytes, more than the 2,400 it holds"),
+}
+
+
+@pytest.mark.parametrize("case", OTHERS, ids=list(OTHERS))
+def test_class_other_links_and_layouts_are_one_line(tmp_path: Path, case: str) -> None:
+    """ "the hidden round uses other values of the same classes": virtual datasets that loop,
+    map a group, reach beyond their source or grow; links through a dataset; filters whose
+    inflated size cannot be checked first; a chunk stored larger than it holds."""
+    make, expected = OTHERS[case]
+    path = states_file(tmp_path / "s.h5", "q_lower", make=make)
+    refused(path, "/states/q_lower", expected)
+
+
+@pytest.mark.parametrize("how", ["absolute", "prefix-variable"])
+def test_class_link_to_a_fifo_is_refused_wherever_hdf5_would_look(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, how: str
+) -> None:
+    """ "An HDF5 external link ... pointing at a FIFO blocks forever": also when it is named by
+    an absolute path, or found under a directory of HDF5_EXT_PREFIX / HDF5_VDS_PREFIX."""
+    (tmp_path / "elsewhere").mkdir()
+    os.mkfifo(tmp_path / "elsewhere" / "pipe.h5")
+    if how == "absolute":
+        target = str(tmp_path / "elsewhere" / "pipe.h5")
+    else:
+        target = "pipe.h5"
+        monkeypatch.setenv("HDF5_EXT_PREFIX", str(tmp_path / "elsewhere"))
+        monkeypatch.setenv("HDF5_VDS_PREFIX", "${ORIGIN}/elsewhere")
+    elink = states_file(
+        tmp_path / "e.h5", "q_lower", make=lambda f, n: f.__setitem__(n, h5py.ExternalLink(target, "/q"))
+    )
+    refused(elink, "/states/q_lower", "a FIFO")
+    virtual = _virtual(tmp_path / "v.h5", lambda lay: lay.__setitem__(slice(None), source("q", file=target)))
+    refused(virtual, "/states/q_lower", "a FIFO")
+
+
+def test_class_truncated_file_is_one_line(tmp_path: Path) -> None:
+    """A state file cut short (a copy that did not finish) is one line, not a traceback."""
+    path = tmp_path / "s.h5"
+    with h5py.File(path, "w") as f:
+        for name, value in STATES.items():
+            f[f"states/{name}"] = value
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    refused(path, "cannot open")
+
+
+def test_class_memory_limit_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
+    """ "make a MemoryError's message say what ran out": the process's limit is given."""
+    import resource
+
+    from tetherdrag_cli.io.hdf5_checks import memory_limit_text
+
+    monkeypatch.setattr(resource, "getrlimit", lambda which: (3 << 30, resource.RLIM_INFINITY))
+    assert memory_limit_text() == "; the process may use at most 3,072 MiB (ulimit -v)"
