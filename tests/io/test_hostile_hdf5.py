@@ -596,3 +596,26 @@ def test_class_memory_limit_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
 
     monkeypatch.setattr(resource, "getrlimit", lambda which: (3 << 30, resource.RLIM_INFINITY))
     assert memory_limit_text() == "; the process may use at most 3,072 MiB (ulimit -v)"
+
+
+@pytest.mark.parametrize("kind", ["missing", "dangling", "directory", "fifo", "text"])
+def test_class_state_file_that_is_not_a_regular_hdf5_file_is_one_line(tmp_path: Path, kind: str) -> None:
+    """The reader itself (not only the command) refuses a state file that is not a regular HDF5
+    file before HDF5 opens it: a FIFO would block the open."""
+    path = tmp_path / "s.h5"
+    expected = {
+        "missing": "file not found",
+        "dangling": "a dangling symbolic link",
+        "directory": "is a directory",
+        "fifo": "not a regular file (a FIFO)",
+        "text": "not an HDF5 file",
+    }[kind]
+    if kind == "dangling":
+        path.symlink_to(tmp_path / "gone.h5")
+    elif kind == "directory":
+        path.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "text":
+        path.write_text("q_upper = 1\n")
+    refused(path, expected)

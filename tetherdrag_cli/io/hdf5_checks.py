@@ -316,7 +316,10 @@ class LinkedFiles:
             if link is None:
                 raise self.fail(key, f"a dangling link (to {shown(path)!r})" if hops else "missing")
             if isinstance(link, h5py.HardLink):
-                node = node[part]
+                try:
+                    node = node[part]
+                except (KeyError, OSError, RuntimeError, TypeError, ValueError) as exc:
+                    raise self.fail(key, f"cannot be opened ({_first_line(exc)})") from None
                 continue
             hops += 1
             if hops > MAX_LINK_HOPS:
