@@ -196,6 +196,10 @@ class StateReader:
             raise InputError(
                 self.path, "", f"out of memory checking its structure{memory_limit_text()}"
             ) from None
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as exc:  # HDF5 cannot read it
+            self._close_files()
+            text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise InputError(self.path, "", f"cannot be read ({shown(text, 300)})") from None
         except BaseException:
             self._close_files()
             raise
@@ -299,8 +303,8 @@ class StateReader:
                     where,
                     f"out of memory reading them ({need:,.1f} MiB of rows){memory_limit_text()}",
                 ) from None
-            except OSError as exc:  # HDF5 cannot read or inflate a chunk
-                message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            except (OSError, RuntimeError, ValueError) as exc:  # HDF5 cannot read or inflate a chunk
+                message = shown(str(exc).splitlines()[0], 300) if str(exc) else type(exc).__name__
                 raise InputError(self.path, where, f"cannot be read ({message})") from None
 
         if direct is None:
