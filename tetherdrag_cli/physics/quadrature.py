@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .legendre import gauss_legendre
 from .registry import Registry
 from .segment import SegmentStates
 
@@ -160,9 +161,9 @@ def trapezoid_rule(
 
 
 def _legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Gauss-Legendre nodes and weights on [0, 1]."""
-    x, w = np.polynomial.legendre.leggauss(n)
-    return 0.5 * (x + 1.0), 0.5 * w
+    """Gauss-Legendre nodes and weights on [0, 1]: O(n) time and memory
+    (:func:`~tetherdrag_cli.physics.legendre.gauss_legendre`; numpy's ``leggauss`` up to 100)."""
+    return gauss_legendre(n)
 
 
 def gauss_rule(
@@ -234,6 +235,7 @@ def _panel_counts(lengths: NDArray[np.float64], n: int) -> NDArray[np.int64]:
     present = lengths > 0.0
     least = np.where((n >= TWO_NODE_PANELS) & (2 * present.sum(axis=1) <= n), 2, 1)[:, None]
     count = np.where(present, least, 0).astype(np.int64)
+    count = _awarded_above(lengths, count, n)
     spare = n - count.sum(axis=1)
     # hand out the spare nodes one at a time to the panel with the largest length per node
     for _ in range(int(spare.max(initial=0))):
@@ -243,6 +245,43 @@ def _panel_counts(lengths: NDArray[np.float64], n: int) -> NDArray[np.int64]:
         count[np.arange(m)[give], pick[give]] += 1
         spare = spare - give
     return count
+
+
+def _nodes_above(lengths: NDArray[np.float64], threshold: NDArray[np.float64]) -> NDArray[np.int64]:
+    """The largest ``c >= 0`` with ``lengths / c > threshold`` as floating-point division, (M, P)."""
+    t = threshold[:, None]
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        c = np.floor(np.minimum(lengths / t, 2.0**53)).astype(np.int64)
+        for _ in range(3):  # the estimate is off by one at most; each pass moves it by one
+            c = np.where(lengths / (c + 1) > t, c + 1, c)
+            c = np.where((c >= 1) & (lengths / c.clip(1) <= t), c - 1, c)
+    return c
+
+
+def _awarded_above(lengths: NDArray[np.float64], count: NDArray[np.int64], n: int) -> NDArray[np.int64]:
+    """The node counts once every priority ``length / c`` above a threshold is handed out.
+
+    The loop of :func:`_panel_counts` hands out the spare nodes in decreasing order of the
+    priority ``length / count`` (Adams' method), one by one: ``N`` steps for ``N`` nodes. The
+    state in which it has handed out exactly the priorities above a threshold ``t`` is on its
+    way, and is found directly: panel ``j`` then has ``max(count_j, c_j + 1)`` nodes, ``c_j`` the
+    largest ``c`` with ``length_j / c > t``. ``t`` is bisected (per state) to the smallest for
+    which that is at most ``n`` nodes; the loop then hands out the few that are left (ties and
+    the last priorities), so that the counts are those of the loop alone, bit for bit.
+    """
+    present = lengths > 0.0
+    if not present.any():
+        return count
+    high = np.max(np.where(present, lengths / count.clip(1), 0.0), axis=1)  # nothing handed out
+    low = np.min(np.where(present, lengths, np.inf), axis=1) / (n + 1.0)  # more than n handed out
+    low = np.where(np.isfinite(low), low, high)
+    for _ in range(64):
+        middle = np.sqrt(low * high)
+        total = np.where(present, np.maximum(count, _nodes_above(lengths, middle) + 1), 0).sum(axis=1)
+        fits = total <= n
+        high = np.where(fits, middle, high)
+        low = np.where(fits, low, middle)
+    return np.where(present, np.maximum(count, _nodes_above(lengths, high) + 1), 0).astype(np.int64)
 
 
 def graded_rule(
