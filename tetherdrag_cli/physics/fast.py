@@ -42,7 +42,7 @@ from ..system.compiled import load as load_kernel
 from .elements import SegmentLoad
 from .environment import Environment
 from .models import MODEL_NAMES, ModelOptions, NodeForces, evaluate_with
-from .quadrature import DEFAULT_QUADRATURE, QuadratureRule, midpoint_rule
+from .quadrature import DEFAULT_QUADRATURE, QUADRATURES, QuadratureRule, evaluations, midpoint_rule
 from .segment import SegmentStates
 from .split import DEFAULT_RULE, SPLIT_RULES
 
@@ -345,20 +345,34 @@ def numpy_forces(
     (its nodes per state where it has them, as ``graded``), split by ``options.rule``.
     """
     m = len(states)
-    quadrature = options.multi_rule(states, environment)
-    step = max(1, NUMPY_ELEMENT_BUDGET // (quadrature.evaluations + 1))
+    built = _shared_rule(states, environment, options)
+    per_call = (
+        built.evaluations if built is not None else evaluations(str(options.quadrature), options.n_elements)
+    )
+    step = max(1, NUMPY_ELEMENT_BUDGET // (per_call + 1))
     out = {name: [np.empty((m, 3)) for _ in range(4)] for name in options.models}
     for start in range(0, m, step):
         part = state_rows(states, start, start + step)
         stop = start + len(part)
-        ev = evaluate_with(
-            part, environment, options.with_rule(quadrature.take(slice(start, stop))), reference=False
-        )
+        rule = options.multi_rule(part, environment) if built is None else built.take(slice(start, stop))
+        ev = evaluate_with(part, environment, options.with_rule(rule), reference=False)
         for name in options.models:
             forces = ev.models[name].forces
             for q, j in _QUANTITY_INDEX.items():
                 out[name][j][start:stop] = forces.get(q)
     return {name: NodeForces(*arrays) for name, arrays in out.items()}
+
+
+def _shared_rule(
+    states: SegmentStates, environment: Environment, options: ModelOptions
+) -> QuadratureRule | None:
+    """The rule of 'multi' for all the states, or ``None`` for a state-dependent rule given by
+    name: that one is built for each run of states (its nodes, (M, N), would otherwise take
+    16 N bytes per state at once: 16 GB for a chunk of 1000 states at N = 10^6)."""
+    quadrature = options.quadrature
+    if isinstance(quadrature, str) and QUADRATURES.known(quadrature).state_dependent:
+        return None
+    return options.multi_rule(states, environment)
 
 
 def model_forces(
@@ -426,7 +440,11 @@ def forces_with(
     states: SegmentStates, environment: Environment, options: ModelOptions, status: list[int] | None = None
 ) -> dict[str, NodeForces]:
     """:func:`model_forces` with its options in one object (parameters as there)."""
-    quadrature = options.multi_rule(states, environment)
+    quadrature = _shared_rule(states, environment, options)
+    if quadrature is None:  # nodes per state (graded), built per run of states
+        if status is not None:
+            status.append(-1)
+        return numpy_forces(states, environment, options)
     options = options.with_rule(quadrature)
     params = None
     if not quadrature.per_state:  # nodes per state (graded): the compiled loop takes one rule for all

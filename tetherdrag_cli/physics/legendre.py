@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
@@ -77,6 +78,11 @@ BESSEL_ZEROS = (
     27.493479132040253,
     30.634606468431976,
 )
+#: Nodes kept of the rules built last (a graded rule asks for the same panel sizes state after
+#: state): 16 MB at most.
+CACHED_NODES = 1 << 20
+_RULES: OrderedDict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = OrderedDict()
+
 # Bernoulli numbers B_2 .. B_16.
 _BERNOULLI = {
     2: Fraction(1, 6),
@@ -243,6 +249,7 @@ def gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
     Exact for polynomials of degree ``2n - 1``; the weights sum to 1. numpy's ``leggauss``
     mapped to [0, 1] for ``n <= LEGGAUSS_LARGEST``, O(n) time and memory above (module text).
+    The arrays are read-only: the last rules built are kept (``CACHED_NODES``) and shared.
 
     Examples
     --------
@@ -252,10 +259,21 @@ def gauss_legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """
     if n < 1:
         raise ValueError(f"Gauss-Legendre needs n >= 1, got {n}")
+    n = int(n)
+    if n in _RULES:
+        _RULES.move_to_end(n)
+        return _RULES[n]
     if n <= LEGGAUSS_LARGEST:
         x, w = np.polynomial.legendre.leggauss(n)
-        return 0.5 * (x + 1.0), 0.5 * w
-    return newton_rule(n)
+        rule = 0.5 * (x + 1.0), 0.5 * w
+    else:
+        rule = newton_rule(n)
+    for array in rule:
+        array.flags.writeable = False  # shared by every caller through the cache
+    _RULES[n] = rule
+    while sum(len(nodes) for nodes, _ in _RULES.values()) > CACHED_NODES:
+        _RULES.popitem(last=False)
+    return rule
 
 
 def newton_rule(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

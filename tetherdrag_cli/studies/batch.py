@@ -57,7 +57,7 @@ from ..physics.models import (
     node_forces,
     normalised_errors,
 )
-from ..physics.quadrature import evaluations, quadrature_rule
+from ..physics.quadrature import evaluations
 from ..physics.reference import reference_load
 from ..physics.segment import SegmentStates
 from ..physics.split import FRAME_RULES, FRAME_TOLERANCE
@@ -186,7 +186,6 @@ def compute_chunk(
     """
     from ..physics.fast import model_forces, state_rows
 
-    quad = quadrature_rule(options.quadrature, options.n_elements, states, environment)
     # A state beyond what a double holds (a speed of 1e160 m/s squared) gives inf or NaN: no
     # numpy warnings, the result check of run_batch names the row instead.
     status: list[int] = []
@@ -198,7 +197,7 @@ def compute_chunk(
             options.epsilon,
             options.rule,
             options.models,
-            quad,
+            options.quadrature,  # by name: a state-dependent rule is built per run, not (M, N) at once
             status,
         )
     out = ChunkResults()
