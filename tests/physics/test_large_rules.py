@@ -28,7 +28,7 @@ from tetherdrag_cli.physics.legendre import (
     gauss_legendre,
     newton_rule,
 )
-from tetherdrag_cli.physics.quadrature import TWO_NODE_PANELS, QUADRATURES, _panel_counts
+from tetherdrag_cli.physics.quadrature import QUADRATURES, TWO_NODE_PANELS, _panel_counts
 from tetherdrag_cli.physics.segment import SegmentStates
 
 
@@ -178,7 +178,11 @@ def test_class_graded_rule_of_a_million_nodes_is_built_in_bounded_time(wind: obj
     """Issue 26: every registered rule builds for the largest N_E in bounded time and memory:
     the graded rule of a million nodes on states from the ground (split and graded panels)."""
     states = SegmentStates.from_arrays(
-        [[0, 0, 300.0], [0, 0, 100.0]], [[0, 0, 0.0], [0, 0, 0.0]], [[1, 0, 0.0], [0, 0, 0.0]], [0, 0, 0.0], 0.01
+        [[0, 0, 300.0], [0, 0, 100.0]],
+        [[0, 0, 0.0], [0, 0, 0.0]],
+        [[1, 0, 0.0], [0, 0, 0.0]],
+        [0, 0, 0.0],
+        0.01,
     )
     start = time.process_time()
     rule = QUADRATURES["graded"](1_000_000, states, make_env(wind))
