@@ -11,7 +11,8 @@ the moment and every split rule follow (:mod:`tetherdrag_cli.physics.split`). A 
 - ``trapezoid``: the nodes ``phi_i = i / N``, ``i = 0..N``, weights ``1 / N`` inside and
   ``1 / (2N)`` at the ends (``N + 1`` evaluations): MoorDyn's node-based drag;
 - ``gauss``: Gauss-Legendre on ``[0, 1]`` (``N`` evaluations, exact for polynomials of degree
-  ``2N - 1``);
+  ``2N - 1``), built in O(N) time and memory (:mod:`~tetherdrag_cli.physics.legendre`: a
+  second and 90 MB at the largest ``N``, 10^6);
 - ``graded``: Gauss-Legendre panels split at the heights where the case's wind profile has a
   kink, graded towards a ground node in a power-law wind (``N`` evaluations; plain Gauss where
   the segment meets no kink). Its nodes depend on each state: see :func:`graded_rule`.
