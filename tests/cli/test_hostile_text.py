@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from conftest import CASES, run, run_process
+from conftest import CASES, run, run_process, write
 
 EXAMPLE = (CASES / "note-worked-example.toml").read_text()
 
@@ -252,6 +252,24 @@ def test_class_special_files_named_toml_in_a_folder_are_reported(tmp_path: Path)
         f"Error: {folder}/sub/socket.toml: not a regular file (a socket), not a case file",
     ]
     assert "5 passed, 0 failed, 3 errored" in result.stdout
+
+
+def test_class_a_case_file_link_loop_given_to_validate_is_one_line(tmp_path: Path) -> None:
+    """Issue 26 (validate's folder walk, found in the integrator's hostile round): a case-file
+    argument that is a link to itself (a loop) or a link in a folder loop was a traceback
+    (pathlib's ``RuntimeError: Symlink loop``); it is one errored line, exit code 2, the good
+    case still run."""
+    (tmp_path / "loop.toml").symlink_to("loop.toml")
+    (tmp_path / "a.toml").symlink_to("b.toml")
+    (tmp_path / "b.toml").symlink_to("a.toml")
+    good = write(tmp_path, EXAMPLE, "good.toml")
+    result = run("validate", str(tmp_path / "loop.toml"), str(tmp_path / "a.toml"), good)
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    errors = _errors(result.stderr)
+    assert len(errors) == 2 and all("cannot read (Too many levels of symbolic links)" in e for e in errors), (
+        errors
+    )
+    assert "0 failed, 2 errored" in result.stdout
 
 
 def test_class_an_unreadable_folder_is_reported(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -240,7 +240,7 @@ def find_case_files(paths: Iterable[str]) -> tuple[list[str], dict[str, str]]:
     seen: set[Path] = set()
 
     def add(p: Path, problem: str = "") -> None:
-        key = p.resolve() if not problem else p
+        key = Path(os.path.realpath(p)) if not problem else p  # a link loop stays itself
         if key not in seen:
             seen.add(key)
             entries.append(str(p))
