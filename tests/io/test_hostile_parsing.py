@@ -247,6 +247,23 @@ def test_class_node_number_columns_take_only_node_numbers(tmp_path: Path, column
     assert "must be a node number" in message or "a cell of 150 characters" in message
 
 
+@pytest.mark.parametrize("twice", ["time", "x_q10_0", "theta_diam_t_0"])
+def test_class_awebox_column_named_twice_is_refused(tmp_path: Path, twice: str) -> None:
+    """Data that is not there (the integrator's hostile round): a header naming a column twice
+    took the first silently, exit 0; which column holds the data is not known, so it is refused
+    in one line naming the column."""
+    cols = single_kite()
+    names = list(cols)
+    rows = [",".join(names + [twice])]
+    for i in range(3):
+        rows.append(",".join([(cols[n][i] if i < len(cols[n]) else "") for n in names] + ["9.0"]))
+    path = tmp_path / "export.csv"
+    path.write_text("\n".join(rows) + "\n")
+    with pytest.raises(InputError) as info:
+        read_awebox_csv(path)
+    assert str(info.value) == f"{path}: column '{twice}': appears twice in the header"
+
+
 @pytest.mark.parametrize(
     ("column", "row", "cell"),
     [

@@ -132,6 +132,11 @@ def _read_table(path: str) -> tuple[list[str], list[list[str]]]:
     if not rows or not any(cell.strip() for cell in rows[0]):
         raise InputError(path, "", "file is empty")
     header = [c.strip() for c in rows[0]]
+    seen: set[str] = set()
+    for name in header:
+        if name and name in seen:  # which of the two columns holds the data is not known
+            raise InputError(path, f"column {excerpt(name)}", "appears twice in the header")
+        seen.add(name)
     body = [r for r in rows[1:] if any(cell.strip() for cell in r)]
     if not body:
         raise InputError(path, "", "no data rows below the header")
