@@ -18,6 +18,7 @@ import stat
 from pathlib import Path
 
 from ..errors import InputError
+from ..system.files import read_at_most
 
 #: Largest case file (TOML) and wind CSV file accepted [bytes]: 10 MiB, far above any real case
 #: (the largest table, 100 000 points, takes about 4 MB).
@@ -73,14 +74,8 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
         check_kind(source, info, what)
         if info.st_size > max_bytes:
             raise InputError(source, "", f"too large ({info.st_size} bytes; at most {max_bytes} for {what})")
-        chunks = []
-        size = 0
-        while size <= max_bytes:
-            chunk = os.read(fd, min(1 << 20, max_bytes + 1 - size))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
+        data = read_at_most(fd, max_bytes)
+        size = len(data)
         if size > max_bytes:  # grew while being read
             raise InputError(source, "", f"too large (more than {max_bytes} bytes for {what})")
         if size != info.st_size:  # a pseudo file (/proc, /sys: size 0 or 4096), or one being written
@@ -90,7 +85,7 @@ def read_input_bytes(path: str | Path, what: str, max_bytes: int) -> bytes:
                 f"not a file of stored data: {info.st_size} bytes by its size, {size} read "
                 f"(a file of the kernel, or one being written), not {what}",
             )
-        return b"".join(chunks)
+        return data
     except OSError as exc:
         raise InputError(source, "", f"cannot read ({exc.strerror})") from None
     finally:

@@ -296,6 +296,28 @@ def publish(temporary: PathLike, target: PathLike, mode: int | None = None) -> N
         fsync_path(Path(target).parent)
 
 
+def read_at_most(fd: int, limit: int) -> bytes:
+    """The bytes of the open file ``fd`` from where it stands, at most ``limit + 1`` of them (so
+    that a caller sees a file larger than ``limit``), read in pieces of 1 MiB. Raises ``OSError``.
+
+    Examples
+    --------
+    >>> import os
+    >>> r, w = os.pipe(); _ = os.write(w, b"abcdef"); os.close(w)
+    >>> read_at_most(r, 3)
+    b'abcd'
+    """
+    chunks = []
+    size = 0
+    while size <= limit:
+        chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+        if not chunk:
+            break
+        chunks.append(chunk)
+        size += len(chunk)
+    return b"".join(chunks)
+
+
 def write_atomically(path: PathLike, data: bytes, mode: int | None = None) -> Path:
     """Write ``data`` to ``path`` whole or not at all (see the module's notes); returns the path.
     The file gets ``mode`` (default :func:`file_mode`) before it takes the name.
@@ -348,6 +370,7 @@ __all__ = [
     "path_max",
     "path_problem",
     "publish",
+    "read_at_most",
     "remove_directories",
     "same_file",
     "signals_held",

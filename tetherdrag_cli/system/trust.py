@@ -20,6 +20,8 @@ import os
 import stat
 from pathlib import Path
 
+from .files import read_at_most
+
 #: Mode bits that let the group or others write.
 SHARED_WRITE = stat.S_IWGRP | stat.S_IWOTH
 
@@ -108,15 +110,7 @@ def read_trusted(path: Path, limit: int) -> bytes:
             raise UntrustedPlace(f"{path}: {problem}")
         if info.st_size > limit:
             raise UntrustedPlace(f"{path}: larger than {limit} bytes")
-        chunks = []
-        size = 0
-        while size <= limit:
-            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-        data = b"".join(chunks)
+        data = read_at_most(fd, limit)
     finally:
         os.close(fd)
     if len(data) > limit:
