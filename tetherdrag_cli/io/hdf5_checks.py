@@ -511,7 +511,12 @@ def _chunks_of(dataset: Any, chunks: tuple[int, ...], chunk_bytes: int) -> tuple
             problems.append(f"its chunk at {offset} lies beyond the end of the file: truncated")
 
     dataset.id.chunk_iter(visit)
-    return np.unique(np.frombuffer(stored, dtype=np.int64)), problems[0] if problems else ""
+    # Sorted and without repeats, as np.unique gives them (which imports numpy.ma: 10-16 ms of
+    # every batch run's start).
+    indices = np.sort(np.frombuffer(stored, dtype=np.int64))
+    if indices.size > 1:
+        indices = indices[np.concatenate(([True], indices[1:] != indices[:-1]))]
+    return indices, problems[0] if problems else ""
 
 
 class VirtualCheck:

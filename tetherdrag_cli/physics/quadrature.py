@@ -36,7 +36,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .legendre import gauss_legendre
 from .registry import Registry
 from .segment import SegmentStates
 
@@ -164,6 +163,8 @@ def trapezoid_rule(
 def _legendre(n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Gauss-Legendre nodes and weights on [0, 1]: O(n) time and memory
     (:func:`~tetherdrag_cli.physics.legendre.gauss_legendre`; numpy's ``leggauss`` up to 100)."""
+    from .legendre import gauss_legendre  # on use: 5 ms of start-up a midpoint run need not pay
+
     return gauss_legendre(n)
 
 
