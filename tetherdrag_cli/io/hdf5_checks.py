@@ -71,14 +71,23 @@ def _signature(info: os.stat_result) -> tuple[int, int, int, int]:
     return (info.st_dev, info.st_ino, info.st_size, info.st_mtime_ns)
 
 
-def file_stat(file: Any) -> os.stat_result:
-    """``fstat`` of HDF5's own descriptor of an open h5py file (the file it reads, even if its
-    name now names another), or ``stat`` of its name where the driver has no descriptor."""
+def file_descriptor(file: Any) -> int | None:
+    """HDF5's own descriptor of an open h5py file, or None where its driver has none."""
     try:
         if file.driver == "sec2":
-            return os.fstat(int(file.id.get_vfd_handle()))
+            return int(file.id.get_vfd_handle())
     except (OSError, ValueError, TypeError):  # pragma: no cover - no descriptor
         pass
+    return None  # pragma: no cover - another driver
+
+
+def file_stat(file: Any, fd: int | None = None) -> os.stat_result:
+    """``fstat`` of HDF5's own descriptor of an open h5py file (the file it reads, even if its
+    name now names another; ``fd`` when the caller knows it), or ``stat`` of its name where the
+    driver has no descriptor."""
+    fd = file_descriptor(file) if fd is None else fd
+    if fd is not None:
+        return os.fstat(fd)
     return os.stat(file.filename)  # pragma: no cover - another driver
 
 
@@ -209,7 +218,7 @@ class LinkedFiles:
         self.path = path
         self.cache_bytes = cache_bytes
         self._by_inode: dict[tuple[int, int], Any] = {}
-        self._watched: list[tuple[str, Any, tuple[int, int, int, int]]] = []
+        self._watched: list[tuple[str, Any, int | None, tuple[int, int, int, int]]] = []
         self._own: list[Any] = []
         self._named: dict[tuple[str, str], Any] = {}
         self._chunk_sets: dict[tuple[int, int, str], tuple[np.ndarray, str]] = {}
@@ -217,16 +226,17 @@ class LinkedFiles:
         self._add(file.filename, file)
 
     def _add(self, name: str, file: Any) -> None:
-        info = file_stat(file)
+        fd = file_descriptor(file)  # asked of h5py once: about 0.5 ms a call
+        info = file_stat(file, fd)
         self._by_inode[(info.st_dev, info.st_ino)] = file
-        self._watched.append((name, file, _signature(info)))
+        self._watched.append((name, file, fd, _signature(info)))
 
     def changed(self) -> str | None:
         """The name of the first file that changed (size, time of the last write) since it was
         opened, or None."""
-        for name, file, signature in self._watched:
+        for name, file, fd, signature in self._watched:
             try:
-                now = _signature(file_stat(file))
+                now = _signature(file_stat(file, fd))
             except (OSError, ValueError):
                 return name
             if now != signature:
