@@ -337,6 +337,28 @@ def test_class_numba_environment_banana_is_one_line(
     assert_right(tmp_path / "r.h5", states[1])
 
 
+@pytest.mark.parametrize(
+    ("variable", "value", "first"),
+    [
+        ("NUMBA_LOOP_VECTORIZE", "banana", "tetherdrag: numba: Environment variable 'NUMBA_LOOP_VECTORIZE'"),
+        ("NUMBA_CPU_FEATURES", "banana", "tetherdrag: NUMBA_CPU_FEATURES='banana' is not a list of +feature"),
+    ],
+)
+def test_class_numba_environment_other_variables_are_one_line(
+    states: tuple[Path, dict[str, np.ndarray]], tmp_path: Path, variable: str, value: str, first: str
+) -> None:
+    """The same class as ``NUMBA_OPT=banana`` with other variables: a value numba cannot parse is
+    one line (numba ignores it); a feature list LLVM cannot parse stopped the process with
+    SIGABRT, and is now one line and the numpy path."""
+    done = tetherdrag(
+        "batch", states[0], "--case", CASE, "--out", tmp_path / "r.h5", cache=tmp_path / "c", **{variable: value}
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    lines = errors_of(done)
+    assert len(lines) == 1 and lines[0].startswith(first) and "Traceback" not in done.stderr, lines
+    assert_right(tmp_path / "r.h5", states[1])
+
+
 def test_class_numba_that_cannot_compile_is_the_numpy_path(
     states: tuple[Path, dict[str, np.ndarray]], tmp_path: Path
 ) -> None:

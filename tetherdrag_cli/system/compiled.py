@@ -56,7 +56,7 @@ import re
 import sys
 import threading
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -428,6 +428,10 @@ def compile_kernel(spec: KernelSpec) -> Any:
     after one line on stderr, when numba cannot compile the kernel (``NUMBA_DISABLE_JIT=1``, a
     broken installation): the callers use the numpy path.
     """
+    problem = codegen_problem(os.environ)
+    if problem:
+        say(f"tetherdrag: {problem}; using the numpy path")
+        raise KernelUnavailable(problem)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -442,6 +446,28 @@ def compile_kernel(spec: KernelSpec) -> Any:
     for warning in caught:
         say(f"tetherdrag: numba: {_first_line(str(warning.message))}")
     return function
+
+
+#: An LLVM feature list as ``NUMBA_CPU_FEATURES`` must hold it: ``+name`` or ``-name``, by commas.
+_FEATURE_LIST = re.compile(r"[+-][A-Za-z0-9_.]+(,[+-][A-Za-z0-9_.]+)*")
+
+
+def codegen_problem(environ: Mapping[str, str]) -> str:
+    """Why numba must not compile under ``environ``'s code-generation variables (``""`` if it may):
+    LLVM stops the process (SIGABRT) on a ``NUMBA_CPU_FEATURES`` that is not a feature list.
+
+    Examples
+    --------
+    >>> codegen_problem({"NUMBA_CPU_FEATURES": "+avx2,-sse4a"}), codegen_problem({})
+    ('', '')
+    >>> codegen_problem({"NUMBA_CPU_FEATURES": "banana"})
+    "NUMBA_CPU_FEATURES='banana' is not a list of +feature or -feature (LLVM would stop the process)"
+    """
+    features = environ.get("NUMBA_CPU_FEATURES", "")
+    if features and not _FEATURE_LIST.fullmatch(features):
+        shown = features if len(features) <= 40 else features[:37] + "..."
+        return f"NUMBA_CPU_FEATURES={shown!r} is not a list of +feature or -feature (LLVM would stop the process)"
+    return ""
 
 
 def _first_line(text: str) -> str:
