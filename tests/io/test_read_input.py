@@ -46,7 +46,7 @@ def test_a_fifo_without_a_writer_is_refused_without_blocking(tmp_path: Path) -> 
 def test_every_kind_of_file_is_named(mode: int, kind: str) -> None:
     # A block device or a socket cannot be opened here as a test runs (no device; a socket
     # refuses open with ENXIO), so the naming of the kinds is held directly.
-    assert inputs._kind(mode | 0o644) == kind
+    assert inputs.file_kind(mode | 0o644) == kind
 
 
 @linux_only

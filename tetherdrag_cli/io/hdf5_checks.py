@@ -26,8 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, printable
 from .hdf5_codec import FILTER_DEFLATE, inflated_size_within
+from .inputs import file_kind as inputs_file_kind
 
 #: Soft and external links followed on the way to one object, as HDF5's own default (``nlinks``).
 MAX_LINK_HOPS = 16
@@ -45,26 +46,18 @@ FILTER_FLETCHER32 = 3
 #: What a stored chunk may exceed its uncompressed size by (deflate's framing, a checksum).
 CHUNK_SLACK_BYTES = 4096
 
-_KINDS = {
-    stat.S_IFIFO: "a FIFO",
-    stat.S_IFCHR: "a character device",
-    stat.S_IFBLK: "a block device",
-    stat.S_IFSOCK: "a socket",
-}
-
 
 def shown(name: object, limit: int = 120) -> str:
-    """An HDF5 name or a file name as a message shows it: control characters and other
-    unprintable ones escaped (``\\n``, ``\\x1b``), at most ``limit`` characters."""
-    text = str(name)
-    if not text.isprintable():
-        text = text.encode("unicode_escape", "backslashreplace").decode("ascii")
+    """An HDF5 name or a file name as a message shows it: through the one sanitiser
+    (:func:`~tetherdrag_cli.errors.printable`: control characters escaped), at most ``limit``
+    characters."""
+    text = printable(str(name))
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def file_kind(mode: int) -> str:
     """``a FIFO``, ``a socket``, ... for a file that is not a regular file or a directory."""
-    return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+    return inputs_file_kind(mode, "not a regular file")
 
 
 def _signature(info: os.stat_result) -> tuple[int, int, int, int]:

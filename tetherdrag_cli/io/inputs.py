@@ -114,7 +114,7 @@ def check_kind(source: str, info: os.stat_result, what: str) -> None:
     if stat.S_ISDIR(info.st_mode):
         raise InputError(source, "", f"is a directory, not {what}")
     if not stat.S_ISREG(info.st_mode):
-        raise InputError(source, "", f"not a regular file ({_kind(info.st_mode)}), not {what}")
+        raise InputError(source, "", f"not a regular file ({file_kind(info.st_mode)}), not {what}")
     real = os.path.realpath(source)
     for folder in PSEUDO_FILE_SYSTEMS:
         try:
@@ -125,7 +125,9 @@ def check_kind(source: str, info: os.stat_result, what: str) -> None:
             raise InputError(source, "", f"a file of the kernel's {folder}, not {what}")
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int, other: str = "not a file") -> str:
+    """What a file that is not a regular file or a directory is, by its ``st_mode``: ``a FIFO``,
+    ``a character device``, ``a block device``, ``a socket``, else ``other``."""
     if stat.S_ISFIFO(mode):
         return "a FIFO"
     if stat.S_ISCHR(mode):
@@ -134,7 +136,7 @@ def _kind(mode: int) -> str:
         return "a block device"
     if stat.S_ISSOCK(mode):
         return "a socket"
-    return "not a file"
+    return other
 
 
 def read_input_text(path: str | Path, what: str, max_bytes: int = MAX_CASE_BYTES) -> str:
