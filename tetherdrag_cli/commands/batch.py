@@ -14,7 +14,7 @@ from typing import Any
 
 import click
 
-from ..errors import InputError, printable
+from ..errors import printable
 from ..system.files import STOP_SIGNALS, create_directories, handlers_installed, remove_directories
 from .options import (
     INPUT_FILE,
@@ -99,18 +99,6 @@ def _no_space(exc: Exception) -> None:
     sys.stderr.write(printable(f"Error: {exc}") + "\n")
     sys.stderr.flush()
     os._exit(2)
-
-
-def _raise_no_space(exc: InputError, target: str) -> None:
-    """A disk full before HDF5 could write the first bytes of ``target`` fails the writer's
-    creation with an :class:`InputError` quoting HDF5's message (several lines): the full disk's
-    one line instead. Any other error is raised again."""
-    from ..io.hdf5io import NoSpaceError
-    from ..system.files import is_no_space
-
-    if exc.source == target and is_no_space(exc):
-        _no_space(NoSpaceError(target))
-    raise exc
 
 
 def _require_regular(path: str) -> None:
@@ -351,8 +339,6 @@ def _example(
             interrupts.exit(example)
         except NoSpaceError as exc:
             _no_space(exc)
-        except InputError as exc:
-            _raise_no_space(exc, example)
     if not quiet:
         err().print(
             f"wrote {shown(example)}: {n_states:,} states of a crosswind orbit. Try:\n"
@@ -440,5 +426,3 @@ def _compute(
         raise click.ClickException(str(exc)) from None
     except NoSpaceError as exc:
         _no_space(exc)
-    except InputError as exc:
-        _raise_no_space(exc, out)

@@ -98,6 +98,15 @@ class NoSpaceError(InputError):
         self.args = (f"no space left writing {path}",)
 
 
+def _cannot_create(path: str | Path, exc: OSError) -> InputError:
+    """The one line of a result file that could not be created: a full disk (or file-size
+    limit) before HDF5 wrote its first bytes is :class:`NoSpaceError`, not HDF5's message of
+    several lines."""
+    if is_no_space(exc):
+        return NoSpaceError(path)
+    return InputError(str(path), "", f"cannot write ({exc})")
+
+
 #: HDF5 files whose writes failed for lack of space, kept referenced for the life of the process:
 #: closing them (or letting them be collected, which closes them) makes HDF5 flush again, which
 #: fails again and has been seen to crash the process (SIGBUS, SIGSEGV). Their temporary file is
@@ -534,14 +543,14 @@ class AtomicWriter:
         try:
             fd, tmp = temporary_beside(self.path)
         except OSError as exc:
-            raise InputError(str(path), "", f"cannot write ({exc})") from None
+            raise _cannot_create(path, exc) from None
         os.close(fd)
         self.temporary = Path(tmp)
         try:
             self._file = h5py.File(tmp, "w", rdcc_nbytes=WRITE_CACHE_BYTES)
         except OSError as exc:
             self.temporary.unlink(missing_ok=True)
-            raise InputError(str(path), "", f"cannot write ({exc})") from None
+            raise _cannot_create(path, exc) from None
         try:
             with self._space_errors():
                 for key, value in attrs.items():
