@@ -37,6 +37,7 @@ from ..physics.quadrature import DEFAULT_QUADRATURE, QUADRATURES
 from ..physics.registry import non_negative, positive
 from ..physics.segment import SegmentStates
 from ..physics.split import DEFAULT_RULE, SPLIT_RULES
+from ..physics.tether import TetherSpec, frame_rotation, read_tether
 from .inputs import MAX_CASE_BYTES, read_input_text
 from .toml_limits import MAX_TOML_DEPTH, check_document, check_toml_text
 
@@ -104,6 +105,12 @@ RANGES: dict[str, Range | tuple[Range, ...]] = {
     "[drag] points": (Range(1e-6, 1e12, "(Re)"), Range(1e-3, 1e3, "(C_D)")),
     "[drag] epsilon": Range(0.0, 1.0, "m/s"),
     "[drag] ct": Range(0.0, 10.0),
+    "[tether] mass_per_length": Range(0.0, 1e3, "kg/m"),
+    "[tether] density": Range(0.0, 1e5, "kg/m^3"),
+    "[tether] tension": Range(0.0, 1e9, "N"),
+    "[tether] length": Range(0.0, 2 * MAX_COORDINATE * math.sqrt(3.0), "m"),
+    "[tether] angular_velocity": Range(-1e3, 1e3, "rad/s"),
+    "[tether] gravity": Range(0.0, 1e3, "m/s^2"),
 }
 #: The columns of a wind CSV file, by header name.
 CSV_RANGES: dict[str, Range] = {
@@ -148,6 +155,9 @@ class Case:
     files : tuple of str
         The other files the case was read from (a ``[wind] file`` table), so that a command
         can refuse to write over them as it refuses to write over the case itself.
+    tether : TetherSpec or None
+        The flexible tether of ``[tether]`` (:mod:`~tetherdrag_cli.physics.tether`); ``None``
+        without the table.
 
     Examples
     --------
@@ -168,6 +178,7 @@ class Case:
     diameter: float | None = None
     quadrature: str = DEFAULT_QUADRATURE
     files: tuple[str, ...] = ()
+    tether: TetherSpec | None = None
 
 
 class _Table:
@@ -579,7 +590,7 @@ def _air(top: _Table) -> AirModel:
 
 
 #: The keys and tables of a case file's top level.
-TOP_LEVEL = ("name", "description", "segment", "drag", "air", "wind", "models", "validate")
+TOP_LEVEL = ("name", "description", "segment", "drag", "air", "wind", "models", "tether", "validate")
 
 
 def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = True) -> Case:
@@ -621,6 +632,7 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
     rule = models.string("rule", DEFAULT_RULE, choices=tuple(SPLIT_RULES))
     quadrature = models.string("quadrature", DEFAULT_QUADRATURE, choices=tuple(QUADRATURES))
     models.finish()
+    tether = _tether(top, states)
     extra = {}
     if top.has("validate"):
         extra["validate"] = top.raw("validate")
@@ -648,7 +660,30 @@ def case_from_dict(data: dict[str, Any], source: str, require_segment: bool = Tr
         diameter=diameter,
         quadrature=quadrature,
         files=tuple(top.files),
+        tether=tether,
     )
+
+
+def _tether(top: _Table, states: SegmentStates | None) -> TetherSpec | None:
+    """The ``[tether]`` table, checked against the segment when there is one: a length at least
+    the chord, an ``angular_velocity`` that agrees with the node velocities."""
+    table = top.table("tether", required=False)
+    if table is None:
+        return None
+    spec = read_tether(table)
+    table.finish()
+    if states is None:
+        return spec
+    chord = float(states.length[0])
+    if spec.length is not None and spec.length < chord:
+        raise table.error("length", f"must be at least the chord |q_u - q_l| = {chord:.9g} m, got {spec.length:g}")
+    if spec.density is not None and not math.isfinite(float(spec.mass(states.diameter)[0])):
+        raise table.error("density", "gives no finite mass per length with this diameter")
+    try:
+        frame_rotation(states, spec)
+    except ValueError as exc:
+        raise table.error("angular_velocity", str(exc)) from None
+    return spec
 
 
 def load_case(source: str | Path | Mapping[str, Any], require_segment: bool = True) -> Case:
