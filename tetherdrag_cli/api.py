@@ -14,6 +14,7 @@ from __future__ import annotations
 from .errors import FrameUndefinedError
 from .io.case import Case
 from .physics.finite import require_finite_evaluation
+from .physics.flexible import DEFAULT_SHAPE_RTOL, FlexibleResult, solve_shapes
 from .physics.models import Evaluation, evaluate_states
 from .physics.plausibility import input_warnings
 from .physics.reference import DEFAULT_RTOL
@@ -135,3 +136,36 @@ def case_warnings(
         estimates=() if set(models) != {"split", "single", "multi"} else ("quarter",),
     )
     return evaluation_warnings(case, ev)
+
+
+def flexible_shape(
+    case: Case,
+    tension: float | None = None,
+    length: float | None = None,
+    rtol: float = DEFAULT_SHAPE_RTOL,
+) -> FlexibleResult:
+    """The flexible tether of a case with ``[segment]`` and ``[tether]`` (one state).
+
+    Parameters
+    ----------
+    case : Case
+        The case.
+    tension, length : float, optional
+        The tension at the upper node [N] or the length [m], in place of the case's.
+    rtol : float
+        Relative tolerance of the node forces on ``|D_ref|`` [-].
+
+    Examples
+    --------
+    >>> from tetherdrag_cli.io.case import load_case
+    >>> shape = flexible_shape(load_case("cases/flexible-main-tether.toml"))
+    >>> bool(shape.converged[0]), round(float(shape.tension_upper[0]), 6)
+    (True, 3000.0)
+    """
+    if case.states is None:
+        raise ValueError(f"{case.path}: the case has no [segment] to solve")
+    if case.tether is None:
+        raise ValueError(f"{case.path}: the case has no [tether] table")
+    return solve_shapes(
+        case.states, case.environment, case.tether, case.epsilon, tension=tension, length=length, rtol=rtol
+    )
