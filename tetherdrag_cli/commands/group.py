@@ -20,6 +20,7 @@ COMMANDS = {
     "validate": "validate:validate",
     "trajectory": "trajectory:trajectory",
     "export": "export:export",
+    "shape": "shape:shape",
 }
 
 
