@@ -73,6 +73,7 @@ def invocations(states: Path, folder: Path) -> dict[str, tuple[list[str], bool]]
         "validate": ([str(CASE)], True),
         "batch": ([str(states), "--case", str(CASE), "--out", str(folder / "r.h5"), "-q"], False),
         "export": ([str(CASE), "--out", str(folder / "d.casadi")], False),
+        "shape": ([str(CASES / "flexible-main-tether.toml")], True),
         "--help": ([], True),
         "--version": ([], True),
     }

@@ -248,10 +248,12 @@ BASE = {
         str(CASES / "awebox-single-kite.toml"),
     ],
     "export": ["export", CASE, "--out", "OUT"],
+    "shape": ["shape", str(CASES / "flexible-main-tether.toml"), "--tension", "300..1e4", "--points", "3"],
 }
 #: Options typed as text but parsed as numbers by the command.
 NUMERIC_TEXT = {("convergence", "--sweep"), ("convergence", "--tolerance"), ("trajectory", "--sweep"),
-                ("trajectory", "--tolerance"), ("convergence", "--elements")}  # fmt: skip
+                ("trajectory", "--tolerance"), ("convergence", "--elements"), ("shape", "--tension"),
+                ("shape", "--tolerance")}  # fmt: skip
 HOSTILE = ["nan", "inf", "-inf", "0", "-1", "9" * 400, "1e400", "", "0x10"]
 
 

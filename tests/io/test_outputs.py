@@ -41,6 +41,7 @@ DATA = ROOT / "tests" / "data"
 CASE = CASES / "crosswind-main-tether.toml"
 EXPORT = DATA / "awebox-single-kite.csv"
 TEMPLATE = CASES / "awebox-single-kite.toml"
+FLEXIBLE_CASE = CASES / "flexible-main-tether.toml"
 TABLE_CASE = CASES / "table-wind-main-tether.toml"  # [wind] file = "profiles/....csv"
 TABLE_WIND = CASES / "profiles" / "log-law-5ms-z0-0.1.csv"
 EXE = [sys.executable, "-m", "tetherdrag_cli"]
@@ -94,6 +95,7 @@ ALIAS_COMMANDS = {
     "cd --plot": ("case", lambda f, o: ["cd", "--case", f["case"], "--plot", o]),
     "batch --out": ("states", lambda f, o: ["batch", f["states"], "--case", f["case"], "--out", o]),
     "export --out": ("case", lambda f, o: ["export", f["case"], "--out", o]),
+    "shape --plot": ("case", lambda f, o: ["shape", f["case"], "--plot", o]),
     # the file a case refers to is an input too
     "batch --out over a case's wind file": (
         "wind",
@@ -406,6 +408,7 @@ WRITTEN_BY: dict[str, dict[str, tuple[str, list[str | Path], str]]] = {
         "out": ("r.h5", ["batch", "s.h5", "--case", CASE, "--out", "r.h5"], "wrote r.h5"),
     },
     "export": {"out": ("drag.casadi", ["export", CASE, "--out", "drag.casadi"], "wrote drag.casadi")},
+    "shape": {"plot_path": ("s.png", ["shape", FLEXIBLE_CASE, "--plot", "s.png"], "wrote s.png")},
 }
 
 

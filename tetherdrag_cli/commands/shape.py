@@ -78,6 +78,7 @@ def parse_tension(text: str | None) -> tuple[float | None, tuple[float, float] |
 )
 @click.option(
     "--points",
+    metavar="N",
     type=click.IntRange(2, MAX_POINTS),
     default=None,
     help="Tensions of the sweep, log-spaced over --tension LOW..HIGH (default 25).",
@@ -95,8 +96,9 @@ def parse_tension(text: str | None) -> tuple[float | None, tuple[float, float] |
     metavar="IN",
     type=FiniteFloatRange(*PLOT_WIDTH_RANGE),
     default=None,
-    help="Figure width in inches; under 5.5 per panel the panels are stacked, legends below, in "
-    "smaller type (3.5: a journal column). Default 7 per panel.",
+    help="Figure width in inches; a sweep's two panels stand side by side when each gets 3.5 or "
+    "more (a journal column), else one above the other; under 5.5 a panel, smaller type. "
+    "Default 7 per panel.",
 )
 @strict_option()
 @interruptible

@@ -90,13 +90,16 @@ def _normal_part(study: ShapeStudy, vector: Any) -> float:
 
 
 def shape_table(case: Case, study: ShapeStudy) -> Any:
-    """The rich table of the shape's figures (:func:`.flexible_block.flexible_rows`)."""
+    """The rich table of the shape's figures (:func:`.flexible_block.flexible_rows`); ``None``
+    without a result (a shape that did not converge: nothing to show)."""
     from rich.table import Table
 
     shape = study.shape
+    if not shape.converged[0]:
+        return None
     given = "" if study.tension is None else f", at {tension_text(study.tension)} (--tension)"
-    state = "" if shape.converged[0] else ": DID NOT CONVERGE, no result"
-    table = Table(title=f"{shown(case.name)}: the flexible tether{given}{state}", title_justify="left")
+    title = f"{shown(case.name)}: the flexible tether{given}"
+    table = Table(title=title, title_justify="left", min_width=min(len(title), 78))
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for label, value in flexible_rows(shape):
@@ -234,12 +237,10 @@ def present(
         if study.sweep is not None:
             for threshold in study.sweep.thresholds:
                 say(out, threshold_line(threshold, study.sweep))
-        out.print()
-        out.print(shape_table(case, study))
-        forces = forces_table(study)
-        if forces is not None:
-            out.print()
-            out.print(forces)
+        for table in (shape_table(case, study), forces_table(study)):
+            if table is not None:
+                out.print()
+                out.print(table)
         if study.sweep is not None:
             out.print()
             out.print(sweep_table(study.sweep))
