@@ -156,42 +156,12 @@ def _shape_panel(ax: Axes, key: Axes, study: ShapeStudy, fs: int, wrap: int) -> 
     )
 
 
-def _sweep_panel(ax: Axes, key: Axes, study: ShapeStudy, sweep: TensionSweep, fs: int, wrap: int) -> None:
-    """The straight-segment error of both nodes against the tension; tolerances and answers."""
+def _draw_thresholds(ax: Axes, sweep: TensionSweep, fs: int) -> list[Any]:
+    """Each tolerance as a horizontal line, a star at its answer (or a note that it is met over
+    the whole range, or nowhere); the legend handle."""
     from matplotlib.lines import Line2D
-    from matplotlib.transforms import blended_transform_factory
 
     handles: list[Any] = []
-    t = sweep.tensions
-    for node in ("upper", "lower"):
-        colour, marker, style = NODE_STYLE[node]
-        error = getattr(sweep, f"error_{node}")
-        error = np.where(error > 0.0, error, np.nan)
-        (line,) = ax.plot(
-            t,
-            error,
-            color=colour,
-            marker=marker,
-            ms=3.5,
-            ls=style,
-            lw=1.0,
-            label=f"{node} node",
-            gid=f"error:{node}",
-        )
-        handles.append(line)
-    if not sweep.converged.all():
-        below = blended_transform_factory(ax.transData, ax.transAxes)
-        (failed,) = ax.plot(
-            t[~sweep.converged],
-            np.full(int(np.count_nonzero(~sweep.converged)), 0.03),
-            ls="none",
-            marker="x",
-            color="0.2",
-            transform=below,
-            gid="not-converged",
-            label="did not converge (not used)",
-        )
-        handles.append(failed)
     for threshold in sweep.thresholds:
         ax.axhline(
             threshold.tolerance, color="0.5", lw=0.8, ls=(0, (1, 2)), gid=f"tolerance:{threshold.tolerance:g}"
@@ -242,6 +212,45 @@ def _sweep_panel(ax: Axes, key: Axes, study: ShapeStudy, sweep: TensionSweep, fs
                 label="tolerance, and the tension above which it is met",
             )
         )
+    return handles
+
+
+def _sweep_panel(ax: Axes, key: Axes, study: ShapeStudy, sweep: TensionSweep, fs: int, wrap: int) -> None:
+    """The straight-segment error of both nodes against the tension; tolerances and answers."""
+    from matplotlib.transforms import blended_transform_factory
+
+    handles: list[Any] = []
+    t = sweep.tensions
+    for node in ("upper", "lower"):
+        colour, marker, style = NODE_STYLE[node]
+        error = getattr(sweep, f"error_{node}")
+        error = np.where(error > 0.0, error, np.nan)
+        (line,) = ax.plot(
+            t,
+            error,
+            color=colour,
+            marker=marker,
+            ms=3.5,
+            ls=style,
+            lw=1.0,
+            label=f"{node} node",
+            gid=f"error:{node}",
+        )
+        handles.append(line)
+    if not sweep.converged.all():
+        below = blended_transform_factory(ax.transData, ax.transAxes)
+        (failed,) = ax.plot(
+            t[~sweep.converged],
+            np.full(int(np.count_nonzero(~sweep.converged)), 0.03),
+            ls="none",
+            marker="x",
+            color="0.2",
+            transform=below,
+            gid="not-converged",
+            label="did not converge (not used)",
+        )
+        handles.append(failed)
+    handles += _draw_thresholds(ax, sweep, fs)
     shape = study.shape
     if shape.converged[0] and t[0] <= float(shape.tension_upper[0]) <= t[-1]:
         handles.append(
