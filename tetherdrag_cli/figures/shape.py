@@ -45,6 +45,9 @@ PANEL_WIDTH = 7.0
 #: Colours of the flexible tether and the straight segment; of the two nodes' errors.
 FLEXIBLE, STRAIGHT = "#1f77b4", "#d62728"
 NODE_STYLE = {"upper": ("#9467bd", "s", "-"), "lower": ("#2ca02c", "^", (0, (4, 2)))}
+#: How a tolerance is drawn, and the mark of its answer.
+TOLERANCE_LINE: dict[str, Any] = {"color": "0.5", "lw": 0.8, "ls": (0, (1, 2))}
+ANSWER_MARK: dict[str, Any] = {"marker": "*", "mfc": "0.1", "mec": "0.1"}
 #: The longest arrow, as a fraction of the panel's vertical span of the shape.
 ARROW_FRACTION = 0.8
 
@@ -163,17 +166,14 @@ def _draw_thresholds(ax: Axes, sweep: TensionSweep, fs: int) -> list[Any]:
 
     handles: list[Any] = []
     for threshold in sweep.thresholds:
-        ax.axhline(
-            threshold.tolerance, color="0.5", lw=0.8, ls=(0, (1, 2)), gid=f"tolerance:{threshold.tolerance:g}"
-        )
+        ax.axhline(threshold.tolerance, **TOLERANCE_LINE, gid=f"tolerance:{threshold.tolerance:g}")
         if threshold.status == ABOVE:
             ax.plot(
                 [threshold.tension],
                 [threshold.tolerance],
                 ls="none",
-                marker="*",
+                **ANSWER_MARK,
                 ms=9,
-                color="0.1",
                 zorder=6,
                 gid=f"threshold:{threshold.tolerance:g}",
             )
@@ -198,20 +198,8 @@ def _draw_thresholds(ax: Axes, sweep: TensionSweep, fs: int) -> list[Any]:
                 color="0.3",
             )
     if sweep.thresholds:
-        handles.append(
-            Line2D(
-                [],
-                [],
-                color="0.5",
-                lw=0.8,
-                ls=(0, (1, 2)),
-                marker="*",
-                ms=8,
-                mfc="0.1",
-                mec="0.1",
-                label="tolerance, and the tension above which it is met",
-            )
-        )
+        label = "tolerance, and the tension above which it is met"
+        handles.append(Line2D([], [], **TOLERANCE_LINE, **ANSWER_MARK, ms=8, label=label))
     return handles
 
 
