@@ -130,7 +130,7 @@ def test_the_figure_draws_what_its_legend_names() -> None:
     # the shape drawn is the solver's: its largest distance from the chord is the sag
     (line,) = [line for line in shape_ax.get_lines() if line.get_gid() == "shape"]
     assert max(line.get_ydata()) == pytest.approx(float(study.shape.sag[0]), rel=1e-9)
-    assert "not drawn" in shape_ax.get_title(loc="left")
+    assert "Not drawn: the parts out of this plane" in shape_ax.get_title(loc="left").replace("\n", " ")
 
 
 def test_a_case_without_tether_is_one_line(tmp_path: Path) -> None:

@@ -29,10 +29,12 @@ from tetherdrag_cli.studies.flexible import (
 )
 
 CASE = CASES / "flexible-main-tether.toml"
-#: The issue's measurements of the shipped case with an independent shooting solver (issue 22,
-#: docs physics notes "The flexible tether"): the upper node's straight-segment error is 0.59 %
-#: of |D| at 3 kN (sag 6.0 m) and 2.4 % at 800 N.
-MEASURED = {3000.0: 0.0059, 800.0: 0.024}
+#: The issue's measurements with an independent shooting solver (issue 22; the physics notes,
+#: "The flexible tether"), on the shipped case's tether in a wind of 8 m/s at 10 m (the shipped
+#: case blows 10 m/s): the upper node's straight-segment error is 0.59 % of |D| at 3 kN (sag
+#: 6.0 m) and 2.4 % at 800 N (sag 24.6 m), given to two digits.
+#: Each as (error, half a unit of its last digit, sag [m]).
+MEASURED = {3000.0: (0.0059, 0.5e-4, 6.0), 800.0: (0.024, 0.5e-3, 24.6)}
 
 
 def _curve(a: float) -> Any:
@@ -117,17 +119,29 @@ def test_a_non_monotone_error_gives_the_highest_crossing() -> None:
 
 
 @pytest.fixture(scope="module")
-def swept() -> Any:
-    return shape_study(load_case(CASE), sweep=(300.0, 10000.0), points=9, tolerances=(1e-2, 5e-3, 1e-1))
+def measured_case(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The configuration the issue measured: the shipped case in 8 m/s at 10 m."""
+    text = CASE.read_text()
+    assert "speed = 10.0" in text
+    path = tmp_path_factory.mktemp("shape") / "measured.toml"
+    path.write_text(text.replace("speed = 10.0", "speed = 8.0"))
+    return load_case(path)
 
 
-def test_the_case_shape_is_the_issue_measurement() -> None:
-    """At 3 kN: sag 6.0 m and the upper node 0.59 % of |D| off (the issue's independent solver,
-    to the digits it gives)."""
-    shape = shape_study(load_case(CASE)).shape
+@pytest.fixture(scope="module")
+def swept(measured_case: Any) -> Any:
+    return shape_study(measured_case, sweep=(300.0, 10000.0), points=9, tolerances=(1e-2, 5e-3, 1e-1))
+
+
+@pytest.mark.parametrize("tension", sorted(MEASURED))
+def test_the_shape_is_the_issue_measurement(measured_case: Any, tension: float) -> None:
+    """The upper node's straight-segment error to the two digits the issue gives; the sag to 5 %
+    (the issue's "sag 6 m" is given to the metre, and its sampling of the shape is not known)."""
+    shape = shape_study(measured_case, tension=tension).shape
+    error, digit, sag = MEASURED[tension]
     assert bool(shape.converged[0])
-    assert float(shape.sag[0]) == pytest.approx(6.0, abs=0.05)
-    assert float(shape.straight_error_upper[0]) == pytest.approx(MEASURED[3000.0], abs=5e-5)
+    assert float(shape.straight_error_upper[0]) == pytest.approx(error, abs=digit)
+    assert float(shape.sag[0]) == pytest.approx(sag, rel=0.05)
 
 
 def test_the_taut_limit_the_error_falls_with_the_tension(swept: Any) -> None:
@@ -143,10 +157,10 @@ def test_the_taut_limit_the_error_falls_with_the_tension(swept: Any) -> None:
     assert ratio == pytest.approx(0.5, abs=0.05)
 
 
-def test_each_threshold_brackets_its_tolerance_to_one_percent(swept: Any) -> None:
+def test_each_threshold_brackets_its_tolerance_to_one_percent(swept: Any, measured_case: Any) -> None:
     """At the answer the error is within the tolerance, 1 % below it exceeds it: both checked by
     solving the shapes there again."""
-    case = load_case(CASE)
+    case = measured_case
     sweep = swept.sweep
     (t1, t2, t3) = sweep.thresholds
     assert t3.status == WHOLE_RANGE  # 1e-1: the error at 300 N is below it

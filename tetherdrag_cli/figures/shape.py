@@ -149,7 +149,7 @@ def _shape_panel(ax: Axes, key: Axes, study: ShapeStudy, fs: int, wrap: int) -> 
     caption = (
         f"sag {sag:.3g} m, L_t = {float(shape.length[0]):.5g} m, chord {length:.5g} m, "
         f"{tension_text(float(shape.tension_upper[0]))} at the upper node; the vertical axis is stretched. "
-        f"Out of this plane, not drawn: the shape's part ({_metres(out, length)}) and the forces'"
+        f"Not drawn: the parts out of this plane (the shape's: {_metres(out, length)}; the forces')"
     )
     if math.isfinite(per_metre):
         caption += f"; arrows: 1 m of the vertical axis = {per_metre:.3g} N"
@@ -297,7 +297,7 @@ def shape_figure(case: Case, study: ShapeStudy, width: float | None = None) -> F
     small = panel_width < WIDE_PANEL_WIDTH - 1e-9
     fs = 7 if small else 8
     wrap = max(30, int(panel_width * (13 if small else 12)))
-    height = (4.6 if small else 4.4) * rows
+    height = (4.1 if small else 4.4) * rows
     fig = Figure(figsize=(w, height), layout="constrained")
     grid = fig.add_gridspec(2 * rows, cols, height_ratios=[1.0, 0.32] * rows)
     title = f"{case.name}: {case.description}" if case.description else case.name
