@@ -121,8 +121,9 @@ def shape(
     straight-segment error |P (F_flexible - F_straight)| / |D_ref| of each node, P normal to the
     chord. First the answer in one line, then the shape's figures and both nodes' forces. With
     --tension LOW..HIGH, the error over a sweep of the tension and, for each --tolerance, the
-    tension above which the straight segment is within it (located to 1 % in tension). A shape
-    that does not converge is said, never shown as a result: exit code 1. Bad input: exit code 2.
+    tension above which the straight segment is within it (the larger node's error, located to
+    1 % in tension). A shape that does not converge is said, never shown as a result: exit code
+    1. Bad input: exit code 2.
 
     \b
     Example:

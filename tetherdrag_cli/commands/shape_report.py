@@ -162,7 +162,7 @@ def sweep_table(sweep: TensionSweep) -> Any:
             ]
         else:
             cells = ["did not converge", "", ""]
-        table.add_row(f"{float(tension):.4g}", *cells)
+        table.add_row(f"{float(tension):.5g}", *cells)
     return table
 
 
