@@ -17,9 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .elements import SegmentLoad
 from .environment import Environment
+from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
-from .tether import TetherSpec
+from .shooting import LEVELS, Iterate, Problem, panel_edges, solve_level
+from .split import equivalent_split
+from .tether import TetherLoad, TetherSpec
 
 #: Default relative tolerance of the shape's node forces, on ``|D_ref|`` [-].
 DEFAULT_SHAPE_RTOL = 1e-8
@@ -120,6 +124,374 @@ def solve_shapes(
         The tension at the upper node [N] or the length [m] of each state, in place of the spec's
         (a tension sweep, a trajectory's tension at every instant); at most one of the two.
     rtol : float
-        Relative tolerance of the node forces on ``|D_ref|`` [-].
+        Relative tolerance of the node forces on ``|D_ref|`` [-] (on ``1e-6`` of the upper
+        tension where the drag is smaller still, as where there is none).
+
+    Returns
+    -------
+    FlexibleResult
+
+    Notes
+    -----
+    Multiple shooting (:mod:`~tetherdrag_cli.physics.shooting`) at 1, 2, 4, ... Runge-Kutta
+    steps per panel until two successive resolutions agree to ``rtol``; the finer is returned
+    and their difference is the estimate. A state whose Newton iteration fails, whose estimate
+    stays above the tolerance, whose shape goes below the ground or whose length is shorter
+    than the chord is returned with ``converged = False``, a ``reason`` and NaN results.
+
+    Examples
+    --------
+    A catenary: 100 m between two points at the same height, no wind, 0.01 kg/m, 50 N at the
+    ends. The horizontal tension ``H`` solves ``H cosh(50 mu g / H) = 50 N`` (its taut root,
+    49.758044 N), the length is ``2 H/(mu g) sinh(50 mu g / H) = 100.162036 m`` and the sag
+    ``H/(mu g) (cosh(50 mu g / H) - 1) = 2.466422 m``:
+
+    >>> from tetherdrag_cli.physics.environment import Environment, UniformWind, UniformAir
+    >>> from tetherdrag_cli.physics.drag_coefficient import ConstantDragCoefficient
+    >>> env = Environment(UniformWind(0.0), UniformAir(1.2), ConstantDragCoefficient(1.0))
+    >>> s = SegmentStates.from_arrays([100, 0, 50], [0, 0, 50], [0, 0, 0], [0, 0, 0], 0.004)
+    >>> shape = solve_shapes(s, env, TetherSpec(mass_per_length=0.01, tension=50.0))
+    >>> round(float(shape.length[0]), 9), round(float(shape.sag[0]), 6), bool(shape.converged[0])
+    (100.162035876, 2.466422, True)
     """
-    raise NotImplementedError
+    with np.errstate(all="ignore"):  # a trial shape may be non-physical; Newton's checks reject it
+        return _solve(states, environment, spec, epsilon, tension, length, rtol)
+
+
+def _solve(
+    states: SegmentStates,
+    environment: Environment,
+    spec: TetherSpec,
+    epsilon: float,
+    tension: ArrayLike | None,
+    length: ArrayLike | None,
+    rtol: float,
+) -> FlexibleResult:
+    """:func:`solve_shapes` with floating-point warnings off."""
+    m = len(states)
+    load = TetherLoad.of(states, environment, spec, epsilon)
+    tension_mode, target = _targets(spec, tension, length, m)
+    reasons = [""] * m
+    reference = reference_load(states, environment)
+    drag_scale = np.linalg.norm(reference.load.total, axis=-1)
+    problem, start = initial_problem(states, load, tension_mode, target)
+    force_scale = np.maximum(drag_scale, 1e-6 * problem.tension_scale)
+    valid = np.isfinite(target) & (target > 0.0)
+    if not tension_mode:
+        short = target < states.length
+        for i in np.flatnonzero(short):
+            reasons[i] = f"the length {target[i]:.9g} m is shorter than the chord {states.length[i]:.9g} m"
+        valid &= ~short
+    solved = _solve_levels(problem, start, np.flatnonzero(valid), rtol * force_scale, reasons)
+    return _result(states, environment, load, problem, solved, reference, reasons, rtol)
+
+
+def _targets(
+    spec: TetherSpec, tension: ArrayLike | None, length: ArrayLike | None, m: int
+) -> tuple[bool, NDArray[np.float64]]:
+    """Whether the tension is given (else the length), and its value per state."""
+    if tension is not None and length is not None:
+        raise ValueError("give tension or length, not both")
+    if tension is None and length is None:
+        tension, length = spec.tension, spec.length
+    given = tension if tension is not None else length
+    if given is None:
+        raise ValueError("the tether has neither a tension nor a length")
+    values = np.broadcast_to(np.asarray(given, dtype=float), (m,)).copy()
+    return tension is not None, values
+
+
+def initial_problem(
+    states: SegmentStates, load: TetherLoad, tension_mode: bool, target: NDArray[np.float64]
+) -> tuple[Problem, Iterate]:
+    """The problem on the default mesh and Newton's start (:func:`straight_start`)."""
+    edges = panel_edges()
+    upper = states.upper_position
+    start, tension = straight_start(load, edges, upper, tension_mode, target)
+    problem = Problem(load, edges, upper, target, tension_mode, states.length.copy(), tension)
+    return problem, start
+
+
+def straight_start(
+    load: TetherLoad,
+    edges: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    tension_mode: bool,
+    target: NDArray[np.float64],
+) -> tuple[Iterate, NDArray[np.float64]]:
+    """Newton's start and the tension at the upper node it assumes [N]: the loads of the straight
+    chord integrated from the upper node's tension (in length mode a tension from the taut-string
+    relation ``L_t - c = w^2 c^3 / (24 H^2)``, ``w`` the load normal to the chord per unit length),
+    the shape that tension gives, its end moved onto ``q_u`` along the chord."""
+    lower = load.lower_position
+    chord_vector = upper - lower
+    chord = np.linalg.norm(chord_vector, axis=-1)
+    unit = chord_vector / chord[:, None]
+    sigma = np.broadcast_to(edges, (lower.shape[0], edges.size))
+    line = lower[:, None, :] + sigma[..., None] * chord_vector[:, None, :]
+    f = load.total(line, np.broadcast_to(unit[:, None, :], line.shape), sigma)
+    pieces = 0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(edges)[None, :, None]
+    above = np.concatenate([np.cumsum(pieces[:, ::-1], axis=1)[:, ::-1], np.zeros_like(f[:, :1])], axis=1)
+    if tension_mode:
+        tension, length = target, chord
+    else:
+        length = target
+        total = above[:, 0]
+        w = np.linalg.norm(total - np.einsum("mk,mk->m", total, unit)[:, None] * unit, axis=-1)
+        extra = np.maximum(length - chord, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            taut = np.where(extra > 0.0, w * chord**1.5 / np.sqrt(24.0 * extra), 1e3 * w * chord)
+        tension = np.maximum(np.nan_to_num(taut, nan=1.0, posinf=1e9), 1e-3 * w * chord + 1e-6)
+    tensions = tension[:, None, None] * unit[:, None, :] + length[:, None, None] * above
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = tensions / np.linalg.norm(tensions, axis=-1, keepdims=True)
+    t = np.where(np.isfinite(t), t, unit[:, None, :])
+    steps = 0.5 * (t[:, 1:] + t[:, :-1]) * np.diff(edges)[None, :, None]
+    walked = np.concatenate([np.zeros_like(t[:, :1]), np.cumsum(steps, axis=1)], 1)
+    r = lower[:, None, :] + length[:, None, None] * walked
+    r += sigma[..., None] * (upper - r[:, -1])[:, None, :]
+    if tension_mode:
+        length = np.maximum(np.linalg.norm(np.diff(r, axis=1), axis=-1).sum(axis=1), chord)
+    starts = np.concatenate([r[:, :-1], tensions[:, :-1]], axis=-1)
+    starts[:, 0, :3] = lower
+    return Iterate(starts, np.asarray(length, dtype=float).copy()), np.asarray(tension, dtype=float).copy()
+
+
+@dataclass
+class _Solved:
+    """The shapes as solved: the iterate, the final steps per panel, forces, estimate, status."""
+
+    iterate: Iterate
+    steps: NDArray[np.int64]
+    upper: NDArray[np.float64]
+    lower: NDArray[np.float64]
+    estimate: NDArray[np.float64]
+    converged: NDArray[np.bool_]
+
+
+def _solve_levels(
+    problem: Problem,
+    start: Iterate,
+    active: NDArray[np.intp],
+    tolerance: NDArray[np.float64],
+    reasons: list[str],
+) -> _Solved:
+    """Newton at each level of :data:`LEVELS` for the states still open; an estimate from two."""
+    m = start.starts.shape[0]
+    nan3 = np.full((m, 3), np.nan)
+    solved = _Solved(
+        start,
+        np.zeros(m, dtype=np.int64),
+        nan3.copy(),
+        nan3.copy(),
+        np.full(m, np.inf),
+        np.zeros(m, dtype=bool),
+    )
+    for level, steps in enumerate(LEVELS):
+        if active.size == 0:
+            break
+        sub = start.take(active)
+        sub, ok, ends = solve_level(problem.take(active), sub, steps)
+        if level == 0 and not ok.all():
+            retry = np.flatnonzero(~ok)
+            again, ok_again, ends_again, reached = _continuation(problem.take(active[retry]), sub.take(retry))
+            sub.put(retry, again)
+            ok[retry], ends[retry] = ok_again, ends_again
+            for i, last in zip(active[retry][~ok_again], reached[~ok_again], strict=True):
+                reasons[i] = _not_reached(problem, i, last)
+        start.put(active, sub)
+        upper, lower = -ends[:, -1, 3:], sub.starts[:, 0, 3:].copy()
+        if level > 0:
+            change = np.fmax(
+                np.linalg.norm(upper - solved.upper[active], axis=-1),
+                np.linalg.norm(lower - solved.lower[active], axis=-1),
+            )
+            solved.estimate[active] = np.where(ok, change, np.inf)
+        solved.upper[active], solved.lower[active], solved.steps[active] = upper, lower, steps
+        finished = ok & (solved.estimate[active] <= tolerance[active])
+        solved.converged[active[finished]] = True
+        for i in active[~ok]:
+            reasons[i] = reasons[i] or f"Newton's method did not converge at {steps} steps per panel"
+        active = active[ok & ~finished]
+    for i in active:
+        reasons[i] = (
+            f"the estimate {solved.estimate[i]:.2e} N stays above the tolerance {tolerance[i]:.2e} N"
+            f" at {LEVELS[-1]} steps per panel"
+        )
+    return solved
+
+
+#: Steps of the continuation from a taut shape to the one asked for, tried in turn.
+CONTINUATION_STEPS = (10, 40)
+
+
+def _continuation(
+    problem: Problem, start: Iterate
+) -> tuple[Iterate, NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Shapes Newton did not reach from the straight start, reached through taut ones.
+
+    Tension mode: from ``T_safe = max(T_u, 4 |F_straight|)`` (``F_straight`` the straight
+    chord's total load) down to ``T_u`` geometrically; length mode: the excess ``L_t - c`` from
+    a thousandth of the chord (or the excess itself, if smaller) up to the one asked for, each
+    shape from the last, at one step per panel; a state failing with ``n`` steps tries the next
+    count of :data:`CONTINUATION_STEPS`. Returns the shapes, whether each was reached, the
+    panels' ends, and the last target solved on the way (NaN if none).
+    """
+    m = start.starts.shape[0]
+    target, chord = problem.target.copy(), problem.position_scale
+    if problem.tension_mode:
+        load = np.linalg.norm(start.starts[:, 0, 3:] - start.starts[:, -1, 3:], axis=-1)
+        safe = np.maximum(target, 4.0 * load + 1e-9 * target)
+    else:
+        safe = chord + np.minimum(target - chord, 1e-3 * chord)
+    ok = np.zeros(m, dtype=bool)
+    reached = np.full(m, np.nan)
+    result, ends = Iterate(start.starts.copy(), start.length.copy()), np.zeros_like(start.starts)
+    for count in CONTINUATION_STEPS:
+        alive = np.flatnonzero(~ok)
+        sub = problem.take(alive)
+        shapes, _ = straight_start(sub.load, sub.edges, sub.upper, sub.tension_mode, safe[alive])
+        for k in range(count + 1):
+            if alive.size == 0:
+                break
+            fraction = k / count
+            if problem.tension_mode:
+                sub.target = safe[alive] * (target[alive] / safe[alive]) ** fraction
+            else:
+                excess = safe[alive] - chord[alive]
+                sub.target = chord[alive] + excess * ((target[alive] - chord[alive]) / excess) ** fraction
+            shapes, good, sub_ends = solve_level(sub, shapes, LEVELS[0])
+            reached[alive[good]] = np.where(
+                np.isnan(reached[alive[good]]), sub.target[good], sub.target[good]
+            )
+            keep = np.flatnonzero(good)
+            alive, sub, shapes, sub_ends = alive[keep], sub.take(keep), shapes.take(keep), sub_ends[keep]
+        result.put(alive, shapes)
+        ends[alive] = sub_ends
+        ok[alive] = True
+        if ok.all():
+            break
+    return result, ok, ends, reached
+
+
+def _not_reached(problem: Problem, i: int, last: float) -> str:
+    """Why state ``i`` has no shape: the target, and how near the continuation came."""
+    if problem.tension_mode:
+        near = "" if np.isnan(last) else f"; the lowest tension solved on the way was {last:.4g} N"
+        return (
+            f"no shape found with {problem.target[i]:.4g} N at the upper node (below some tension no"
+            f" shape holds: the drag grows as the tether bellies){near}"
+        )
+    near = "" if np.isnan(last) else f"; the longest solved on the way was {last:.6g} m"
+    return f"no shape found with the length {problem.target[i]:.6g} m{near}"
+
+
+def _straight(
+    states: SegmentStates, load: TetherLoad, reference: ReferenceResult, length: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The straight segment's node forces [N]: the reference drag of the chord plus the weight
+    and centrifugal load of the mass ``mu L_t`` spread along it, split by the equivalent rule."""
+    axis = states.axis
+    mass = load.mass * length
+    weight = np.zeros_like(axis)
+    weight[:, 2] = -mass * load.gravity
+    spin = -mass[:, None] * np.cross(load.omega, np.cross(load.omega, axis))  # times int sigma^k
+    total = reference.load.total + weight + 0.5 * spin
+    first = reference.load.first_moment + 0.5 * weight + spin / 3.0
+    upper, lower = equivalent_split(SegmentLoad(total, first), axis)
+    return np.asarray(upper), np.asarray(lower)
+
+
+def _result(
+    states: SegmentStates,
+    environment: Environment,
+    load: TetherLoad,
+    problem: Problem,
+    solved: _Solved,
+    reference: ReferenceResult,
+    reasons: list[str],
+    rtol: float,
+) -> FlexibleResult:
+    """The :class:`FlexibleResult` of the solved shapes: samples, sag, the straight comparison."""
+    m = len(states)
+    unit = states.axis / states.length[:, None]
+    samples = _shape_samples(problem, solved)
+    arc, positions, tensions = samples
+    relative = positions - states.lower_position[:, None, :]
+    distance = np.linalg.norm(
+        relative - np.einsum("msk,mk->ms", relative, unit)[..., None] * unit[:, None, :], axis=-1
+    )
+    sag = _peak(arc, distance)
+    lowest = positions[..., 2].min(axis=1)
+    ground = np.minimum(0.0, np.minimum(states.lower_position[:, 2], states.upper_position[:, 2]))
+    below = solved.converged & (lowest < ground - 1e-9 * states.length)
+    for i in np.flatnonzero(below):
+        reasons[i] = f"the shape goes below the ground (z = {lowest[i]:.3g} m): the tether would lie on it"
+    converged = solved.converged & ~below
+    drag_scale = np.linalg.norm(reference.load.total, axis=-1)
+    length = np.where(converged, solved.iterate.length, np.nan)
+    straight_upper, straight_lower = _straight(states, load, reference, length)
+
+    def perp(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        return v - np.einsum("mk,mk->m", v, unit)[:, None] * unit
+
+    def masked(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.where(converged.reshape((m,) + (1,) * (x.ndim - 1)), x, np.nan)
+
+    upper, lower = masked(solved.upper), masked(solved.lower)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative_to_drag = np.where(drag_scale > 0.0, 1.0 / drag_scale, np.nan)
+    return FlexibleResult(
+        upper=upper,
+        lower=lower,
+        upper_perp=perp(upper),
+        lower_perp=perp(lower),
+        tension_upper=np.linalg.norm(upper, axis=-1),
+        tension_lower=np.linalg.norm(lower, axis=-1),
+        length=length,
+        sag=masked(sag),
+        straight_upper=straight_upper,
+        straight_lower=straight_lower,
+        straight_error_upper=np.linalg.norm(perp(upper - straight_upper), axis=-1) * relative_to_drag,
+        straight_error_lower=np.linalg.norm(perp(lower - straight_lower), axis=-1) * relative_to_drag,
+        drag_scale=drag_scale,
+        estimate=masked(solved.estimate * relative_to_drag),
+        converged=converged,
+        reason=tuple(reasons),
+        arc=masked(arc),
+        positions=masked(positions),
+        tensions=masked(tensions),
+        tolerance=rtol,
+    )
+
+
+def _shape_samples(
+    problem: Problem, solved: _Solved
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Arc length (M, S) [m], positions (M, S, 3) [m] and tension magnitudes (M, S) [N] at
+    every Runge-Kutta step of the final resolution (2 steps per panel at least)."""
+    it = solved.iterate
+    m = it.starts.shape[0]
+    steps = max(2, int(solved.steps.max(initial=1)))
+    sigma, values = problem.samples(it.starts, it.length, steps)
+    arc = sigma[None, :] * it.length[:, None]
+    return arc, values[..., :3], np.linalg.norm(values[..., 3:], axis=-1).reshape(m, -1)
+
+
+def _peak(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The largest value of the function sampled as ``y`` (M, S) at ``x`` (M, S), refined by the
+    parabola through the largest sample and its neighbours."""
+    m = y.shape[0]
+    k = np.clip(np.argmax(np.nan_to_num(y, nan=-np.inf), axis=1), 1, y.shape[1] - 2)
+    rows = np.arange(m)
+    x0, x1, x2 = x[rows, k - 1], x[rows, k], x[rows, k + 1]
+    y0, y1, y2 = y[rows, k - 1], y[rows, k], y[rows, k + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d1, d2 = (y1 - y0) / (x1 - x0), (y2 - y1) / (x2 - x1)
+        curvature = (d2 - d1) / (x2 - x0)
+        slope = d1 - curvature * (x1 - x0)  # the parabola's slope at x0... written about x0
+        top = np.where(curvature < 0.0, x0 - slope / (2.0 * curvature), x1)
+        inside = (top >= x0) & (top <= x2)
+        value = y0 + slope * (top - x0) + curvature * (top - x0) ** 2
+    best = np.nanmax(y, axis=1)
+    return np.where(inside & np.isfinite(value), np.fmax(value, best), best)

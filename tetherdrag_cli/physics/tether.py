@@ -20,7 +20,7 @@ nodes of a segment. This module holds what the shape solver (:mod:`.flexible`) a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -162,6 +162,14 @@ def frame_rotation(states: SegmentStates, spec: TetherSpec) -> NDArray[np.float6
     return omega
 
 
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a x b`` over the last axis (numpy's ``cross`` without its axis handling, which costs more
+    than the product on the small arrays of one shape)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 @dataclass(frozen=True)
 class TetherLoad:
     """What the loads of :func:`tether_loads` need, per state: the case's environment and the
@@ -216,13 +224,25 @@ class TetherLoad:
             np.einsum("mk,mk->m", dv, c)[:, None] * c,
         )
 
+    def take(self, index: NDArray[np.intp]) -> TetherLoad:
+        """The loads of the states ``index``."""
+        return replace(
+            self,
+            diameter=self.diameter[index],
+            mass=self.mass[index],
+            lower_position=self.lower_position[index],
+            lower_velocity=self.lower_velocity[index],
+            omega=self.omega[index],
+            axial=self.axial[index],
+        )
+
     def velocity(self, r: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:
         """Material velocity ``v = dq_l + omega x (r - q_l) + sigma ((dq_u - dq_l) . c) c`` [m/s]
         at points ``r`` (M, P, 3) [m] and arc-length fractions ``sigma = s / L_t`` (M, P) [-]."""
         relative = r - self.lower_position[:, None, :]
         return (
             self.lower_velocity[:, None, :]
-            + np.cross(self.omega[:, None, :], relative)
+            + _cross(self.omega[:, None, :], relative)
             + sigma[..., None] * self.axial[:, None, :]
         )
 
@@ -231,7 +251,7 @@ class TetherLoad:
         ``mu g (-z) - mu omega x (omega x (r - q_l))``."""
         relative = r - self.lower_position[:, None, :]
         omega = self.omega[:, None, :]
-        load = -self.mass[:, None, None] * np.cross(omega, np.cross(omega, relative))
+        load = -self.mass[:, None, None] * _cross(omega, _cross(omega, relative))
         load[..., 2] -= self.mass[:, None] * self.gravity
         return load
 
