@@ -21,6 +21,7 @@ from .elements import SegmentLoad
 from .environment import Environment
 from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
+from .shape_kinks import align_kinks
 from .shooting import LEVELS, Iterate, Problem, panel_edges, solve_level
 from .split import equivalent_split
 from .tether import TetherLoad, TetherSpec
@@ -205,7 +206,7 @@ def initial_problem(
     states: SegmentStates, load: TetherLoad, tension_mode: bool, target: NDArray[np.float64]
 ) -> tuple[Problem, Iterate]:
     """The problem on the default mesh and Newton's start (:func:`straight_start`)."""
-    edges = panel_edges()
+    edges = np.repeat(panel_edges()[None, :], len(states), axis=0)
     upper = states.upper_position
     start, tension = straight_start(load, edges, upper, tension_mode, target)
     problem = Problem(load, edges, upper, target, tension_mode, states.length.copy(), tension)
@@ -227,10 +228,10 @@ def straight_start(
     chord_vector = upper - lower
     chord = np.linalg.norm(chord_vector, axis=-1)
     unit = chord_vector / chord[:, None]
-    sigma = np.broadcast_to(edges, (lower.shape[0], edges.size))
+    sigma = edges
     line = lower[:, None, :] + sigma[..., None] * chord_vector[:, None, :]
     f = load.total(line, np.broadcast_to(unit[:, None, :], line.shape), sigma)
-    pieces = 0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(edges)[None, :, None]
+    pieces = 0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(edges, axis=1)[..., None]
     above = np.concatenate([np.cumsum(pieces[:, ::-1], axis=1)[:, ::-1], np.zeros_like(f[:, :1])], axis=1)
     if tension_mode:
         tension, length = target, chord
@@ -246,7 +247,7 @@ def straight_start(
     with np.errstate(invalid="ignore", divide="ignore"):
         t = tensions / np.linalg.norm(tensions, axis=-1, keepdims=True)
     t = np.where(np.isfinite(t), t, unit[:, None, :])
-    steps = 0.5 * (t[:, 1:] + t[:, :-1]) * np.diff(edges)[None, :, None]
+    steps = 0.5 * (t[:, 1:] + t[:, :-1]) * np.diff(edges, axis=1)[..., None]
     walked = np.concatenate([np.zeros_like(t[:, :1]), np.cumsum(steps, axis=1)], 1)
     r = lower[:, None, :] + length[:, None, None] * walked
     r += sigma[..., None] * (upper - r[:, -1])[:, None, :]
@@ -299,6 +300,8 @@ def _solve_levels(
             ok[retry], ends[retry] = ok_again, ends_again
             for i, last in zip(active[retry][~ok_again], reached[~ok_again], strict=True):
                 reasons[i] = _not_reached(problem, i, last)
+        if level == 0:
+            _align(problem, active, sub, ok, ends, steps)
         start.put(active, sub)
         upper, lower = -ends[:, -1, 3:], sub.starts[:, 0, 3:].copy()
         if level > 0:
@@ -372,6 +375,36 @@ def _continuation(
         if ok.all():
             break
     return result, ok, ends, reached
+
+
+#: Passes of kink alignment (each: find the kinks on the shape, move boundaries, solve again).
+ALIGN_PASSES = 3
+
+
+def _align(
+    problem: Problem,
+    active: NDArray[np.intp],
+    solved: Iterate,
+    ok: NDArray[np.bool_],
+    ends: NDArray[np.float64],
+    steps: int,
+) -> None:
+    """Panel boundaries moved onto the kinks of the shapes solved (``solved``, ``ok``, ``ends``
+    of the states ``active``, all updated in place, as ``problem.edges``), and the shapes solved
+    again; :data:`ALIGN_PASSES` times or until no boundary moves."""
+    for _ in range(ALIGN_PASSES):
+        good = np.flatnonzero(ok)
+        if good.size == 0:
+            return
+        sub_problem, sub_it = problem.take(active[good]), solved.take(good)
+        moved = align_kinks(sub_problem, sub_it, steps)
+        if moved.size == 0:
+            return
+        problem.edges[active[good]] = sub_problem.edges
+        again, ok_again, ends_again = solve_level(sub_problem.take(moved), sub_it.take(moved), steps)
+        solved.put(good[moved], again)
+        ok[good[moved]] = ok_again
+        ends[good[moved]] = ends_again
 
 
 def _not_reached(problem: Problem, i: int, last: float) -> str:
@@ -474,7 +507,7 @@ def _shape_samples(
     m = it.starts.shape[0]
     steps = max(2, int(solved.steps.max(initial=1)))
     sigma, values = problem.samples(it.starts, it.length, steps)
-    arc = sigma[None, :] * it.length[:, None]
+    arc = sigma * it.length[:, None]
     return arc, values[..., :3], np.linalg.norm(values[..., 3:], axis=-1).reshape(m, -1)
 
 

@@ -91,8 +91,8 @@ class Problem:
     ----------
     load : TetherLoad
         The loads per unit length.
-    edges : ndarray, shape (P + 1,)
-        Panel boundaries in ``sigma`` [-].
+    edges : ndarray, shape (M, P + 1)
+        Panel boundaries in ``sigma`` of each state [-] (the same count for all).
     upper : ndarray, shape (M, 3)
         ``q_u`` [m].
     target : ndarray, shape (M,)
@@ -116,7 +116,7 @@ class Problem:
         """The problem of the states ``index``."""
         return Problem(
             self.load.take(index),
-            self.edges,
+            self.edges[index],
             self.upper[index],
             self.target[index],
             self.tension_mode,
@@ -128,13 +128,13 @@ class Problem:
     def rhs(
         self, sigma: NDArray[np.float64], y: NDArray[np.float64], length: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """``dY/dsigma`` for ``y`` (M, P, B, 6) at ``sigma`` (P,) with lengths (M, B) [m]."""
+        """``dY/dsigma`` for ``y`` (M, P, B, 6) at ``sigma`` (M, P) with lengths (M, B) [m]."""
         m, p, b, _ = y.shape
         tension = y[..., 3:]
         magnitude = np.sqrt(np.einsum("...k,...k->...", tension, tension))
         t = tension / magnitude[..., None]  # |T| = 0 gives NaN, and Newton fails there
-        s = np.broadcast_to(sigma[None, :, None], (m, p, b)).reshape(m, -1)
-        f = self.load.total(y[..., :3].reshape(m, -1, 3), t.reshape(m, -1, 3), s).reshape(m, p, b, 3)
+        s = np.broadcast_to(sigma[:, :, None], (m, p, b)).reshape(m, p * b)
+        f = self.load.total(y[..., :3].reshape(m, p * b, 3), t.reshape(m, p * b, 3), s).reshape(m, p, b, 3)
         scale = length[:, None, :, None]
         return np.concatenate([scale * t, -scale * f], axis=-1)
 
@@ -145,9 +145,9 @@ class Problem:
         sigma: NDArray[np.float64],
         h: NDArray[np.float64],
     ) -> NDArray[np.float64]:
-        """One Runge-Kutta step of widths ``h`` (P,) from ``sigma`` (P,) for ``y`` (M, P, B, 6)."""
+        """One Runge-Kutta step of widths ``h`` (M, P) from ``sigma`` (M, P) for ``y`` (M, P, B, 6)."""
         a, b, c = self.tableau
-        hb = h[None, :, None, None]
+        hb = h[:, :, None, None]
         k: list[NDArray[np.float64]] = []
         for j in range(len(b)):
             stage = y
@@ -160,7 +160,7 @@ class Problem:
 
     def ends(self, y0: NDArray[np.float64], length: NDArray[np.float64], steps: int) -> NDArray[np.float64]:
         """Each panel's end from its start ``y0`` (M, P, B, 6), lengths (M, B) [m], ``steps`` steps."""
-        starts, widths = self.edges[:-1], np.diff(self.edges)
+        starts, widths = self.edges[:, :-1], np.diff(self.edges, axis=1)
         h = widths / steps
         y = y0
         for k in range(steps):
@@ -170,9 +170,9 @@ class Problem:
     def samples(
         self, starts: NDArray[np.float64], length: NDArray[np.float64], steps: int
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``sigma`` (S,) and ``Y`` (M, S, 6) at every step of every panel and at ``sigma = 1``,
+        """``sigma`` (M, S) and ``Y`` (M, S, 6) at every step of every panel and at ``sigma = 1``,
         from the panels' starts (M, P, 6) and lengths (M,) [m]."""
-        left, widths = self.edges[:-1], np.diff(self.edges)
+        left, widths = self.edges[:, :-1], np.diff(self.edges, axis=1)
         h = widths / steps
         y = starts[:, :, None, :]
         points, sigmas = [starts], [left]
@@ -182,10 +182,12 @@ class Problem:
             sigmas.append(left + (k + 1) * h)
         sigma = np.stack(sigmas, axis=-1)
         values = np.stack(points, axis=2)
+        m = values.shape[0]
         # each panel's points but its end (the next panel's start), then the last end
-        body_sigma = sigma[:, :-1].reshape(-1)
-        body = values[:, :, :-1].reshape(values.shape[0], -1, 6)
-        return np.append(body_sigma, 1.0), np.concatenate([body, values[:, -1:, -1]], axis=1)
+        body_sigma = sigma[:, :, :-1].reshape(m, -1)
+        body = values[:, :, :-1].reshape(m, -1, 6)
+        last = np.ones((m, 1))
+        return np.concatenate([body_sigma, last], axis=1), np.concatenate([body, values[:, -1:, -1]], axis=1)
 
     def residuals(
         self, starts: NDArray[np.float64], length: NDArray[np.float64], ends: NDArray[np.float64]

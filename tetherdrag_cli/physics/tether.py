@@ -246,6 +246,17 @@ class TetherLoad:
             + sigma[..., None] * self.axial[:, None, :]
         )
 
+    def apparent(self, r: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Apparent velocity ``u_inf(z) - v`` [m/s] at points ``r`` (M, P, 3) [m], ``sigma`` (M, P)."""
+        return np.asarray(self.environment.wind.velocity(r[..., 2]) - self.velocity(r, sigma))
+
+    def reynolds(self, r: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``Re = rho |u_a|_eps d / mu`` [-] at points ``r`` (M, P, 3) [m], ``sigma`` (M, P)."""
+        apparent = self.apparent(r, sigma)
+        speed = np.sqrt(np.einsum("mpk,mpk->mp", apparent, apparent) + self.epsilon * self.epsilon)
+        air = self.environment.air
+        return np.asarray(air.density(r[..., 2]) * speed * self.diameter[:, None] / air.viscosity(r[..., 2]))
+
     def inertial(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
         """Weight and centrifugal load per unit length [N/m] at points ``r`` (M, P, 3) [m]:
         ``mu g (-z) - mu omega x (omega x (r - q_l))``."""
@@ -263,7 +274,7 @@ class TetherLoad:
         and density at the point, ``epsilon`` and no length smoothing."""
         shape = r.shape[:-1]
         flat_r = r.reshape(-1, 3)
-        apparent = self.environment.wind.velocity(flat_r[:, 2]) - self.velocity(r, sigma).reshape(-1, 3)
+        apparent = self.apparent(r, sigma).reshape(-1, 3)
         speed_sq = np.einsum("pk,pk->p", apparent, apparent) + self.epsilon * self.epsilon
         diameter = np.broadcast_to(self.diameter[:, None], shape).reshape(-1, 1)
         density, _, cd = local_coefficients(self.environment, flat_r[:, 2], np.sqrt(speed_sq), diameter[:, 0])

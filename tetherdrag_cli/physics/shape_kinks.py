@@ -1,0 +1,155 @@
+"""Where the loads along a flexible tether are not smooth, and the panel boundaries moved there.
+
+Explicit Runge-Kutta steps lose their order across a point where the loads have a kink, and
+two resolutions then agree by chance as often as by accuracy. The loads of
+:class:`~tetherdrag_cli.physics.tether.TetherLoad` have kinks where
+
+- the shape crosses a height where the wind has one (``kink_heights``: a power law's ground, a
+  log law's roughness length, the heights of a table);
+- the Reynolds number crosses a feature of ``C_D(Re)`` (``feature_reynolds``: a table's points,
+  a blend's step centres), when ``C_D`` depends on it;
+- the tangent turns through the apparent velocity (``t x u_a`` passes through zero, the kink of
+  ``|t x u_a|``; found as a sign change of its component along its largest value's direction).
+
+:func:`align_kinks` finds them on a solved shape (sign changes between the Runge-Kutta samples,
+refined by the Illinois variant of regula falsi, each value one Runge-Kutta step from the sample
+before it) and moves the nearest panel boundary of the state onto each; the panel starts there
+are the shape's values. The shape is then solved again on the new panels, and the kinks found
+again, so that they lie on boundaries to the accuracy of the shape.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .shooting import Iterate, Problem
+
+#: Regula-falsi iterations per kink.
+REFINEMENTS = 12
+#: The component of ``t x u_a`` along the reference direction must be at least this part of its
+#: magnitude on both sides of a sign change for it to be a kink (not a turn of the cross product
+#: out of the plane, where ``|t x u_a|`` stays smooth).
+PLANAR = 0.5
+
+
+def _values(
+    problem: Problem, sigma: NDArray[np.float64], y: NDArray[np.float64], direction: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The kink functions (M, S, F) at ``sigma`` (M, S), ``y`` (M, S, 6), whose zeros are kinks,
+    and where each may be used (the parallel one only where ``t x u_a`` lies along ``direction``)."""
+    load = problem.load
+    r = y[..., :3]
+    tension = y[..., 3:]
+    t = tension / np.linalg.norm(tension, axis=-1, keepdims=True)
+    columns = [r[..., 2] - h for h in load.environment.wind.kink_heights]
+    usable = [np.ones(sigma.shape, dtype=bool)] * len(columns)
+    model = load.environment.drag_coefficient
+    features = tuple(getattr(model, "feature_reynolds", ())) if model.needs_reynolds else ()
+    if features:
+        reynolds = load.reynolds(r, sigma)
+        columns += [reynolds - f for f in features]
+        usable += [np.ones(sigma.shape, dtype=bool)] * len(features)
+    cross = np.cross(t, load.apparent(r, sigma))
+    along = np.einsum("msk,mk->ms", cross, direction)
+    columns.append(along)
+    usable.append(np.abs(along) >= PLANAR * np.linalg.norm(cross, axis=-1))
+    return np.stack(columns, axis=-1), np.stack(usable, axis=-1)
+
+
+def _direction(problem: Problem, sigma: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per state, the unit direction of ``t x u_a`` where it is largest along the shape."""
+    t = y[..., 3:] / np.linalg.norm(y[..., 3:], axis=-1, keepdims=True)
+    cross = np.cross(t, problem.load.apparent(y[..., :3], sigma))
+    size = np.linalg.norm(cross, axis=-1)
+    best = cross[np.arange(len(size)), np.argmax(np.nan_to_num(size), axis=1)]
+    norm = np.linalg.norm(best, axis=-1, keepdims=True)
+    return np.where(norm > 0.0, best / np.where(norm > 0.0, norm, 1.0), 0.0)
+
+
+def _advance(
+    problem: Problem,
+    states: NDArray[np.intp],
+    sigma: NDArray[np.float64],
+    y: NDArray[np.float64],
+    length: NDArray[np.float64],
+    width: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``Y`` (K, 6) one Runge-Kutta step of ``width`` (K,) from ``(sigma, y)`` of states ``states``."""
+    sub = problem.take(states)
+    end = sub.step(y[:, None, None, :], length[:, None], sigma[:, None], width[:, None])
+    return np.asarray(end[:, 0, 0])
+
+
+def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The kinks of the solved shapes ``it``: their states (K,) and positions ``sigma`` (K,)."""
+    sigma, y = problem.samples(it.starts, it.length, steps)
+    direction = _direction(problem, sigma, y)
+    values, usable = _values(problem, sigma, y, direction)
+    change = (values[:, :-1] * values[:, 1:] < 0.0) & usable[:, :-1] & usable[:, 1:]
+    state, sample, column = np.nonzero(change)
+    if state.size == 0:
+        return state, np.zeros(0)
+    left, right = sigma[state, sample], sigma[state, sample + 1]
+    g_left, g_right = values[state, sample, column], values[state, sample + 1, column]
+    y_left, length = y[state, sample], it.length[state]
+    point = left.copy()
+    for _ in range(REFINEMENTS):
+        with np.errstate(all="ignore"):
+            point = np.where(g_right != g_left, right - g_right * (right - left) / (g_right - g_left), left)
+        point = np.clip(point, left, right)
+        at = _advance(problem, state, left, y_left, length, point - left)
+        g = np.take_along_axis(
+            _values(problem.take(state), point[:, None], at[:, None, :], direction[state])[0][:, 0],
+            column[:, None],
+            axis=1,
+        )[:, 0]
+        same = g * g_left > 0.0
+        # Illinois: halve the value kept at the end that stays
+        g_right = np.where(same, g_right * 0.5, g)
+        g_left = np.where(same, g, g_left * 0.5)
+        left = np.where(same, point, left)
+        y_left = np.where(same[:, None], at, y_left)
+        right = np.where(same, right, point)
+    return state, point
+
+
+def align_kinks(problem: Problem, it: Iterate, steps: int) -> NDArray[np.intp]:
+    """Move, in every state of ``problem`` (in place), the interior panel boundary nearest each
+    kink onto it, with the shape's value as that panel's start (``it``, in place). Returns the
+    states whose panels moved."""
+    state, kinks = find_kinks(problem, it, steps)
+    moved_states: list[int] = []
+    targets: list[tuple[int, int, float]] = []
+    for i in np.unique(state):
+        edges = problem.edges[i]
+        taken: set[int] = set()
+        for k in np.sort(kinks[state == i]):
+            order = np.argsort(np.abs(edges[1:-1] - k)) + 1
+            for j in order[:2]:
+                if j in taken:
+                    continue
+                if abs(edges[j] - k) <= 1e-13:
+                    taken.add(int(j))
+                    break
+                if edges[j - 1] < k < edges[j + 1]:
+                    taken.add(int(j))
+                    targets.append((int(i), int(j), float(k)))
+                    break
+        if any(t[0] == i for t in targets):
+            moved_states.append(int(i))
+    if not targets:
+        return np.zeros(0, dtype=np.intp)
+    rows = np.array([t[0] for t in targets], dtype=np.intp)
+    columns = np.array([t[1] for t in targets], dtype=np.intp)
+    where = np.array([t[2] for t in targets])
+    sigma, y = problem.samples(it.starts, it.length, steps)
+    below = np.array(
+        [np.searchsorted(sigma[i], w, side="right") - 1 for i, w in zip(rows, where, strict=True)]
+    )
+    values = _advance(
+        problem, rows, sigma[rows, below], y[rows, below], it.length[rows], where - sigma[rows, below]
+    )
+    problem.edges[rows, columns] = where
+    it.starts[rows, columns] = values
+    return np.asarray(moved_states, dtype=np.intp)
