@@ -324,8 +324,14 @@ def _solve_levels(
     return solved
 
 
-#: Steps of the continuation from a taut shape to the one asked for, tried in turn.
-CONTINUATION_STEPS = (10, 40)
+#: First step of the continuation, as a fraction of the way from the taut shape [-]; a step
+#: that fails is cut by 4, one that succeeds grows by half; it gives up below :data:`SMALLEST_STEP`.
+FIRST_STEP = 0.125
+SMALLEST_STEP = 1e-3
+#: Tries of the continuation per state, and Newton iterations per try (from the last shape,
+#: Newton converges in a few or the step is too long).
+MAX_TRIES = 40
+CONTINUATION_NEWTON = 8
 
 
 def _continuation(
@@ -336,9 +342,9 @@ def _continuation(
     Tension mode: from ``T_safe = max(T_u, 4 |F_straight|)`` (``F_straight`` the straight
     chord's total load) down to ``T_u`` geometrically; length mode: the excess ``L_t - c`` from
     a thousandth of the chord (or the excess itself, if smaller) up to the one asked for, each
-    shape from the last, at one step per panel; a state failing with ``n`` steps tries the next
-    count of :data:`CONTINUATION_STEPS`. Returns the shapes, whether each was reached, the
-    panels' ends, and the last target solved on the way (NaN if none).
+    shape from the last solved, at one step per panel, the step adapted (:data:`FIRST_STEP`).
+    Returns the shapes, whether each was reached, the panels' ends, and the last target solved
+    on the way (NaN if none).
     """
     m = start.starts.shape[0]
     target, chord = problem.target.copy(), problem.position_scale
@@ -347,34 +353,34 @@ def _continuation(
         safe = np.maximum(target, 4.0 * load + 1e-9 * target)
     else:
         safe = chord + np.minimum(target - chord, 1e-3 * chord)
-    ok = np.zeros(m, dtype=bool)
+
+    def along(i: NDArray[np.intp], fraction: NDArray[np.float64]) -> NDArray[np.float64]:
+        if problem.tension_mode:
+            return np.asarray(safe[i] * (target[i] / safe[i]) ** fraction)
+        excess = safe[i] - chord[i]
+        return np.asarray(chord[i] + excess * ((target[i] - chord[i]) / excess) ** fraction)
+
     reached = np.full(m, np.nan)
-    result, ends = Iterate(start.starts.copy(), start.length.copy()), np.zeros_like(start.starts)
-    for count in CONTINUATION_STEPS:
-        alive = np.flatnonzero(~ok)
-        sub = problem.take(alive)
-        shapes, _ = straight_start(sub.load, sub.edges, sub.upper, sub.tension_mode, safe[alive])
-        for k in range(count + 1):
-            if alive.size == 0:
-                break
-            fraction = k / count
-            if problem.tension_mode:
-                sub.target = safe[alive] * (target[alive] / safe[alive]) ** fraction
-            else:
-                excess = safe[alive] - chord[alive]
-                sub.target = chord[alive] + excess * ((target[alive] - chord[alive]) / excess) ** fraction
-            shapes, good, sub_ends = solve_level(sub, shapes, LEVELS[0])
-            reached[alive[good]] = np.where(
-                np.isnan(reached[alive[good]]), sub.target[good], sub.target[good]
-            )
-            keep = np.flatnonzero(good)
-            alive, sub, shapes, sub_ends = alive[keep], sub.take(keep), shapes.take(keep), sub_ends[keep]
-        result.put(alive, shapes)
-        ends[alive] = sub_ends
-        ok[alive] = True
-        if ok.all():
+    done, step = np.full(m, -1.0), np.full(m, FIRST_STEP)  # -1: the safe shape not solved yet
+    shapes, _ = straight_start(problem.load, problem.edges, problem.upper, problem.tension_mode, safe)
+    ends = np.zeros_like(start.starts)
+    alive = np.arange(m)
+    for _ in range(MAX_TRIES):
+        if alive.size == 0:
             break
-    return result, ok, ends, reached
+        trying = np.where(done[alive] < 0.0, 0.0, np.minimum(done[alive] + step[alive], 1.0))
+        sub = problem.take(alive)
+        sub.target = along(alive, trying)
+        trial, good, trial_ends = solve_level(sub, shapes.take(alive), LEVELS[0], CONTINUATION_NEWTON)
+        won = alive[good]
+        shapes.put(won, trial.take(np.flatnonzero(good)))
+        ends[won] = trial_ends[good]
+        done[won], reached[won] = trying[good], sub.target[good]
+        step[won] *= 1.5
+        step[alive[~good]] *= 0.25
+        alive = alive[(done[alive] < 1.0) & (step[alive] >= SMALLEST_STEP)]
+    ok = done >= 1.0
+    return shapes, ok, ends, reached
 
 
 #: Passes of kink alignment (each: find the kinks on the shape, move boundaries, solve again).

@@ -37,13 +37,13 @@ SMALLEST = 1e-9
 #: Steps per panel of the successive resolutions.
 LEVELS = (1, 2, 4, 8, 16)
 #: Newton iterations allowed per level.
-MAX_NEWTON = 30
+MAX_NEWTON = 15
 #: Scaled residual at which Newton stops (positions on the chord, tensions on the tension scale).
 RESIDUAL_TOLERANCE = 1e-12
 #: Relative forward-difference step of the Jacobian.
 DIFFERENCE_STEP = 1e-7
 #: Halvings of a Newton step before it is taken as it is.
-MAX_HALVINGS = 20
+MAX_HALVINGS = 8
 
 
 def panel_edges(
@@ -308,10 +308,11 @@ def _solve_each(matrix: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArra
 
 
 def solve_level(
-    problem: Problem, it: Iterate, steps: int
+    problem: Problem, it: Iterate, steps: int, iterations: int = MAX_NEWTON
 ) -> tuple[Iterate, NDArray[np.bool_], NDArray[np.float64]]:
     """Newton's method at ``steps`` steps per panel from ``it``: the solution, whether each state
-    met :data:`RESIDUAL_TOLERANCE`, and the panels' ends (M, P, 6) at the solution.
+    met :data:`RESIDUAL_TOLERANCE` within ``iterations`` Newton steps (halvings besides), and
+    the panels' ends (M, P, 6) at the solution.
 
     Each iteration integrates the nominal and the perturbed starts in one call: the nominal ends
     give the residual of the step just taken, the others the next step's Jacobian. A step that
@@ -326,7 +327,7 @@ def solve_level(
     last_starts = np.zeros_like(it.starts)
     last_length = np.zeros(m)
     live = np.arange(m)
-    for _ in range(MAX_NEWTON + MAX_HALVINGS):
+    for _ in range(iterations + MAX_HALVINGS):
         if live.size == 0:
             break
         sub, current = problem.take(live), it.take(live)
