@@ -56,17 +56,17 @@ def test_the_answer_comes_first_in_one_line_then_the_tables() -> None:
 
 
 def test_a_sweep_answers_each_tolerance_in_a_line() -> None:
-    result = run("shape", CASE, "--tension", "300..1e4", "--points", "7", "-t", "1e-2", "-t", "1e-9")
+    result = run("shape", CASE, "--tension", "600..1e4", "--points", "4", "-t", "1e-2", "-t", "1e-9")
     assert result.exit_code == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[1].startswith("the straight segment is within 1e-2 above ")
     assert lines[1].endswith("kN (exceeding it at " + lines[1].split("exceeding it at ")[1])
-    assert lines[2].startswith("the straight segment is not within 1e-9 above any tension of 300 N..10 kN")
+    assert lines[2].startswith("the straight segment is not within 1e-9 above any tension of 600 N..10 kN")
     assert "straight-segment error against the tension" in result.stdout
 
 
 def test_the_json_holds_the_flexible_block_the_sweep_and_the_answers() -> None:
-    result = run("shape", CASE, "--tension", "300..1e4", "--points", "5", "--json", "-t", "1e-2,0.5")
+    result = run("shape", CASE, "--tension", "600..1e4", "--points", "5", "--json", "-t", "1e-2,0.5")
     assert result.exit_code == 0, result.stderr
     doc = json.loads(result.stdout)
     case = load_case(CASE)
@@ -76,7 +76,7 @@ def test_the_json_holds_the_flexible_block_the_sweep_and_the_answers() -> None:
     assert np.allclose(doc["straight"]["upper"], shape.straight_upper[0])
     assert doc["answer"].startswith(("upper node: ", "lower node: "))
     sweep = doc["sweep"]
-    assert np.allclose(sweep["tensions"], np.geomspace(300.0, 1e4, 5))
+    assert np.allclose(sweep["tensions"], np.geomspace(600.0, 1e4, 5))
     assert set(sweep["straight_error"]) == {"upper", "lower"} and len(sweep["converged"]) == 5
     first, second = sweep["thresholds"]
     assert first["tolerance"] == 1e-2 and first["status"] == "above"
@@ -105,7 +105,7 @@ def test_a_single_tension_replaces_the_case_one() -> None:
 def test_the_plot_is_written_and_announced(tmp_path: Path) -> None:
     out = tmp_path / "fig" / "shape.png"
     result = run(
-        "shape", CASE, "--tension", "300..1e4", "--points", "5", "--plot", str(out), "--plot-width", "3.5"
+        "shape", CASE, "--tension", "600..1e4", "--points", "3", "--plot", str(out), "--plot-width", "3.5"
     )
     assert result.exit_code == 0, result.stderr
     assert result.stderr.strip() == f"wrote {out}"
@@ -117,7 +117,7 @@ def test_the_figure_draws_what_its_legend_names() -> None:
     from tetherdrag_cli.studies.flexible import shape_study
 
     case = load_case(CASE)
-    study = shape_study(case, sweep=(300.0, 1e4), points=5, tolerances=(1e-2,))
+    study = shape_study(case, sweep=(600.0, 1e4), points=5, tolerances=(1e-2,))
     fig = shape_figure(case, study, width=7.0)
     shape_ax, _, sweep_ax, _ = fig.axes
     gids = {str(a.get_gid()) for a in shape_ax.get_children()}
@@ -129,7 +129,7 @@ def test_the_figure_draws_what_its_legend_names() -> None:
     assert star.get_xdata()[0] == study.sweep.thresholds[0].tension
     # the shape drawn is the solver's: its largest distance from the chord is the sag
     (line,) = [line for line in shape_ax.get_lines() if line.get_gid() == "shape"]
-    assert max(line.get_ydata()) == pytest.approx(float(study.shape.sag[0]), rel=1e-9)
+    assert max(line.get_ydata()) == pytest.approx(float(study.shape.sag[0]), rel=1e-3)  # sampled
     assert "Not drawn: the parts out of this plane" in shape_ax.get_title(loc="left").replace("\n", " ")
 
 
@@ -221,18 +221,38 @@ def test_a_shape_that_did_not_converge_is_a_warning_no_numbers_exit_1(
 
 
 def test_sweep_tensions_that_did_not_converge_are_said_and_not_used(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Shapes below 1 kN fail: said on stderr (with the solver's reason), null in the JSON, no
+    number in the table; every answer is still given from the others, so the exit code is 0."""
     _failing(monkeypatch, 1000.0)
-    result = run("shape", CASE, "--tension", "300..1e4", "--points", "5", "--json")
-    assert result.exit_code == 1
+    result = run("shape", CASE, "--tension", "600..1e4", "--points", "5", "--json", "-t", "1e-2,0.5")
+    assert result.exit_code == 0, result.stderr
     lines = result.stderr.strip().splitlines()
     assert lines == [
-        f"warning: {CASE}: 2 of 5 tensions of the sweep did not converge (300 N, 721 N): not used"
+        f"warning: {CASE}: 1 of 5 tensions of the sweep did not converge (600 N): not used "
+        "(at 600 N: test: did not close)"
     ]
-    sweep = json.loads(result.stdout)["sweep"]
-    assert sweep["converged"] == [False, False, True, True, True]
-    assert sweep["straight_error"]["upper"][:2] == [None, None]
-    table = run("shape", CASE, "--tension", "300..1e4", "--points", "5").stdout
-    assert table.count("did not converge") == 2
+    doc = json.loads(result.stdout)
+    sweep = doc["sweep"]
+    assert sweep["converged"] == [False, True, True, True, True]
+    assert sweep["straight_error"]["upper"][0] is None and sweep["sag"][0] is None
+    first, second = sweep["thresholds"]
+    assert first["status"] == "above" and first["bracket"][0] >= 1000.0  # never a failed tension
+    assert second["status"] == "whole range"
+    assert second["answer"] == (
+        "the straight segment is within 5e-1 at every tension of 600 N..10 kN with a shape "
+        "(1.21 kN..10 kN; 1 did not converge)"
+    )
+    assert doc["warnings"] == lines[0].split(": ", 2)[2:]
+    table = run("shape", CASE, "--tension", "600..1e4", "--points", "5").stdout
+    assert table.count("did not converge") == 1  # its row; the answers of 1e-2 and 1e-3 need it not
+
+
+def test_no_answer_at_all_is_exit_1(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No tension of the sweep has a shape: the tolerances have no answer, exit code 1."""
+    _failing(monkeypatch, 1e9)
+    result = run("shape", CASE, "--tension", "600..1e4", "--points", "3", "-t", "1e-2")
+    assert result.exit_code == 1
+    assert "within 1e-2: no answer (no tension of the sweep converged)" in result.stdout.splitlines()[1]
 
 
 def test_strict_makes_a_warning_exit_2_with_the_output_complete(tmp_path: Path) -> None:

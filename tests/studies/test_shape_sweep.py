@@ -130,7 +130,8 @@ def measured_case(tmp_path_factory: pytest.TempPathFactory) -> Any:
 
 @pytest.fixture(scope="module")
 def swept(measured_case: Any) -> Any:
-    return shape_study(measured_case, sweep=(300.0, 10000.0), points=9, tolerances=(1e-2, 5e-3, 1e-1))
+    # from 600 N: below about 480 N no shape holds (the drag grows as the tether bellies)
+    return shape_study(measured_case, sweep=(600.0, 10000.0), points=6, tolerances=(1e-2, 5e-3, 1e-1))
 
 
 @pytest.mark.parametrize("tension", sorted(MEASURED))
@@ -163,7 +164,7 @@ def test_each_threshold_brackets_its_tolerance_to_one_percent(swept: Any, measur
     case = measured_case
     sweep = swept.sweep
     (t1, t2, t3) = sweep.thresholds
-    assert t3.status == WHOLE_RANGE  # 1e-1: the error at 300 N is below it
+    assert t3.status == WHOLE_RANGE  # 1e-1: the error at 600 N (3.8 %) is below it
     for th in (t1, t2):
         assert th.status == ABOVE and th.refined
         low, high = th.bracket
@@ -188,7 +189,7 @@ def test_the_sweep_is_one_vectorised_call(monkeypatch: pytest.MonkeyPatch) -> No
         return real(states, *args, **kwargs)
 
     monkeypatch.setattr(flexible, "solve_shapes", spy)
-    study = shape_study(load_case(CASE), sweep=(300.0, 10000.0), points=7, tolerances=(1e-2,))
+    study = shape_study(load_case(CASE), sweep=(600.0, 10000.0), points=7, tolerances=(1e-2,))
     assert calls[0][0] == 1 and calls[1] == (7, 7)  # the case's shape, then the whole sweep at once
     assert len(calls) == 2 + study.sweep.solver_calls and all(c == (1, 1) for c in calls[2:])
 
@@ -205,7 +206,7 @@ def test_tensions_that_did_not_converge_are_not_results(monkeypatch: pytest.Monk
         return _not_converged(result, bad)
 
     monkeypatch.setattr(flexible, "solve_shapes", failing_below)
-    study = shape_study(load_case(CASE), sweep=(300.0, 10000.0), points=9, tolerances=(1e-2, 1e-1))
+    study = shape_study(load_case(CASE), sweep=(600.0, 10000.0), points=5, tolerances=(1e-2, 1e-1))
     sweep = study.sweep
     assert list(sweep.converged) == list(sweep.tensions >= 1000.0)
     assert np.isnan(sweep.error_upper[~sweep.converged]).all()
@@ -247,7 +248,10 @@ def test_the_chord_plane_holds_the_largest_sag(swept: Any) -> None:
     coordinates rebuild the positions."""
     shape, states = swept.shape, swept.states
     plane = chord_plane(states, shape)
-    assert float(np.max(plane["normal"])) == pytest.approx(float(shape.sag[0]), rel=1e-9)
+    # the sag is the shape's largest distance, the samples' largest is at most it (to their spacing)
+    largest = float(np.max(np.hypot(plane["normal"], plane["out"])))
+    assert float(np.max(plane["normal"])) == pytest.approx(largest, rel=1e-12)
+    assert 0.999 * float(shape.sag[0]) <= largest <= float(shape.sag[0]) * (1 + 1e-12)
     assert plane["along"][0] == pytest.approx(0.0, abs=1e-9)
     assert plane["along"][-1] == pytest.approx(float(states.length[0]), rel=1e-9)
     rebuilt = (

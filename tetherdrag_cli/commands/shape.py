@@ -122,8 +122,9 @@ def shape(
     chord. First the answer in one line, then the shape's figures and both nodes' forces. With
     --tension LOW..HIGH, the error over a sweep of the tension and, for each --tolerance, the
     tension above which the straight segment is within it (the larger node's error, located to
-    1 % in tension). A shape that does not converge is said, never shown as a result: exit code
-    1. Bad input: exit code 2.
+    1 % in tension). A shape that does not converge is said, never shown as a result; exit code 1
+    when the case's shape or a tolerance's answer is missing for it (tensions of a sweep without a
+    shape are only said). Bad input: exit code 2.
 
     \b
     Example:
@@ -137,7 +138,7 @@ def shape(
     from ..io.outputs import Transaction, check_output, refuse_aliases
     from ..studies.flexible import DEFAULT_POINTS, DEFAULT_TOLERANCES, shape_study
     from .console import make_console, say
-    from .shape_report import convergence_warnings, present
+    from .shape_report import convergence_warnings, missing_results, present
 
     at, sweep = parse_tension(tension)
     if sweep is None and (tolerances or points is not None):
@@ -163,4 +164,4 @@ def shape(
         present(loaded, studies, [f + w for f, w in zip(failures, warnings, strict=True)], as_json)
     if plot_path is not None:
         say(make_console(stderr=True), f"wrote {plot_path}")
-    exit_if_strict(strict, sum(map(len, warnings)), 1 if any(failures) else 0)
+    exit_if_strict(strict, sum(map(len, warnings)), 1 if any(map(missing_results, studies)) else 0)

@@ -67,8 +67,15 @@ def threshold_line(threshold: Threshold, sweep: TensionSweep) -> str:
                 f" (exceeding it at {tension_text(low)}; not refined further: a shape between "
                 "did not converge)"
             )
-    elif threshold.status == WHOLE_RANGE:
+    elif threshold.status == WHOLE_RANGE and converged.all():
         text = f"the straight segment is within {tol} over the whole range {_range_text(sweep)}"
+    elif threshold.status == WHOLE_RANGE:
+        solved = sweep.tensions[converged]
+        text = (
+            f"the straight segment is within {tol} at every tension of {_range_text(sweep)} with a shape "
+            f"({tension_text(float(solved[0]))}..{tension_text(float(solved[-1]))}; "
+            f"{int(np.count_nonzero(~converged))} did not converge)"
+        )
     elif threshold.status == NOWHERE:
         k = int(np.flatnonzero(converged)[-1])
         error = float(np.fmax(sweep.error_upper[k], sweep.error_lower[k]))
@@ -257,9 +264,23 @@ def convergence_warnings(study: ShapeStudy) -> list[str]:
         )
     sweep = study.sweep
     if sweep is not None and not sweep.converged.all():
-        failed = sweep.tensions[~sweep.converged]
-        where = ", ".join(tension_text(float(t)) for t in failed[:6]) + (", ..." if failed.size > 6 else "")
+        failed = np.flatnonzero(~sweep.converged)
+        shown_at = [tension_text(float(sweep.tensions[k])) for k in failed]
+        where = ", ".join(shown_at if len(shown_at) <= 4 else [*shown_at[:2], "...", shown_at[-1]])
+        reason = sweep.result.reason[int(failed[-1])] or "no reason given"
         lines.append(
-            f"{failed.size} of {sweep.tensions.size} tensions of the sweep did not converge ({where}): not used"
+            f"{failed.size} of {sweep.tensions.size} tensions of the sweep did not converge ({where}): "
+            f"not used (at {shown_at[-1]}: {reason})"
         )
     return lines
+
+
+def missing_results(study: ShapeStudy) -> bool:
+    """Whether a result asked for is missing: the case's shape did not converge, or a tolerance
+    has no answer (no tension of the sweep converged). Tensions of a sweep that did not converge
+    are not missing results when every answer could be given without them."""
+    from ..studies.flexible import UNRESOLVED
+
+    if not study.shape.converged[0]:
+        return True
+    return study.sweep is not None and any(t.status == UNRESOLVED for t in study.sweep.thresholds)
