@@ -108,7 +108,7 @@ RANGES: dict[str, Range | tuple[Range, ...]] = {
     "[tether] mass_per_length": Range(0.0, 1e3, "kg/m"),
     "[tether] density": Range(0.0, 1e5, "kg/m^3"),
     "[tether] tension": Range(0.0, 1e9, "N"),
-    "[tether] length": Range(0.0, 2 * MAX_COORDINATE * math.sqrt(3.0), "m"),
+    "[tether] length": Range(0.0, 4e5, "m"),  # longer than any chord of two nodes in range
     "[tether] angular_velocity": Range(-1e3, 1e3, "rad/s"),
     "[tether] gravity": Range(0.0, 1e3, "m/s^2"),
 }
