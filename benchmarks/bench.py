@@ -14,7 +14,9 @@ compared against, as ratios:
    the same states (evaluation only, timed on a sample and scaled to M);
 3. the reference at scale: states per second at rtol 1e-10 on smooth states, against a
    per-state ``scipy.integrate.quad_vec`` loop;
-4. ``tetherdrag --help`` wall time, and numba's import, compile and cache-load times.
+4. ``tetherdrag --help`` wall time, and numba's import, compile and cache-load times;
+5. the flexible tether: one state's shape against scipy shooting, a tension sweep, and the
+   awebox export's main tether at every instant (``benchmarks/bench_flexible.py``).
 
 Nothing here is asserted in the tests: speed depends on the machine and on what else runs on it.
 """
@@ -639,6 +641,9 @@ def main() -> None:
         bench_workers(args.repeat, Path(tmp))
         bench_reference(args.repeat)
         bench_startup(args.repeat, Path(tmp))
+    from bench_flexible import bench_flexible
+
+    bench_flexible(args.repeat, row)
 
 
 if __name__ == "__main__":

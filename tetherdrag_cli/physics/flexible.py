@@ -21,7 +21,7 @@ from .elements import SegmentLoad
 from .environment import Environment
 from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
-from .shape_kinks import align_kinks
+from .shape_kinks import align_kinks, largest_distance
 from .shooting import LEVELS, Iterate, Problem, panel_edges, solve_level
 from .split import equivalent_split
 from .tether import TetherLoad, TetherSpec
@@ -302,6 +302,7 @@ def _solve_levels(
                 reasons[i] = _not_reached(problem, i, last)
         if level == 0:
             _align(problem, active, sub, ok, ends, steps)
+            _refuse_below_ground(problem.take(active), sub, ok, reasons, active)
         start.put(active, sub)
         upper, lower = -ends[:, -1, 3:], sub.starts[:, 0, 3:].copy()
         if level > 0:
@@ -413,6 +414,36 @@ def _align(
         ends[good[moved]] = ends_again
 
 
+def _ground_message(lowest: float) -> str:
+    return (
+        f"the shape goes below the ground (to z = {lowest:.3g} m): the tether would lie on it,"
+        " where no quasi-static shape in the air holds"
+    )
+
+
+def _lowest(problem: Problem, it: Iterate) -> NDArray[np.float64]:
+    """The lowest height of each shape [m] (M,), on its samples at 2 steps per panel, and the
+    ground it must stay above: ``min(0, z_l, z_u)`` less ``1e-9`` of the chord."""
+    _, y = problem.samples(it.starts, it.length, 2)
+    return np.asarray(y[..., 2].min(axis=1))
+
+
+def _ground(problem: Problem) -> NDArray[np.float64]:
+    lower, upper = problem.load.lower_position[:, 2], problem.upper[:, 2]
+    return np.asarray(np.minimum(0.0, np.minimum(lower, upper)) - 1e-9 * problem.position_scale)
+
+
+def _refuse_below_ground(
+    problem: Problem, solved: Iterate, ok: NDArray[np.bool_], reasons: list[str], states: NDArray[np.intp]
+) -> None:
+    """Mark (in ``ok`` and ``reasons``) the solved shapes that go below the ground."""
+    lowest = _lowest(problem, solved)
+    below = ok & (lowest < _ground(problem))
+    for j in np.flatnonzero(below):
+        reasons[states[j]] = _ground_message(float(lowest[j]))
+    ok &= ~below
+
+
 def _not_reached(problem: Problem, i: int, last: float) -> str:
     """Why state ``i`` has no shape: the target, and how near the continuation came."""
     if problem.tension_mode:
@@ -456,16 +487,11 @@ def _result(
     unit = states.axis / states.length[:, None]
     samples = _shape_samples(problem, solved)
     arc, positions, tensions = samples
-    relative = positions - states.lower_position[:, None, :]
-    distance = np.linalg.norm(
-        relative - np.einsum("msk,mk->ms", relative, unit)[..., None] * unit[:, None, :], axis=-1
-    )
-    sag = _peak(arc, distance)
-    lowest = positions[..., 2].min(axis=1)
-    ground = np.minimum(0.0, np.minimum(states.lower_position[:, 2], states.upper_position[:, 2]))
-    below = solved.converged & (lowest < ground - 1e-9 * states.length)
+    sag = largest_distance(problem, solved.iterate, max(2, int(solved.steps.max(initial=1))))
+    lowest = np.where(solved.converged, positions[..., 2].min(axis=1), np.inf)
+    below = lowest < _ground(problem)
     for i in np.flatnonzero(below):
-        reasons[i] = f"the shape goes below the ground (z = {lowest[i]:.3g} m): the tether would lie on it"
+        reasons[i] = _ground_message(float(lowest[i]))
     converged = solved.converged & ~below
     drag_scale = np.linalg.norm(reference.load.total, axis=-1)
     length = np.where(converged, solved.iterate.length, np.nan)
@@ -515,22 +541,3 @@ def _shape_samples(
     sigma, values = problem.samples(it.starts, it.length, steps)
     arc = sigma * it.length[:, None]
     return arc, values[..., :3], np.linalg.norm(values[..., 3:], axis=-1).reshape(m, -1)
-
-
-def _peak(x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The largest value of the function sampled as ``y`` (M, S) at ``x`` (M, S), refined by the
-    parabola through the largest sample and its neighbours."""
-    m = y.shape[0]
-    k = np.clip(np.argmax(np.nan_to_num(y, nan=-np.inf), axis=1), 1, y.shape[1] - 2)
-    rows = np.arange(m)
-    x0, x1, x2 = x[rows, k - 1], x[rows, k], x[rows, k + 1]
-    y0, y1, y2 = y[rows, k - 1], y[rows, k], y[rows, k + 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d1, d2 = (y1 - y0) / (x1 - x0), (y2 - y1) / (x2 - x1)
-        curvature = (d2 - d1) / (x2 - x0)
-        slope = d1 - curvature * (x1 - x0)  # the parabola's slope at x0... written about x0
-        top = np.where(curvature < 0.0, x0 - slope / (2.0 * curvature), x1)
-        inside = (top >= x0) & (top <= x2)
-        value = y0 + slope * (top - x0) + curvature * (top - x0) ** 2
-    best = np.nanmax(y, axis=1)
-    return np.where(inside & np.isfinite(value), np.fmax(value, best), best)

@@ -20,6 +20,8 @@ again, so that they lie on boundaries to the accuracy of the shape.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -81,6 +83,47 @@ def _advance(
     return np.asarray(end[:, 0, 0])
 
 
+def refine_roots(
+    problem: Problem,
+    it: Iterate,
+    samples: tuple[NDArray[np.float64], NDArray[np.float64]],
+    brackets: tuple[NDArray[np.intp], NDArray[np.intp]],
+    function: Callable[
+        [Problem, NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]
+    ],
+) -> NDArray[np.float64]:
+    """Zeros of ``function`` along the shapes, each bracketed by two neighbouring samples.
+
+    ``samples`` are ``(sigma (M, S), Y (M, S, 6))``, ``brackets`` the states and the samples
+    ``k`` (the zero lies between ``k`` and ``k + 1``); ``function(sub, rows, sigma, y)`` gives the
+    value (K,) at ``sigma`` (K,) and ``Y`` (K, 6) of the states ``rows`` (``sub`` their problem).
+    Illinois regula falsi, :data:`REFINEMENTS` steps, each value one Runge-Kutta step from the
+    bracket's left end. Returns ``sigma`` (K,) of the zeros.
+    """
+    sigma, y = samples
+    state, sample = brackets
+    sub = problem.take(state)
+    left, right = sigma[state, sample], sigma[state, sample + 1]
+    y_left, length = y[state, sample], it.length[state]
+    g_left = function(sub, state, left, y_left)
+    g_right = function(sub, state, right, y[state, sample + 1])
+    point = left.copy()
+    for _ in range(REFINEMENTS):
+        with np.errstate(all="ignore"):
+            point = np.where(g_right != g_left, right - g_right * (right - left) / (g_right - g_left), left)
+        point = np.clip(point, left, right)
+        at = _advance(problem, state, left, y_left, length, point - left)
+        g = function(sub, state, point, at)
+        same = g * g_left > 0.0
+        # Illinois: halve the value kept at the end that stays
+        g_right = np.where(same, g_right * 0.5, g)
+        g_left = np.where(same, g, g_left * 0.5)
+        left = np.where(same, point, left)
+        y_left = np.where(same[:, None], at, y_left)
+        right = np.where(same, right, point)
+    return np.asarray(point)
+
+
 def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
     """The kinks of the solved shapes ``it``: their states (K,) and positions ``sigma`` (K,)."""
     sigma, y = problem.samples(it.starts, it.length, steps)
@@ -90,28 +133,14 @@ def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.in
     state, sample, column = np.nonzero(change)
     if state.size == 0:
         return state, np.zeros(0)
-    left, right = sigma[state, sample], sigma[state, sample + 1]
-    g_left, g_right = values[state, sample, column], values[state, sample + 1, column]
-    y_left, length = y[state, sample], it.length[state]
-    point = left.copy()
-    for _ in range(REFINEMENTS):
-        with np.errstate(all="ignore"):
-            point = np.where(g_right != g_left, right - g_right * (right - left) / (g_right - g_left), left)
-        point = np.clip(point, left, right)
-        at = _advance(problem, state, left, y_left, length, point - left)
-        g = np.take_along_axis(
-            _values(problem.take(state), point[:, None], at[:, None, :], direction[state])[0][:, 0],
-            column[:, None],
-            axis=1,
-        )[:, 0]
-        same = g * g_left > 0.0
-        # Illinois: halve the value kept at the end that stays
-        g_right = np.where(same, g_right * 0.5, g)
-        g_left = np.where(same, g, g_left * 0.5)
-        left = np.where(same, point, left)
-        y_left = np.where(same[:, None], at, y_left)
-        right = np.where(same, right, point)
-    return state, point
+
+    def kink(
+        sub: Problem, rows: NDArray[np.intp], at: NDArray[np.float64], y_at: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        found = _values(sub, at[:, None], y_at[:, None, :], direction[rows])[0][:, 0]
+        return np.asarray(np.take_along_axis(found, column[:, None], axis=1)[:, 0])
+
+    return state, refine_roots(problem, it, (sigma, y), (state, sample), kink)
 
 
 def align_kinks(problem: Problem, it: Iterate, steps: int) -> NDArray[np.intp]:
@@ -153,3 +182,42 @@ def align_kinks(problem: Problem, it: Iterate, steps: int) -> NDArray[np.intp]:
     problem.edges[rows, columns] = where
     it.starts[rows, columns] = values
     return np.asarray(moved_states, dtype=np.intp)
+
+
+def largest_distance(problem: Problem, it: Iterate, steps: int) -> NDArray[np.float64]:
+    """The sag [m], shape (M,): the largest distance of each shape from its chord, where
+    ``d . t = 0`` (``d`` the point's offset normal to the chord, ``t`` the tangent) next to the
+    largest sampled distance (:func:`refine_roots`); the largest sample where there is no such
+    zero (a shape leaving its chord at an end)."""
+    sigma, y = problem.samples(it.starts, it.length, steps)
+    lower = problem.load.lower_position
+    chord = problem.upper - lower
+    unit = chord / np.linalg.norm(chord, axis=-1, keepdims=True)
+
+    def offset(rows: NDArray[np.intp], r: NDArray[np.float64]) -> NDArray[np.float64]:
+        shape = (-1,) + (1,) * (r.ndim - 2) + (3,)
+        relative = r - lower[rows].reshape(shape)
+        c = unit[rows].reshape(shape)
+        return np.asarray(relative - np.sum(relative * c, axis=-1, keepdims=True) * c)
+
+    def slope(
+        sub: Problem, rows: NDArray[np.intp], at: NDArray[np.float64], y_at: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        return np.asarray(np.sum(offset(rows, y_at[:, :3]) * y_at[:, 3:], axis=-1))
+
+    everyone = np.arange(sigma.shape[0])
+    distance = np.linalg.norm(offset(everyone, y[..., :3]), axis=-1)
+    best = np.nan_to_num(distance, nan=-np.inf).argmax(axis=1)
+    result = distance[everyone, best]
+    for k in (best - 1, best):
+        rows = everyone[(k >= 0) & (k + 1 < sigma.shape[1])]
+        left = slope(problem, rows, sigma[rows, k[rows]], y[rows, k[rows]])
+        right = slope(problem, rows, sigma[rows, k[rows] + 1], y[rows, k[rows] + 1])
+        rows = rows[left * right < 0.0]
+        if rows.size == 0:
+            continue
+        at = refine_roots(problem, it, (sigma, y), (rows, k[rows]), slope)
+        start = sigma[rows, k[rows]]
+        values = _advance(problem, rows, start, y[rows, k[rows]], it.length[rows], at - start)
+        result[rows] = np.fmax(result[rows], np.linalg.norm(offset(rows, values[:, :3]), axis=-1))
+    return np.asarray(result)
