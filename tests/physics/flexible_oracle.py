@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import quad_vec, solve_ivp
+from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq, minimize_scalar, root
 
 Vec = tuple[float, float, float]
@@ -501,7 +501,20 @@ def straight(tether: Tether, length: float, quick: bool = False) -> Straight:
             if chord[2] != 0.0 and 0.0 < (h - tether.q_lower[2]) / chord[2] < 1.0
         ]
         scale = k * (np.linalg.norm(dv) + tether.wind.speed + 1.0) ** 2 * big_l
-        result, _ = quad_vec(integrand, 0.0, 1.0, epsabs=1e-15 * scale, epsrel=1e-14, points=points or None)
+        result = np.array(
+            [
+                quad(
+                    lambda phi, i=i: float(integrand(phi)[i]),
+                    0.0,
+                    1.0,
+                    epsabs=1e-14 * scale * (1.0 if i < 3 else big_l),
+                    epsrel=1e-13,
+                    limit=400,
+                    points=points or None,
+                )[0]
+                for i in range(6)
+            ]
+        )
     drag, tau = result[:3], result[3:]
     mass = tether.mass_per_length * length
     omega = np.asarray(tether.omega)
