@@ -1,0 +1,370 @@
+"""The flexible tether of issue 22 (tetherdrag_cli.physics.flexible) against closed forms and an
+independent solver.
+
+Expected values come from:
+
+- the closed-form catenary (no wind, no motion: weight only), in both modes
+  (tests/physics/flexible_oracle.py, ``catenary``; checked against its own definition in
+  test_flexible_oracle.py);
+- the oracle (flexible_oracle.py, ``solve``): single shooting with scipy's DOP853 from the lower
+  node, closed by MINPACK's hybrd, written from the issue's equations without the package's solver
+  or its loads; its own error (two integration tolerances) is below 2e-9 of |D_ref| on every state
+  here, a thousand times below the issue's 1e-6;
+- the oracle's straight reference (the chord's loads by QUADPACK, split by the equivalent rule);
+- symmetry (a rotation of the whole case about the vertical) and the taut limit (the flexible
+  node forces tend to the straight ones like 1/T).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import CASES
+from flexible_oracle import (
+    Shape,
+    Straight,
+    Tether,
+    catenary,
+    read_case,
+    rotated_case,
+    solve,
+    straight,
+    straight_error,
+)
+
+from tetherdrag_cli import load_case
+from tetherdrag_cli.api import flexible_shape
+from tetherdrag_cli.physics.flexible import FlexibleResult, solve_shapes
+from tetherdrag_cli.physics.segment import SegmentStates
+
+SHIPPED = read_case(CASES / "flexible-main-tether.toml")
+#: The issue's contract on general states: node forces to 1e-6 of |D_ref|.
+FORCE_TOLERANCE = 1e-6
+MU = 0.019  # kg/m
+G = 9.81  # m/s^2, the default gravity
+KITE = [259.8076211353316, 0.0, 150.0]  # m, 300 m at 30 degrees, the shipped case's upper node
+
+
+def variant(tether: dict[str, Any], **tables: dict[str, Any]) -> dict[str, Any]:
+    """The shipped case with its ``[tether]`` (the density kept) and some tables replaced."""
+    case = copy.deepcopy(SHIPPED)
+    case["tether"] = {"density": 970.0, **tether}
+    for name, table in tables.items():
+        case[name] = {**case.get(name, {}), **table}
+    return case
+
+
+def rig(tether: dict[str, Any], **tables: dict[str, Any]) -> dict[str, Any]:
+    """A rig turning at 0.3 rad/s about the vertical through the ground station: the upper node at
+    (100, 0, 100) m moves with omega x q_u = (0, 30, 0) m/s; omega has a part along the chord."""
+    segment = {"upper": {"position": [100.0, 0.0, 100.0], "velocity": [0.0, 30.0, 0.0]}}
+    return variant({"angular_velocity": [0.0, 0.0, 0.3], **tether}, segment=segment, **tables)
+
+
+#: General states with wind, weight and motion, in tension mode. The reel-in state: the kite
+#: moves 4 m/s towards the ground station and 5 m/s crosswind. The secondary tether: 17 m, 3 mm,
+#: both nodes airborne and moving. ``rig-still-air``: no wind, no weight (drag from the rotation
+#: and the centrifugal load only).
+STATES: dict[str, dict[str, Any]] = {
+    "main-3kN": variant({"tension": 3000.0}),
+    "main-800N": variant({"tension": 800.0}),
+    "reel-in-150N": variant(
+        {"tension": 150.0},
+        segment={"upper": {"position": KITE, "velocity": [-3.4641016151377544, 5.0, -2.0]}},
+    ),
+    "log-wind-2kN": variant(
+        {"tension": 2000.0},
+        wind={"profile": "log", "speed": 10.0, "reference_height": 10.0, "roughness": 0.1},
+    ),
+    "secondary-200N": variant(
+        {"tension": 200.0},
+        segment={
+            "diameter": 0.003,
+            "upper": {"position": [215.0, 12.0, 128.0], "velocity": [1.0, 41.0, -1.0]},
+            "lower": {"position": [200.0, 10.0, 120.0], "velocity": [2.0, 35.0, 1.0]},
+        },
+    ),
+    "rig-omega-1kN": rig({"tension": 1000.0}),
+    "rig-still-air-300N": rig({"tension": 300.0, "gravity": 0.0}, wind={"profile": "uniform", "speed": 0.0}),
+}
+#: Length mode: the length the oracle found at a tension; the package must give the tension back.
+LENGTH_STATES = {"main-3kN-length": "main-3kN", "reel-in-150N-length": "reel-in-150N"}
+
+
+@functools.cache
+def oracle(name: str) -> tuple[Shape, Straight]:
+    """The oracle's shape of a state in tension mode, and its straight reference (cached)."""
+    case = STATES[name]
+    tether = Tether.from_case(case)
+    shape = solve(tether, tension=case["tether"]["tension"])
+    return shape, straight(tether, shape.length)
+
+
+def case_of(name: str) -> dict[str, Any]:
+    """The case of a state of STATES or LENGTH_STATES (a length state: the oracle's length)."""
+    if name in STATES:
+        return STATES[name]
+    base = copy.deepcopy(STATES[LENGTH_STATES[name]])
+    tether = {key: value for key, value in base["tether"].items() if key != "tension"}
+    base["tether"] = {**tether, "length": oracle(LENGTH_STATES[name])[0].length}
+    return base
+
+
+@functools.cache
+def package(name: str) -> FlexibleResult:
+    """The package's shape of a state (cached)."""
+    return flexible_shape(load_case(case_of(name)))
+
+
+def force_differences(result: FlexibleResult, shape: Shape, scale: float) -> tuple[float, float]:
+    """``|F_package - F_oracle| / scale`` at the upper and the lower node."""
+    return (
+        float(np.linalg.norm(result.upper[0] - shape.upper)) / scale,
+        float(np.linalg.norm(result.lower[0] - shape.lower)) / scale,
+    )
+
+
+# --- the catenary: no wind, no motion -------------------------------------------------------
+
+#: Chords above the ground (the deepest catenary stays above it) [m].
+CHORDS = {
+    "level": ((0.0, 0.0, 100.0), (100.0, 0.0, 100.0)),
+    "main": ((0.0, 0.0, 200.0), (259.8076211353316, 30.0, 350.0)),
+    "falling": ((10.0, -5.0, 160.0), (60.0, 40.0, 130.0)),
+}
+
+
+def still_case(name: str, **tether: float) -> dict[str, Any]:
+    ql, qu = CHORDS[name]
+    return {
+        "segment": {"diameter": 0.005, "upper": {"position": list(qu)}, "lower": {"position": list(ql)}},
+        "wind": {"profile": "uniform", "speed": 0.0},
+        "tether": {"mass_per_length": MU, **tether},
+    }
+
+
+def assert_catenary(result: FlexibleResult, expected: Any) -> None:
+    """End forces to 1e-8 of the end force's magnitude, the length to 1e-8."""
+    assert result.converged.tolist() == [True]
+    scale = max(np.linalg.norm(expected.upper), np.linalg.norm(expected.lower))
+    np.testing.assert_allclose(result.upper[0], expected.upper, rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(result.lower[0], expected.lower, rtol=0, atol=1e-8 * scale)
+    assert result.length[0] == pytest.approx(expected.length, rel=1e-8)
+    assert result.tension_upper[0] == pytest.approx(np.linalg.norm(expected.upper), rel=1e-8)
+    assert result.tension_lower[0] == pytest.approx(np.linalg.norm(expected.lower), rel=1e-8)
+    assert result.sag[0] == pytest.approx(expected.sag, rel=1e-6)
+
+
+@pytest.mark.parametrize("name", sorted(CHORDS))
+@pytest.mark.parametrize("stretch", [1.001, 1.05, 1.5])
+def test_catenary_given_the_length(name: str, stretch: float) -> None:
+    """Length mode: 0.1 % to 50 % longer than the chord (a sag of 2 % to half the span)."""
+    ql, qu = CHORDS[name]
+    length = stretch * math.dist(ql, qu)
+    expected = catenary(ql, qu, MU * G, length=length)
+    assert_catenary(flexible_shape(load_case(still_case(name, length=length))), expected)
+
+
+@pytest.mark.parametrize("name", sorted(CHORDS))
+@pytest.mark.parametrize("stretch", [1.001, 1.05, 1.15])
+def test_catenary_given_the_tension(name: str, stretch: float) -> None:
+    """Tension mode: the tension of a catenary 0.1 % to 15 % longer than the chord (all on the taut
+    branch: a longer tether would have a lower tension), the sag up to a quarter of the span."""
+    ql, qu = CHORDS[name]
+    tension = catenary(ql, qu, MU * G, length=stretch * math.dist(ql, qu)).tension
+    expected = catenary(ql, qu, MU * G, tension=tension)
+    assert expected.length == pytest.approx(stretch * math.dist(ql, qu), rel=1e-9)  # the taut branch
+    assert_catenary(flexible_shape(load_case(still_case(name, tension=tension))), expected)
+
+
+# --- the taut limit -----------------------------------------------------------------------
+
+
+def test_taut_limit_tends_to_the_straight_reference() -> None:
+    """The shipped state at 1 kN to 10 MN in one call: the normal parts of the flexible node forces
+    tend to the straight reference's like 1/T (the oracle: T * error -> 21.07 N upper, 14.79 N lower
+    on this state), and the straight forces are the oracle's straight reference."""
+    case = load_case(STATES["main-3kN"])
+    assert case.states is not None and case.tether is not None
+    tensions = np.array([1e3, 1e4, 1e5, 1e6, 1e7])
+    states = SegmentStates.from_arrays(
+        *(np.repeat(getattr(case.states, key), len(tensions), axis=0) for key in STATE_KEYS),
+        np.repeat(case.states.diameter, len(tensions)),
+    )
+    result = solve_shapes(states, case.environment, case.tether, case.epsilon, tension=tensions)
+    assert result.converged.all()
+    np.testing.assert_allclose(result.tension_upper, tensions, rtol=1e-12)
+    for errors in (result.straight_error_upper, result.straight_error_lower):
+        assert np.all(np.diff(errors) < 0)
+        products = tensions * errors
+        assert products[-1] == pytest.approx(products[-2], rel=2e-3)  # 1/T, the constant reached
+        gaps = np.abs(products[:-1] / products[-1] - 1.0)
+        assert np.all(np.diff(gaps) < 0) and gaps[1] < 0.05  # approached steadily, within 5 % from 10 kN on
+    assert result.straight_error[-1] < 3e-6
+    tether = Tether.from_case(STATES["main-3kN"])
+    scale = float(np.linalg.norm(straight(tether, tether.chord_length).drag))
+    np.testing.assert_allclose(result.drag_scale, scale, rtol=1e-10)
+    for i, length in enumerate(result.length):
+        ref = straight(tether, float(length))
+        np.testing.assert_allclose(result.straight_upper[i], ref.upper, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(result.straight_lower[i], ref.lower, rtol=0, atol=1e-10 * scale)
+    # The oracle at 10 MN: the package's normal parts against it, to the issue's tolerance.
+    big = solve(tether, tension=1e7)
+    for mine, theirs in ((result.upper_perp[-1], big.upper), (result.lower_perp[-1], big.lower)):
+        np.testing.assert_allclose(mine, tether.normal_part(theirs), rtol=0, atol=FORCE_TOLERANCE * scale)
+
+
+STATE_KEYS = ("upper_position", "lower_position", "upper_velocity", "lower_velocity")
+
+
+# --- general states against the oracle -----------------------------------------------------
+
+
+@pytest.mark.parametrize("name", [*STATES, *LENGTH_STATES])
+def test_node_forces_match_the_oracle(name: str) -> None:
+    """Node forces to 1e-6 of |D_ref| (the issue's contract), tensions and length likewise; the
+    straight reference and its error are the oracle's; the estimate is honest and within the
+    tolerance of a converged shape."""
+    shape, ref = oracle(LENGTH_STATES.get(name, name))
+    result = package(name)
+    tether = shape.tether
+    scale = float(np.linalg.norm(ref.drag))
+    assert shape.error < 2e-9 * scale  # the oracle's own error, far below the tolerance
+    assert result.converged.tolist() == [True] and result.reason == ("",)
+    assert result.drag_scale[0] == pytest.approx(scale, rel=1e-10)
+    differences = force_differences(result, shape, scale)
+    assert max(differences) < FORCE_TOLERANCE, differences
+    assert result.tension_upper[0] == pytest.approx(shape.tension, abs=FORCE_TOLERANCE * scale)
+    assert result.tension_lower[0] == pytest.approx(np.linalg.norm(shape.lower), abs=FORCE_TOLERANCE * scale)
+    assert result.length[0] == pytest.approx(shape.length, rel=FORCE_TOLERANCE)
+    np.testing.assert_allclose(result.upper_perp[0], tether.normal_part(result.upper[0]), atol=1e-12 * scale)
+    np.testing.assert_allclose(result.lower_perp[0], tether.normal_part(result.lower[0]), atol=1e-12 * scale)
+    np.testing.assert_allclose(result.straight_upper[0], ref.upper, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(result.straight_lower[0], ref.lower, rtol=0, atol=1e-9 * scale)
+    upper, lower = straight_error(shape, ref)
+    assert result.straight_error_upper[0] == pytest.approx(upper, abs=2 * FORCE_TOLERANCE)
+    assert result.straight_error_lower[0] == pytest.approx(lower, abs=2 * FORCE_TOLERANCE)
+    # The estimate: an upper bound of the error wherever the oracle's own error is well below it,
+    # and within the requested tolerance, since the shape says it converged.
+    estimate = float(result.estimate[0])
+    if shape.error / scale < 0.1 * max(differences):
+        assert estimate >= max(differences)
+    assert estimate <= result.tolerance
+
+
+@pytest.mark.parametrize("name", ["main-3kN", "reel-in-150N", "rig-still-air-300N"])
+def test_shape_matches_the_oracle(name: str) -> None:
+    """The sag, and the sampled shape: every sample point on the oracle's curve at its arc length."""
+    shape, _ = oracle(name)
+    result = package(name)
+    assert result.sag[0] == pytest.approx(shape.sag(), rel=1e-6)
+    path = shape.path()
+    for s, point in zip(result.arc[0], result.positions[0], strict=True):
+        piece = next(p for p in path.pieces if p.t[0] <= s <= p.t[-1] * (1 + 1e-12))
+        expected = piece.sol(min(s, piece.t[-1]))[:3] + np.asarray(shape.tether.q_lower)
+        np.testing.assert_allclose(point, expected, rtol=0, atol=1e-6 * shape.tether.chord_length)
+    assert result.arc[0][0] == 0.0 and result.arc[0][-1] == pytest.approx(shape.length, rel=1e-9)
+    np.testing.assert_allclose(
+        result.positions[0][[0, -1]], [shape.tether.q_lower, shape.tether.q_upper], atol=1e-6
+    )
+
+
+# --- symmetry ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["main-3kN", "rig-omega-1kN"])
+def test_rotating_the_whole_case_about_the_vertical_rotates_the_forces(name: str) -> None:
+    """Positions, velocities, the wind's direction and omega turned by 0.7 rad about z: the node
+    forces turn with them, lengths, tensions, sag and errors stay, to 1e-10."""
+    angle = 0.7
+    turn = np.array(
+        [[math.cos(angle), -math.sin(angle), 0.0], [math.sin(angle), math.cos(angle), 0.0], [0, 0, 1]]
+    )
+    base, turned = package(name), flexible_shape(load_case(rotated_case(case_of(name), angle)))
+    assert turned.converged.tolist() == [True]
+    scale = float(max(np.linalg.norm(base.upper[0]), np.linalg.norm(base.lower[0])))
+    for key in ("upper", "lower", "upper_perp", "lower_perp", "straight_upper", "straight_lower"):
+        np.testing.assert_allclose(
+            getattr(turned, key)[0], turn @ getattr(base, key)[0], rtol=0, atol=1e-10 * scale
+        )
+    for key in ("tension_upper", "tension_lower", "length", "sag", "drag_scale"):
+        assert getattr(turned, key)[0] == pytest.approx(getattr(base, key)[0], rel=1e-10), key
+    for key in ("straight_error_upper", "straight_error_lower"):
+        assert getattr(turned, key)[0] == pytest.approx(
+            getattr(base, key)[0], abs=1e-10 * scale / base.drag_scale[0]
+        )
+
+
+# --- the issue's figures -------------------------------------------------------------------
+
+
+def test_the_issues_figures_on_the_shipped_case() -> None:
+    """The issue (an independent solver's figures, rounded): at 3 kN a sag of about 6 m and a
+    straight-segment error of about 0.6 %, at 800 N about 2.4 %.
+
+    The sag holds to its rounding. The errors hold to 20 %: the issue leaves part of its state open
+    (the elevation, the wind's speed and exponent, C_D; the shipped case chooses 30 degrees, 10 m/s,
+    0.14 and 1), and the oracle gives 0.69 % and 2.83 % on the shipped case, as the package must
+    (test_node_forces_match_the_oracle)."""
+    at_3kn, at_800n = package("main-3kN"), package("main-800N")
+    assert 5.5 <= at_3kn.sag[0] < 6.5
+    assert at_3kn.straight_error[0] == pytest.approx(0.006, rel=0.2)
+    assert at_800n.straight_error[0] == pytest.approx(0.024, rel=0.2)
+    for name, result in (("main-3kN", at_3kn), ("main-800N", at_800n)):
+        shape, ref = oracle(name)
+        assert result.straight_error[0] == pytest.approx(
+            max(straight_error(shape, ref)), abs=2 * FORCE_TOLERANCE
+        )
+
+
+# --- shapes that cannot be solved ----------------------------------------------------------
+
+
+def assert_reported(result: FlexibleResult, state: int = 0) -> None:
+    """Not converged, a reason, and NaN in place of every result."""
+    assert not result.converged[state]
+    assert result.reason[state].strip()
+    for key in (
+        "upper",
+        "lower",
+        "upper_perp",
+        "lower_perp",
+        "tension_upper",
+        "tension_lower",
+        "length",
+        "sag",
+    ):
+        assert np.all(np.isnan(getattr(result, key)[state])), key
+
+
+def test_a_length_equal_to_the_chord_under_transverse_loads_is_reported() -> None:
+    """A tether no longer than its chord cannot carry the drag and weight across it (the tension
+    would be infinite)."""
+    case = load_case(STATES["main-3kN"])
+    assert case.states is not None and case.tether is not None
+    result = solve_shapes(case.states, case.environment, case.tether, case.epsilon, length=case.states.length)
+    assert_reported(result)
+
+
+def test_a_tension_below_every_shape_is_reported_beside_a_good_state() -> None:
+    """The reel-in state at 40 N: no shape has an upper tension below about 61.3 N (the oracle in
+    length mode: 80 N at 311.3 m, 61.75 N at 328 m, 61.30 N at 335 m, 62.5 N at 345 m); in one call
+    with the same state at 150 N, which is solved as alone."""
+    case = load_case(STATES["reel-in-150N"])
+    assert case.states is not None and case.tether is not None
+    two = SegmentStates.from_arrays(
+        *(np.repeat(getattr(case.states, key), 2, axis=0) for key in STATE_KEYS),
+        np.repeat(case.states.diameter, 2),
+    )
+    result = solve_shapes(two, case.environment, case.tether, case.epsilon, tension=np.array([150.0, 40.0]))
+    assert result.converged.tolist() == [True, False]
+    assert result.reason[0] == ""
+    assert_reported(result, 1)
+    shape, ref = oracle("reel-in-150N")
+    scale = float(np.linalg.norm(ref.drag))
+    assert float(np.linalg.norm(result.upper[0] - shape.upper)) < FORCE_TOLERANCE * scale
