@@ -471,6 +471,17 @@ class Straight:
     lower: NDArray[np.float64]
 
 
+def chord_drag(tether: Tether, phi: float) -> NDArray[np.float64]:
+    """The straight segment's drag per unit ``phi`` at ``r = q_l + phi (q_u - q_l)``, velocity
+    ``v = v_l + phi (v_u - v_l)``, exact norms: ``C_D rho/2 d L |c x u_a| u_a`` [N]."""
+    chord, big_l = tether.chord, tether.chord_length
+    point = np.asarray(tether.q_lower) + phi * chord
+    velocity = np.asarray(tether.v_lower) + phi * np.subtract(tether.v_upper, tether.v_lower)
+    ua = tether.wind.magnitude(float(point[2])) * np.asarray(tether.wind.direction) - velocity
+    k = tether.cd * tether.air_density / 2.0 * tether.diameter * big_l
+    return np.asarray(k * np.linalg.norm(np.cross(chord / big_l, ua)) * ua)
+
+
 def straight(tether: Tether, length: float, quick: bool = False) -> Straight:
     """The straight reference of a tether of ``length`` [m] on the chord (``quick``: a 40-point
     Gauss-Legendre rule instead of the adaptive quadrature, for a first guess).
@@ -481,14 +492,10 @@ def straight(tether: Tether, length: float, quick: bool = False) -> Straight:
     """
     chord, big_l = tether.chord, tether.chord_length
     c = chord / big_l
-    k = tether.cd * tether.air_density / 2.0 * tether.diameter * big_l
     dv = np.subtract(tether.v_upper, tether.v_lower)
-    wind = np.asarray(tether.wind.direction)
 
     def integrand(phi: float) -> NDArray[np.float64]:
-        point = np.asarray(tether.q_lower) + phi * chord
-        ua = tether.wind.magnitude(float(point[2])) * wind - (np.asarray(tether.v_lower) + phi * dv)
-        f = k * np.linalg.norm(np.cross(c, ua)) * ua
+        f = chord_drag(tether, phi)
         return np.concatenate([f, (phi - 0.5) * np.cross(chord, f)])
 
     if quick:
@@ -500,6 +507,7 @@ def straight(tether: Tether, length: float, quick: bool = False) -> Straight:
             for h in tether.wind.kinks
             if chord[2] != 0.0 and 0.0 < (h - tether.q_lower[2]) / chord[2] < 1.0
         ]
+        k = tether.cd * tether.air_density / 2.0 * tether.diameter * big_l
         scale = k * (np.linalg.norm(dv) + tether.wind.speed + 1.0) ** 2 * big_l
         result = np.array(
             [
@@ -684,6 +692,7 @@ __all__ = [
     "Tether",
     "Wind",
     "catenary",
+    "chord_drag",
     "initial_guess",
     "integrate",
     "read_case",

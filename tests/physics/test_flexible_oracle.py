@@ -11,6 +11,7 @@ uniform wind.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from flexible_oracle import (
     Tether,
     Wind,
     catenary,
+    chord_drag,
     integrate,
     read_case,
     solve,
@@ -122,3 +124,34 @@ def test_straight_reference_closed_form_in_uniform_wind() -> None:
     half = (drag + np.array([0.0, 0.0, -MU * G * 160.0])) / 2
     np.testing.assert_allclose(ref.upper, half, rtol=1e-13)
     np.testing.assert_allclose(ref.lower, half, rtol=1e-13)
+
+
+def test_loads_of_the_ode_are_the_straight_references_on_the_chord() -> None:
+    """The oracle's two load implementations, the ODE's (plain floats, the material velocity
+    v_l + omega x (r - q_l) + (s/L_t)((v_u - v_l).c) c) and the straight reference's (numpy, the
+    velocity v_l + phi (v_u - v_l)), agree on the chord of a straight tether (L_t = L, T along c,
+    eps = 0) in the shipped case's wind and motion; weight and centrifugal load on top."""
+    tether = replace(Tether.from_case(read_case(CASES / "flexible-main-tether.toml")), epsilon=0.0)
+    big_l = tether.chord_length
+    rhs, drag_only = tether.loads(big_l), replace(tether, mass_per_length=0.0).loads(big_l)
+    for phi in (0.01, 0.3, 0.77, 1.0):
+        y = np.concatenate([phi * tether.chord, 1000.0 * tether.axis])
+        drag = -np.asarray(drag_only(phi * big_l, y)[3:])
+        np.testing.assert_allclose(
+            drag, chord_drag(tether, phi) / big_l, rtol=1e-14, atol=1e-14 * np.linalg.norm(drag)
+        )
+        whirl = np.cross(tether.omega, np.cross(tether.omega, phi * tether.chord))
+        rest = -tether.mass_per_length * (np.array([0.0, 0.0, G]) + whirl)
+        np.testing.assert_allclose(-np.asarray(rhs(phi * big_l, y)[3:]) - drag, rest, rtol=1e-13, atol=1e-13)
+
+
+def test_oracle_modes_agree() -> None:
+    """The oracle in length mode, given the length it found at 3 kN on the shipped case, gives the
+    3 kN back (from its own taut-string guess, not the tension-mode solution)."""
+    tether = Tether.from_case(read_case(CASES / "flexible-main-tether.toml"))
+    by_tension = solve(tether, tension=3000.0)
+    by_length = solve(tether, length=by_tension.length)
+    scale = float(np.linalg.norm(straight(tether, by_tension.length).drag))
+    assert by_length.tension == pytest.approx(3000.0, abs=1e-9 * scale)
+    np.testing.assert_allclose(by_length.upper, by_tension.upper, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(by_length.lower, by_tension.lower, rtol=0, atol=1e-9 * scale)
