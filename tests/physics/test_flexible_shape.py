@@ -68,7 +68,8 @@ def rig(tether: dict[str, Any], **tables: dict[str, Any]) -> dict[str, Any]:
 
 #: General states with wind, weight and motion, in tension mode. The reel-in state: the kite
 #: moves 4 m/s towards the ground station and 5 m/s crosswind. The secondary tether: 17 m, 3 mm,
-#: both nodes airborne and moving. ``rig-still-air``: no wind, no weight (drag from the rotation
+#: both nodes airborne and moving. ``uniform-oblique-exact``: a uniform wind at an angle, both nodes
+#: moving, exact norms (epsilon = 0), C_D, air density, mass and gravity of its own. ``rig-still-air``: no wind, no weight (drag from the rotation
 #: and the centrifugal load only).
 STATES: dict[str, dict[str, Any]] = {
     "main-3kN": variant({"tension": 3000.0}),
@@ -89,6 +90,17 @@ STATES: dict[str, dict[str, Any]] = {
             "lower": {"position": [200.0, 10.0, 120.0], "velocity": [2.0, 35.0, 1.0]},
         },
     ),
+    "uniform-oblique-exact-1500N": {
+        "segment": {
+            "diameter": 0.004,
+            "upper": {"position": [180.0, 120.0, 200.0], "velocity": [-20.0, 25.0, 5.0]},
+            "lower": {"position": [5.0, -3.0, 2.0], "velocity": [0.5, -0.3, 0.1]},
+        },
+        "drag": {"cd": 1.2, "epsilon": 0.0},
+        "air": {"density": 1.1},
+        "wind": {"profile": "uniform", "speed": 8.0, "direction": [0.6, 0.8, 0.0]},
+        "tether": {"mass_per_length": 0.03, "tension": 1500.0, "gravity": 9.80665},
+    },
     "rig-omega-1kN": rig({"tension": 1000.0}),
     "rig-still-air-300N": rig({"tension": 300.0, "gravity": 0.0}, wind={"profile": "uniform", "speed": 0.0}),
 }
@@ -272,6 +284,21 @@ def test_shape_matches_the_oracle(name: str) -> None:
     np.testing.assert_allclose(
         result.positions[0][[0, -1]], [shape.tether.q_lower, shape.tether.q_upper], atol=1e-6
     )
+
+
+def test_rotating_rig_in_still_air_without_weight() -> None:
+    """The rig turning about the vertical, no wind, no weight: the loads are the drag of the
+    rotation and the centrifugal load, both horizontal (omega is vertical, so are neither velocity
+    nor r - q_l's whirl), so the node forces' vertical parts cancel; the drag holds the tether back
+    against its motion (+y); and the forces are the oracle's independent integration (also in
+    test_node_forces_match_the_oracle)."""
+    shape, ref = oracle("rig-still-air-300N")
+    result = package("rig-still-air-300N")
+    scale = float(np.linalg.norm(ref.drag))
+    total = result.upper[0] + result.lower[0]
+    assert abs(total[2]) < 1e-9 * scale
+    assert total[1] < -0.9 * scale
+    assert max(force_differences(result, shape, scale)) < FORCE_TOLERANCE
 
 
 # --- symmetry ------------------------------------------------------------------------------
