@@ -66,14 +66,18 @@ def rig(tether: dict[str, Any], **tables: dict[str, Any]) -> dict[str, Any]:
     return variant({"angular_velocity": [0.0, 0.0, 0.3], **tether}, segment=segment, **tables)
 
 
-#: General states with wind, weight and motion, in tension mode. The reel-in state: the kite
-#: moves 4 m/s towards the ground station and 5 m/s crosswind. The secondary tether: 17 m, 3 mm,
-#: both nodes airborne and moving. ``uniform-oblique-exact``: a uniform wind at an angle, both nodes
-#: moving, exact norms (epsilon = 0), C_D, air density, mass and gravity of its own. ``rig-still-air``: no wind, no weight (drag from the rotation
-#: and the centrifugal load only).
+#: General states with wind, weight and motion, in tension mode. ``issue-8ms``: the shipped case
+#: in a wind of 8 m/s (test_the_issues_figures). ``reel-in``: the kite moves 4 m/s towards the
+#: ground station and 5 m/s crosswind. ``secondary``: 17 m, 3 mm, both nodes airborne and moving.
+#: ``uniform-oblique-exact``: a uniform wind at an angle, both nodes moving, exact norms
+#: (epsilon = 0), C_D, air density, mass and gravity of its own. ``rig-omega``: a user's omega with a
+#: part along the chord. ``rig-still-air``: no wind, no weight (drag from the rotation and the
+#: centrifugal load only).
 STATES: dict[str, dict[str, Any]] = {
     "main-3kN": variant({"tension": 3000.0}),
     "main-800N": variant({"tension": 800.0}),
+    "issue-8ms-3kN": variant({"tension": 3000.0}, wind={"speed": 8.0}),
+    "issue-8ms-800N": variant({"tension": 800.0}, wind={"speed": 8.0}),
     "reel-in-150N": variant(
         {"tension": 150.0},
         segment={"upper": {"position": KITE, "velocity": [-3.4641016151377544, 5.0, -2.0]}},
@@ -330,23 +334,24 @@ def test_rotating_the_whole_case_about_the_vertical_rotates_the_forces(name: str
 # --- the issue's figures -------------------------------------------------------------------
 
 
-def test_the_issues_figures_on_the_shipped_case() -> None:
-    """The issue (an independent solver's figures, rounded): at 3 kN a sag of about 6 m and a
+def test_the_issues_figures() -> None:
+    """The issue's figures (an independent solver's, rounded): at 3 kN a sag of about 6 m and a
     straight-segment error of about 0.6 %, at 800 N about 2.4 %.
 
-    The sag holds to its rounding. The errors hold to 20 %: the issue leaves part of its state open
-    (the elevation, the wind's speed and exponent, C_D; the shipped case chooses 30 degrees, 10 m/s,
-    0.14 and 1), and the oracle gives 0.69 % and 2.83 % on the shipped case, as the package must
-    (test_node_forces_match_the_oracle)."""
-    at_3kn, at_800n = package("main-3kN"), package("main-800N")
+    The issue leaves part of its state open; the shipped case fills it in with a wind of 10 m/s at
+    10 m, where the oracle gives a sag of 6.3 m but errors of 0.69 % and 2.83 %. With 8 m/s (the
+    ``issue-8ms`` states) the oracle gives 6.1 m, 0.59 % and 2.43 %: the issue's figures to their
+    rounding, which the package must meet there (and the oracle's values everywhere,
+    test_node_forces_match_the_oracle)."""
+    assert 5.5 <= package("main-3kN").sag[0] < 6.5
+    at_3kn, at_800n = package("issue-8ms-3kN"), package("issue-8ms-800N")
     assert 5.5 <= at_3kn.sag[0] < 6.5
-    assert at_3kn.straight_error[0] == pytest.approx(0.006, rel=0.2)
-    assert at_800n.straight_error[0] == pytest.approx(0.024, rel=0.2)
-    for name, result in (("main-3kN", at_3kn), ("main-800N", at_800n)):
+    assert 0.0055 <= at_3kn.straight_error[0] < 0.0065
+    assert 0.0235 <= at_800n.straight_error[0] < 0.0245
+    for name in ("issue-8ms-3kN", "issue-8ms-800N", "main-3kN", "main-800N"):
         shape, ref = oracle(name)
-        assert result.straight_error[0] == pytest.approx(
-            max(straight_error(shape, ref)), abs=2 * FORCE_TOLERANCE
-        )
+        expected = max(straight_error(shape, ref))
+        assert package(name).straight_error[0] == pytest.approx(expected, abs=2 * FORCE_TOLERANCE)
 
 
 # --- shapes that cannot be solved ----------------------------------------------------------
