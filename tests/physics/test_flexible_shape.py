@@ -173,7 +173,6 @@ def assert_catenary(result: FlexibleResult, expected: Any) -> None:
     assert result.length[0] == pytest.approx(expected.length, rel=1e-8)
     assert result.tension_upper[0] == pytest.approx(np.linalg.norm(expected.upper), rel=1e-8)
     assert result.tension_lower[0] == pytest.approx(np.linalg.norm(expected.lower), rel=1e-8)
-    assert result.sag[0] == pytest.approx(expected.sag, rel=1e-6)
 
 
 @pytest.mark.parametrize("name", sorted(CHORDS))
@@ -275,10 +274,9 @@ def test_node_forces_match_the_oracle(name: str) -> None:
 
 @pytest.mark.parametrize("name", ["main-3kN", "reel-in-150N", "rig-still-air-300N"])
 def test_shape_matches_the_oracle(name: str) -> None:
-    """The sag, and the sampled shape: every sample point on the oracle's curve at its arc length."""
+    """The sampled shape: every sample point on the oracle's curve at its arc length."""
     shape, _ = oracle(name)
     result = package(name)
-    assert result.sag[0] == pytest.approx(shape.sag(), rel=1e-6)
     path = shape.path()
     for s, point in zip(result.arc[0], result.positions[0], strict=True):
         piece = next(p for p in path.pieces if p.t[0] <= s <= p.t[-1] * (1 + 1e-12))
@@ -303,6 +301,46 @@ def test_rotating_rig_in_still_air_without_weight() -> None:
     assert abs(total[2]) < 1e-9 * scale
     assert total[1] < -0.9 * scale
     assert max(force_differences(result, shape, scale)) < FORCE_TOLERANCE
+
+
+#: The package's sag (release of 254a07b) is 1e-6 to 5e-6 of itself off the largest distance from
+#: the chord (an interpolation between its sample points, not the maximum of its curve): the
+#: closed form and the oracle agree to 1e-13, so the package is off; reported to the integrator.
+SAG_OFF = pytest.mark.xfail(strict=True, reason="the package's sag is an interpolation, off by up to 5e-6")
+
+
+@SAG_OFF
+@pytest.mark.parametrize("stretch", [1.05, 1.5])
+def test_sag_of_the_catenary(stretch: float) -> None:
+    """The sag, the largest distance of the shape from the chord, to 1e-6 of itself: the closed form's
+    (maximised over the catenary's own curve)."""
+    ql, qu = CHORDS["main"]
+    length = stretch * math.dist(ql, qu)
+    expected = catenary(ql, qu, MU * G, length=length).sag
+    assert flexible_shape(load_case(still_case("main", length=length))).sag[0] == pytest.approx(
+        expected, rel=1e-6
+    )
+
+
+@SAG_OFF
+@pytest.mark.parametrize("name", ["main-3kN", "reel-in-150N", "rig-still-air-300N"])
+def test_sag_matches_the_oracle(name: str) -> None:
+    """The sag to 1e-6 of itself: the oracle's (the largest distance over its dense output, refined by
+    Brent's method)."""
+    shape, _ = oracle(name)
+    assert package(name).sag[0] == pytest.approx(shape.sag(), rel=1e-6)
+
+
+def test_sag_to_the_display() -> None:
+    """The sag at least to the 1e-4 of itself that a table shows (closed form, oracle)."""
+    ql, qu = CHORDS["main"]
+    length = 1.5 * math.dist(ql, qu)
+    expected = catenary(ql, qu, MU * G, length=length).sag
+    assert flexible_shape(load_case(still_case("main", length=length))).sag[0] == pytest.approx(
+        expected, rel=1e-4
+    )
+    for name in ("main-3kN", "reel-in-150N", "rig-still-air-300N"):
+        assert package(name).sag[0] == pytest.approx(oracle(name)[0].sag(), rel=1e-4)
 
 
 # --- symmetry ------------------------------------------------------------------------------
@@ -400,3 +438,15 @@ def test_a_tension_below_every_shape_is_reported_beside_a_good_state() -> None:
     shape, ref = oracle("reel-in-150N")
     scale = float(np.linalg.norm(ref.drag))
     assert float(np.linalg.norm(result.upper[0] - shape.upper)) < FORCE_TOLERANCE * scale
+
+
+def test_a_shape_through_the_ground_is_reported() -> None:
+    """The reel-in state with 360 m of tether: the oracle's shape (wind zero below the ground, no
+    ground contact in the model) dips 1.7 m below the ground station; not a shape to print."""
+    case = copy.deepcopy(STATES["reel-in-150N"])
+    case["tether"] = {"density": 970.0, "length": 360.0}
+    tether = Tether.from_case(case)
+    shape = solve(tether, length=360.0)
+    _, points = shape.path().positions(tether, 400)
+    assert points[:, 2].min() < -1.0  # the oracle: -1.70 m
+    assert_reported(flexible_shape(load_case(case)))
