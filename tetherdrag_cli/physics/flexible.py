@@ -21,6 +21,7 @@ from .elements import SegmentLoad
 from .environment import Environment
 from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
+from .shape_kinks import align_kinks
 from .shooting import LEVELS, Iterate, Problem, panel_edges, solve_level
 from .split import equivalent_split
 from .tether import TetherLoad, TetherSpec
@@ -205,7 +206,7 @@ def initial_problem(
     states: SegmentStates, load: TetherLoad, tension_mode: bool, target: NDArray[np.float64]
 ) -> tuple[Problem, Iterate]:
     """The problem on the default mesh and Newton's start (:func:`straight_start`)."""
-    edges = panel_edges()
+    edges = np.repeat(panel_edges()[None, :], len(states), axis=0)
     upper = states.upper_position
     start, tension = straight_start(load, edges, upper, tension_mode, target)
     problem = Problem(load, edges, upper, target, tension_mode, states.length.copy(), tension)
@@ -227,10 +228,10 @@ def straight_start(
     chord_vector = upper - lower
     chord = np.linalg.norm(chord_vector, axis=-1)
     unit = chord_vector / chord[:, None]
-    sigma = np.broadcast_to(edges, (lower.shape[0], edges.size))
+    sigma = edges
     line = lower[:, None, :] + sigma[..., None] * chord_vector[:, None, :]
     f = load.total(line, np.broadcast_to(unit[:, None, :], line.shape), sigma)
-    pieces = 0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(edges)[None, :, None]
+    pieces = 0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(edges, axis=1)[..., None]
     above = np.concatenate([np.cumsum(pieces[:, ::-1], axis=1)[:, ::-1], np.zeros_like(f[:, :1])], axis=1)
     if tension_mode:
         tension, length = target, chord
@@ -246,7 +247,7 @@ def straight_start(
     with np.errstate(invalid="ignore", divide="ignore"):
         t = tensions / np.linalg.norm(tensions, axis=-1, keepdims=True)
     t = np.where(np.isfinite(t), t, unit[:, None, :])
-    steps = 0.5 * (t[:, 1:] + t[:, :-1]) * np.diff(edges)[None, :, None]
+    steps = 0.5 * (t[:, 1:] + t[:, :-1]) * np.diff(edges, axis=1)[..., None]
     walked = np.concatenate([np.zeros_like(t[:, :1]), np.cumsum(steps, axis=1)], 1)
     r = lower[:, None, :] + length[:, None, None] * walked
     r += sigma[..., None] * (upper - r[:, -1])[:, None, :]
@@ -299,6 +300,8 @@ def _solve_levels(
             ok[retry], ends[retry] = ok_again, ends_again
             for i, last in zip(active[retry][~ok_again], reached[~ok_again], strict=True):
                 reasons[i] = _not_reached(problem, i, last)
+        if level == 0:
+            _align(problem, active, sub, ok, ends, steps)
         start.put(active, sub)
         upper, lower = -ends[:, -1, 3:], sub.starts[:, 0, 3:].copy()
         if level > 0:
@@ -321,8 +324,14 @@ def _solve_levels(
     return solved
 
 
-#: Steps of the continuation from a taut shape to the one asked for, tried in turn.
-CONTINUATION_STEPS = (10, 40)
+#: First step of the continuation, as a fraction of the way from the taut shape [-]; a step
+#: that fails is cut by 4, one that succeeds grows by half; it gives up below :data:`SMALLEST_STEP`.
+FIRST_STEP = 0.125
+SMALLEST_STEP = 1e-3
+#: Tries of the continuation per state, and Newton iterations per try (from the last shape,
+#: Newton converges in a few or the step is too long).
+MAX_TRIES = 40
+CONTINUATION_NEWTON = 8
 
 
 def _continuation(
@@ -333,9 +342,9 @@ def _continuation(
     Tension mode: from ``T_safe = max(T_u, 4 |F_straight|)`` (``F_straight`` the straight
     chord's total load) down to ``T_u`` geometrically; length mode: the excess ``L_t - c`` from
     a thousandth of the chord (or the excess itself, if smaller) up to the one asked for, each
-    shape from the last, at one step per panel; a state failing with ``n`` steps tries the next
-    count of :data:`CONTINUATION_STEPS`. Returns the shapes, whether each was reached, the
-    panels' ends, and the last target solved on the way (NaN if none).
+    shape from the last solved, at one step per panel, the step adapted (:data:`FIRST_STEP`).
+    Returns the shapes, whether each was reached, the panels' ends, and the last target solved
+    on the way (NaN if none).
     """
     m = start.starts.shape[0]
     target, chord = problem.target.copy(), problem.position_scale
@@ -344,34 +353,64 @@ def _continuation(
         safe = np.maximum(target, 4.0 * load + 1e-9 * target)
     else:
         safe = chord + np.minimum(target - chord, 1e-3 * chord)
-    ok = np.zeros(m, dtype=bool)
+
+    def along(i: NDArray[np.intp], fraction: NDArray[np.float64]) -> NDArray[np.float64]:
+        if problem.tension_mode:
+            return np.asarray(safe[i] * (target[i] / safe[i]) ** fraction)
+        excess = safe[i] - chord[i]
+        return np.asarray(chord[i] + excess * ((target[i] - chord[i]) / excess) ** fraction)
+
     reached = np.full(m, np.nan)
-    result, ends = Iterate(start.starts.copy(), start.length.copy()), np.zeros_like(start.starts)
-    for count in CONTINUATION_STEPS:
-        alive = np.flatnonzero(~ok)
-        sub = problem.take(alive)
-        shapes, _ = straight_start(sub.load, sub.edges, sub.upper, sub.tension_mode, safe[alive])
-        for k in range(count + 1):
-            if alive.size == 0:
-                break
-            fraction = k / count
-            if problem.tension_mode:
-                sub.target = safe[alive] * (target[alive] / safe[alive]) ** fraction
-            else:
-                excess = safe[alive] - chord[alive]
-                sub.target = chord[alive] + excess * ((target[alive] - chord[alive]) / excess) ** fraction
-            shapes, good, sub_ends = solve_level(sub, shapes, LEVELS[0])
-            reached[alive[good]] = np.where(
-                np.isnan(reached[alive[good]]), sub.target[good], sub.target[good]
-            )
-            keep = np.flatnonzero(good)
-            alive, sub, shapes, sub_ends = alive[keep], sub.take(keep), shapes.take(keep), sub_ends[keep]
-        result.put(alive, shapes)
-        ends[alive] = sub_ends
-        ok[alive] = True
-        if ok.all():
+    done, step = np.full(m, -1.0), np.full(m, FIRST_STEP)  # -1: the safe shape not solved yet
+    shapes, _ = straight_start(problem.load, problem.edges, problem.upper, problem.tension_mode, safe)
+    ends = np.zeros_like(start.starts)
+    alive = np.arange(m)
+    for _ in range(MAX_TRIES):
+        if alive.size == 0:
             break
-    return result, ok, ends, reached
+        trying = np.where(done[alive] < 0.0, 0.0, np.minimum(done[alive] + step[alive], 1.0))
+        sub = problem.take(alive)
+        sub.target = along(alive, trying)
+        trial, good, trial_ends = solve_level(sub, shapes.take(alive), LEVELS[0], CONTINUATION_NEWTON)
+        won = alive[good]
+        shapes.put(won, trial.take(np.flatnonzero(good)))
+        ends[won] = trial_ends[good]
+        done[won], reached[won] = trying[good], sub.target[good]
+        step[won] *= 1.5
+        step[alive[~good]] *= 0.25
+        alive = alive[(done[alive] < 1.0) & (step[alive] >= SMALLEST_STEP)]
+    ok = done >= 1.0
+    return shapes, ok, ends, reached
+
+
+#: Passes of kink alignment (each: find the kinks on the shape, move boundaries, solve again).
+ALIGN_PASSES = 3
+
+
+def _align(
+    problem: Problem,
+    active: NDArray[np.intp],
+    solved: Iterate,
+    ok: NDArray[np.bool_],
+    ends: NDArray[np.float64],
+    steps: int,
+) -> None:
+    """Panel boundaries moved onto the kinks of the shapes solved (``solved``, ``ok``, ``ends``
+    of the states ``active``, all updated in place, as ``problem.edges``), and the shapes solved
+    again; :data:`ALIGN_PASSES` times or until no boundary moves."""
+    for _ in range(ALIGN_PASSES):
+        good = np.flatnonzero(ok)
+        if good.size == 0:
+            return
+        sub_problem, sub_it = problem.take(active[good]), solved.take(good)
+        moved = align_kinks(sub_problem, sub_it, steps)
+        if moved.size == 0:
+            return
+        problem.edges[active[good]] = sub_problem.edges
+        again, ok_again, ends_again = solve_level(sub_problem.take(moved), sub_it.take(moved), steps)
+        solved.put(good[moved], again)
+        ok[good[moved]] = ok_again
+        ends[good[moved]] = ends_again
 
 
 def _not_reached(problem: Problem, i: int, last: float) -> str:
@@ -474,7 +513,7 @@ def _shape_samples(
     m = it.starts.shape[0]
     steps = max(2, int(solved.steps.max(initial=1)))
     sigma, values = problem.samples(it.starts, it.length, steps)
-    arc = sigma[None, :] * it.length[:, None]
+    arc = sigma * it.length[:, None]
     return arc, values[..., :3], np.linalg.norm(values[..., 3:], axis=-1).reshape(m, -1)
 
 
