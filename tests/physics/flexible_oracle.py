@@ -671,8 +671,7 @@ def rotated_case(case: Mapping[str, Any], angle: float) -> dict[str, Any]:
         x, y, z = (float(v) for v in vector)
         return [cos * x - sin * y, sin * x + cos * y, z]
 
-    out = tomllib.loads("")  # a fresh dict
-    out.update({key: (dict(value) if isinstance(value, Mapping) else value) for key, value in case.items()})
+    out = {key: (dict(value) if isinstance(value, Mapping) else value) for key, value in case.items()}
     segment = out["segment"] = dict(case["segment"])
     for node in ("upper", "lower"):
         segment[node] = {key: turn(value) for key, value in case["segment"][node].items()}
