@@ -303,32 +303,24 @@ def test_rotating_rig_in_still_air_without_weight() -> None:
     assert max(force_differences(result, shape, scale)) < FORCE_TOLERANCE
 
 
-#: The package's sag (release of 254a07b) is 1e-6 to 5e-6 of itself off the largest distance from
-#: the chord (an interpolation between its sample points, not the maximum of its curve): the
-#: closed form and the oracle agree to 1e-13, so the package is off; reported to the integrator.
-SAG_OFF = pytest.mark.xfail(strict=True, reason="the package's sag is an interpolation, off by up to 5e-6")
-
-
-@SAG_OFF
 @pytest.mark.parametrize("stretch", [1.05, 1.5])
 def test_sag_of_the_catenary(stretch: float) -> None:
-    """The sag, the largest distance of the shape from the chord, to 1e-6 of itself: the closed form's
+    """The sag, the largest distance of the shape from the chord, to 1e-9 of itself: the closed form's
     (maximised over the catenary's own curve)."""
     ql, qu = CHORDS["main"]
     length = stretch * math.dist(ql, qu)
     expected = catenary(ql, qu, MU * G, length=length).sag
     assert flexible_shape(load_case(still_case("main", length=length))).sag[0] == pytest.approx(
-        expected, rel=1e-6
+        expected, rel=1e-9
     )
 
 
-@SAG_OFF
 @pytest.mark.parametrize("name", ["main-3kN", "reel-in-150N", "rig-still-air-300N"])
 def test_sag_matches_the_oracle(name: str) -> None:
-    """The sag to 1e-6 of itself: the oracle's (the largest distance over its dense output, refined by
+    """The sag to 1e-8 of itself: the oracle's (the largest distance over its dense output, refined by
     Brent's method)."""
     shape, _ = oracle(name)
-    assert package(name).sag[0] == pytest.approx(shape.sag(), rel=1e-6)
+    assert package(name).sag[0] == pytest.approx(shape.sag(), rel=1e-8)
 
 
 def test_sag_to_the_display() -> None:
