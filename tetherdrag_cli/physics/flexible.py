@@ -310,7 +310,10 @@ def _solve_levels(
                 np.linalg.norm(upper - solved.upper[active], axis=-1),
                 np.linalg.norm(lower - solved.lower[active], axis=-1),
             )
-            solved.estimate[active] = np.where(ok, change, np.inf)
+            # round-off: one rounding of |T| per step along the chain of panels, at least
+            chain = (problem.edges.shape[1] - 1) * steps * np.finfo(float).eps
+            rounding = chain * np.fmax(np.linalg.norm(upper, axis=-1), np.linalg.norm(lower, axis=-1))
+            solved.estimate[active] = np.where(ok, np.fmax(change, rounding), np.inf)
         solved.upper[active], solved.lower[active], solved.steps[active] = upper, lower, steps
         finished = ok & (solved.estimate[active] <= tolerance[active])
         solved.converged[active[finished]] = True
@@ -485,9 +488,11 @@ def _result(
     """The :class:`FlexibleResult` of the solved shapes: samples, sag, the straight comparison."""
     m = len(states)
     unit = states.axis / states.length[:, None]
-    samples = _shape_samples(problem, solved)
-    arc, positions, tensions = samples
-    sag = largest_distance(problem, solved.iterate, max(2, int(solved.steps.max(initial=1))))
+    it = solved.iterate
+    raw = problem.samples(it.starts, it.length, max(2, int(solved.steps.max(initial=1))))
+    sag = largest_distance(problem, it, raw)
+    arc = raw[0] * it.length[:, None]
+    positions, tensions = raw[1][..., :3], np.linalg.norm(raw[1][..., 3:], axis=-1)
     lowest = np.where(solved.converged, positions[..., 2].min(axis=1), np.inf)
     below = lowest < _ground(problem)
     for i in np.flatnonzero(below):
@@ -528,16 +533,3 @@ def _result(
         tensions=masked(tensions),
         tolerance=rtol,
     )
-
-
-def _shape_samples(
-    problem: Problem, solved: _Solved
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Arc length (M, S) [m], positions (M, S, 3) [m] and tension magnitudes (M, S) [N] at
-    every Runge-Kutta step of the final resolution (2 steps per panel at least)."""
-    it = solved.iterate
-    m = it.starts.shape[0]
-    steps = max(2, int(solved.steps.max(initial=1)))
-    sigma, values = problem.samples(it.starts, it.length, steps)
-    arc = sigma * it.length[:, None]
-    return arc, values[..., :3], np.linalg.norm(values[..., 3:], axis=-1).reshape(m, -1)

@@ -109,9 +109,12 @@ def refine_roots(
     g_right = function(sub, state, right, y[state, sample + 1])
     point = left.copy()
     for _ in range(REFINEMENTS):
+        previous = point
         with np.errstate(all="ignore"):
             point = np.where(g_right != g_left, right - g_right * (right - left) / (g_right - g_left), left)
         point = np.clip(point, left, right)
+        if np.all(np.abs(point - previous) <= 4e-16):
+            break
         at = _advance(problem, state, left, y_left, length, point - left)
         g = function(sub, state, point, at)
         same = g * g_left > 0.0
@@ -184,12 +187,14 @@ def align_kinks(problem: Problem, it: Iterate, steps: int) -> NDArray[np.intp]:
     return np.asarray(moved_states, dtype=np.intp)
 
 
-def largest_distance(problem: Problem, it: Iterate, steps: int) -> NDArray[np.float64]:
+def largest_distance(
+    problem: Problem, it: Iterate, samples: tuple[NDArray[np.float64], NDArray[np.float64]]
+) -> NDArray[np.float64]:
     """The sag [m], shape (M,): the largest distance of each shape from its chord, where
     ``d . t = 0`` (``d`` the point's offset normal to the chord, ``t`` the tangent) next to the
     largest sampled distance (:func:`refine_roots`); the largest sample where there is no such
-    zero (a shape leaving its chord at an end)."""
-    sigma, y = problem.samples(it.starts, it.length, steps)
+    zero (a shape leaving its chord at an end). ``samples`` are :meth:`Problem.samples`'s."""
+    sigma, y = samples
     lower = problem.load.lower_position
     chord = problem.upper - lower
     unit = chord / np.linalg.norm(chord, axis=-1, keepdims=True)
