@@ -30,9 +30,9 @@ from tetherdrag_cli.studies.flexible import (
 
 CASE = CASES / "flexible-main-tether.toml"
 #: The issue's measurements with an independent shooting solver (issue 22; the physics notes,
-#: "The flexible tether"), on the shipped case's tether in a wind of 8 m/s at 10 m (the shipped
-#: case blows 10 m/s): the upper node's straight-segment error is 0.59 % of |D| at 3 kN (sag
-#: 6.0 m) and 2.4 % at 800 N (sag 24.6 m), given to two digits.
+#: "The flexible tether") of the configuration the shipped case holds (8 m/s at 10 m): the upper
+#: node's straight-segment error is 0.59 % of |D| at 3 kN (sag 6.0 m) and 2.4 % at 800 N (sag
+#: 24.6 m), given to two digits.
 #: Each as (error, half a unit of its last digit, sag [m]).
 MEASURED = {3000.0: (0.0059, 0.5e-4, 6.0), 800.0: (0.024, 0.5e-3, 24.6)}
 
@@ -119,13 +119,11 @@ def test_a_non_monotone_error_gives_the_highest_crossing() -> None:
 
 
 @pytest.fixture(scope="module")
-def measured_case(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """The configuration the issue measured: the shipped case in 8 m/s at 10 m."""
-    text = CASE.read_text()
-    assert "speed = 10.0" in text
-    path = tmp_path_factory.mktemp("shape") / "measured.toml"
-    path.write_text(text.replace("speed = 10.0", "speed = 8.0"))
-    return load_case(path)
+def measured_case() -> Any:
+    """The configuration the issue measured: the shipped case."""
+    case = load_case(CASE)
+    assert case.environment.wind.speed == 8.0
+    return case
 
 
 @pytest.fixture(scope="module")
@@ -136,8 +134,9 @@ def swept(measured_case: Any) -> Any:
 
 @pytest.mark.parametrize("tension", sorted(MEASURED))
 def test_the_shape_is_the_issue_measurement(measured_case: Any, tension: float) -> None:
-    """The upper node's straight-segment error to the two digits the issue gives; the sag to 5 %
-    (the issue's "sag 6 m" is given to the metre, and its sampling of the shape is not known)."""
+    """The upper node's straight-segment error to the two digits the issue gives; the sag to 5 %:
+    the issue does not define its sag, and its values lie 1 to 2.5 % below the largest distance
+    from the chord (which the catenary tests of tests/physics hold to 1e-9)."""
     shape = shape_study(measured_case, tension=tension).shape
     error, digit, sag = MEASURED[tension]
     assert bool(shape.converged[0])
