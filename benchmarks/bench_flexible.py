@@ -58,7 +58,9 @@ def scipy_shooting(case) -> np.ndarray:  # type: ignore[no-untyped-def]
             q = load.total(y[None, None, :3], t[None, None, :], np.array([[s / length]]))[0, 0]
             return np.concatenate([t, -q])
 
-        sol = solve_ivp(f, (0.0, length), np.concatenate([lower, x[:3]]), method="DOP853", rtol=1e-11, atol=1e-9)
+        sol = solve_ivp(
+            f, (0.0, length), np.concatenate([lower, x[:3]]), method="DOP853", rtol=1e-11, atol=1e-9
+        )
         y = sol.y[:, -1]
         return np.concatenate([(y[:3] - upper) / chord, [(np.linalg.norm(y[3:]) - tension) / tension]])
 
@@ -75,7 +77,12 @@ def bench_flexible(repeat: int, row: Callable[..., None]) -> None:
     case = td.load_case(CASE)
     shape, spread = _median(lambda: td.flexible_shape(case), max(5, repeat))
     goal = f"goal <= 50 ms: {'met' if shape <= 0.05 else 'NOT met'}"
-    row("one state's shape (3 kN, 300 m), median", f"{shape * 1e3:.1f} ms (spread {spread * 1e3:.0f})", "", goal)
+    row(
+        "one state's shape (3 kN, 300 m), median",
+        f"{shape * 1e3:.1f} ms (spread {spread * 1e3:.0f})",
+        "",
+        goal,
+    )
     base, base_spread = _median(lambda: scipy_shooting(case), max(3, repeat // 2))
     row(
         "  baseline: scipy solve_ivp + root, one state",
@@ -85,7 +92,8 @@ def bench_flexible(repeat: int, row: Callable[..., None]) -> None:
     tensions = np.geomspace(600.0, 10000.0, 25)
     many = case.states.take(np.zeros(tensions.size, dtype=int))
     sweep, _ = _median(
-        lambda: td.solve_shapes(many, case.environment, case.tether, case.epsilon, tension=tensions), max(3, repeat // 2)
+        lambda: td.solve_shapes(many, case.environment, case.tether, case.epsilon, tension=tensions),
+        max(3, repeat // 2),
     )
     row("25 tensions in one call, per shape", f"{sweep / tensions.size * 1e3:.1f} ms")
     _bench_trajectory(repeat, row)

@@ -22,7 +22,7 @@ from .environment import Environment
 from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
 from .shape_kinks import align_kinks, largest_distance
-from .shooting import LEVELS, Iterate, Problem, panel_edges, solve_level
+from .shooting import LEVELS, RESIDUAL_TOLERANCE, Iterate, Jacobian, Problem, panel_edges, solve_level
 from .split import equivalent_split
 from .tether import TetherLoad, TetherSpec
 
@@ -125,7 +125,7 @@ def solve_shapes(
         The tension at the upper node [N] or the length [m] of each state, in place of the spec's
         (a tension sweep, a trajectory's tension at every instant); at most one of the two.
     rtol : float
-        Relative tolerance of the node forces on ``|D_ref|`` [-] (on ``1e-6`` of the upper
+        Relative tolerance of the node forces on ``|D_ref|`` [-] (on ``1e-3`` of the upper
         tension where the drag is smaller still, as where there is none).
 
     Returns
@@ -176,7 +176,7 @@ def _solve(
     reference = reference_load(states, environment)
     drag_scale = np.linalg.norm(reference.load.total, axis=-1)
     problem, start = initial_problem(states, load, tension_mode, target)
-    force_scale = np.maximum(drag_scale, 1e-6 * problem.tension_scale)
+    force_scale = np.maximum(drag_scale, 1e-3 * problem.tension_scale)
     valid = np.isfinite(target) & (target > 0.0)
     if not tension_mode:
         short = target < states.length
@@ -288,30 +288,34 @@ def _solve_levels(
         np.full(m, np.inf),
         np.zeros(m, dtype=bool),
     )
+    store = Jacobian.empty(m, problem.edges.shape[1] - 1)
     for level, steps in enumerate(LEVELS):
         if active.size == 0:
             break
         sub = start.take(active)
-        sub, ok, ends = solve_level(problem.take(active), sub, steps)
+        sub, ok, ends, jacobian = solve_level(problem.take(active), sub, steps, jacobian=store.take(active))
         if level == 0 and not ok.all():
             retry = np.flatnonzero(~ok)
             again, ok_again, ends_again, reached = _continuation(problem.take(active[retry]), sub.take(retry))
             sub.put(retry, again)
             ok[retry], ends[retry] = ok_again, ends_again
+            jacobian.valid[retry] = False
             for i, last in zip(active[retry][~ok_again], reached[~ok_again], strict=True):
                 reasons[i] = _not_reached(problem, i, last)
         if level == 0:
-            _align(problem, active, sub, ok, ends, steps)
+            _align(problem, active, (sub, ok, ends, jacobian), steps)
             _refuse_below_ground(problem.take(active), sub, ok, reasons, active)
         start.put(active, sub)
+        store.put(active, jacobian)
         upper, lower = -ends[:, -1, 3:], sub.starts[:, 0, 3:].copy()
         if level > 0:
             change = np.fmax(
                 np.linalg.norm(upper - solved.upper[active], axis=-1),
                 np.linalg.norm(lower - solved.lower[active], axis=-1),
             )
-            # round-off: one rounding of |T| per step along the chain of panels, at least
-            chain = (problem.edges.shape[1] - 1) * steps * np.finfo(float).eps
+            # at least the round-off (one rounding of |T| per step along the chain of panels)
+            # and what Newton's residual leaves (10 times its tolerance on the tension scale)
+            chain = max((problem.edges.shape[1] - 1) * steps * np.finfo(float).eps, 10 * RESIDUAL_TOLERANCE)
             rounding = chain * np.fmax(np.linalg.norm(upper, axis=-1), np.linalg.norm(lower, axis=-1))
             solved.estimate[active] = np.where(ok, np.fmax(change, rounding), np.inf)
         solved.upper[active], solved.lower[active], solved.steps[active] = upper, lower, steps
@@ -375,7 +379,7 @@ def _continuation(
         trying = np.where(done[alive] < 0.0, 0.0, np.minimum(done[alive] + step[alive], 1.0))
         sub = problem.take(alive)
         sub.target = along(alive, trying)
-        trial, good, trial_ends = solve_level(sub, shapes.take(alive), LEVELS[0], CONTINUATION_NEWTON)
+        trial, good, trial_ends, _ = solve_level(sub, shapes.take(alive), LEVELS[0], CONTINUATION_NEWTON)
         won = alive[good]
         shapes.put(won, trial.take(np.flatnonzero(good)))
         ends[won] = trial_ends[good]
@@ -394,14 +398,14 @@ ALIGN_PASSES = 3
 def _align(
     problem: Problem,
     active: NDArray[np.intp],
-    solved: Iterate,
-    ok: NDArray[np.bool_],
-    ends: NDArray[np.float64],
+    level: tuple[Iterate, NDArray[np.bool_], NDArray[np.float64], Jacobian],
     steps: int,
 ) -> None:
-    """Panel boundaries moved onto the kinks of the shapes solved (``solved``, ``ok``, ``ends``
-    of the states ``active``, all updated in place, as ``problem.edges``), and the shapes solved
-    again; :data:`ALIGN_PASSES` times or until no boundary moves."""
+    """Panel boundaries moved onto the kinks of the shapes solved (``level``: the shapes, whether
+    solved, their panels' ends and Jacobians, of the states ``active``, all updated in place, as
+    ``problem.edges``), and the shapes solved again; :data:`ALIGN_PASSES` times or until no
+    boundary moves. The Jacobians are kept (a chord method) while Newton converges fast."""
+    solved, ok, ends, jacobian = level
     for _ in range(ALIGN_PASSES):
         good = np.flatnonzero(ok)
         if good.size == 0:
@@ -411,7 +415,10 @@ def _align(
         if moved.size == 0:
             return
         problem.edges[active[good]] = sub_problem.edges
-        again, ok_again, ends_again = solve_level(sub_problem.take(moved), sub_it.take(moved), steps)
+        again, ok_again, ends_again, jac_again = solve_level(
+            sub_problem.take(moved), sub_it.take(moved), steps, jacobian=jacobian.take(good[moved])
+        )
+        jacobian.put(good[moved], jac_again)
         solved.put(good[moved], again)
         ok[good[moved]] = ok_again
         ends[good[moved]] = ends_again

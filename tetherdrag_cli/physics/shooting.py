@@ -39,7 +39,7 @@ LEVELS = (1, 2, 4, 8, 16)
 #: Newton iterations allowed per level.
 MAX_NEWTON = 15
 #: Scaled residual at which Newton stops (positions on the chord, tensions on the tension scale).
-RESIDUAL_TOLERANCE = 1e-12
+RESIDUAL_TOLERANCE = 1e-13
 #: Relative forward-difference step of the Jacobian.
 DIFFERENCE_STEP = 1e-7
 #: Halvings of a Newton step before it is taken as it is.
@@ -246,17 +246,49 @@ def _perturbed(
     return y, length, delta
 
 
-def _newton_step(
-    problem: Problem, it: Iterate, all_ends: NDArray[np.float64], delta: NDArray[np.float64]
+@dataclass
+class Jacobian:
+    """Each panel's end differentiated by its start (M, P, 6, 6) and by the length (M, P, 6),
+    kept between Newton iterations and levels (a chord method while the residual falls fast);
+    ``valid`` (M,) where they are set."""
+
+    start: NDArray[np.float64]
+    length: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+
+    @classmethod
+    def empty(cls, m: int, p: int) -> Jacobian:
+        return cls(np.zeros((m, p, 6, 6)), np.zeros((m, p, 6)), np.zeros(m, dtype=bool))
+
+    def take(self, index: NDArray[np.intp]) -> Jacobian:
+        return Jacobian(self.start[index], self.length[index], self.valid[index])
+
+    def put(self, index: NDArray[np.intp], other: Jacobian) -> None:
+        self.start[index], self.length[index], self.valid[index] = other.start, other.length, other.valid
+
+
+def _differences(
+    problem: Problem, all_ends: NDArray[np.float64], delta: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Newton's step of the starts (M, P, 6) and the lengths (M,) from the members' ends
-    (M, P, B, 6): the Jacobian by forward differences, condensed onto ``(T(0), L_t)``."""
+    """The Jacobian's blocks from the members' ends (M, P, B, 6) by forward differences."""
     ends = all_ends[:, :, 0]
-    m, p, _ = ends.shape
     jac = np.swapaxes((all_ends[:, :, 1:7] - ends[:, :, None]) / delta[:, None, :6, None], -1, -2)
     by_length = (
         (all_ends[:, :, 7] - ends) / delta[:, None, 6:7] if problem.tension_mode else np.zeros_like(ends)
     )
+    return np.asarray(jac), np.asarray(by_length)
+
+
+def _newton_step(
+    problem: Problem,
+    it: Iterate,
+    ends: NDArray[np.float64],
+    jac: NDArray[np.float64],
+    by_length: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Newton's step of the starts (M, P, 6) and the lengths (M,) from the panels' ends
+    (M, P, 6) and the Jacobian's blocks, condensed onto ``(T(0), L_t)``."""
+    m, p, _ = ends.shape
     a = np.zeros((m, 6, 3))
     a[:, 3:, :] = np.eye(3)
     b = np.zeros((m, 6))
@@ -308,51 +340,79 @@ def _solve_each(matrix: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArra
 
 
 def solve_level(
-    problem: Problem, it: Iterate, steps: int, iterations: int = MAX_NEWTON
-) -> tuple[Iterate, NDArray[np.bool_], NDArray[np.float64]]:
+    problem: Problem,
+    it: Iterate,
+    steps: int,
+    iterations: int = MAX_NEWTON,
+    jacobian: Jacobian | None = None,
+) -> tuple[Iterate, NDArray[np.bool_], NDArray[np.float64], Jacobian]:
     """Newton's method at ``steps`` steps per panel from ``it``: the solution, whether each state
-    met :data:`RESIDUAL_TOLERANCE` within ``iterations`` Newton steps (halvings besides), and
-    the panels' ends (M, P, 6) at the solution.
+    met :data:`RESIDUAL_TOLERANCE` within ``iterations`` Newton steps (halvings besides), the
+    panels' ends (M, P, 6) at the solution, and the last Jacobian.
 
-    Each iteration integrates the nominal and the perturbed starts in one call: the nominal ends
-    give the residual of the step just taken, the others the next step's Jacobian. A step that
-    does not reduce the residual's norm is halved (back along it) until it does, at most
-    :data:`MAX_HALVINGS` times; then Newton has failed for that state.
+    An iteration integrates the nominal starts (their ends give the residual of the step just
+    taken) and, where a fresh Jacobian is needed, the 6 + 1 perturbed starts with them in one
+    call. A Jacobian is kept (``jacobian``, from an earlier level or iteration) while each step
+    cuts the residual's norm tenfold. A step that does not reduce the norm is halved (back along
+    it), at most :data:`MAX_HALVINGS` times; then Newton has failed for that state.
     """
-    m = it.starts.shape[0]
+    m, p, _ = it.starts.shape
     converged = np.zeros(m, dtype=bool)
     ends = np.zeros_like(it.starts)
+    kept = Jacobian.empty(m, p) if jacobian is None else jacobian
     before = np.full(m, np.inf)
     factor = np.ones(m)
-    last_starts = np.zeros_like(it.starts)
-    last_length = np.zeros(m)
+    last = (np.zeros_like(it.starts), np.zeros(m))
     live = np.arange(m)
     for _ in range(iterations + MAX_HALVINGS):
         if live.size == 0:
             break
-        sub, current = problem.take(live), it.take(live)
-        y, length, delta = _perturbed(sub, current)
-        all_ends = sub.ends(y, length, steps)
-        ends[live] = all_ends[:, :, 0]
-        res = sub.residuals(current.starts, current.length, all_ends[:, :, 0])
+        _integrate_live(problem, it, steps, live, kept, ends)
+        res = problem.take(live).residuals(it.starts[live], it.length[live], ends[live])
         norm = np.linalg.norm(res, axis=1)
         finished = np.max(np.abs(res), axis=1) <= RESIDUAL_TOLERANCE
         converged[live[finished]] = True
         worse = ~finished & ~(np.isfinite(norm) & (norm < (1.0 - 1e-4 * factor[live]) * before[live]))
         back = live[worse]
         factor[back] *= 0.5
-        it.starts[back] -= factor[back, None, None] * last_starts[back]
-        it.length[back] -= factor[back] * last_length[back]
+        it.starts[back] -= factor[back, None, None] * last[0][back]
+        it.length[back] -= factor[back] * last[1][back]
+        kept.valid[back] = False
         stuck = worse & (factor[live] < 0.5**MAX_HALVINGS)
-        forward = np.flatnonzero(~finished & ~worse)
-        if forward.size:
-            ahead = live[forward]
+        ahead = live[~finished & ~worse]
+        if ahead.size:
+            slow = norm[~finished & ~worse] > 0.1 * before[ahead]
             d_starts, d_length = _newton_step(
-                sub.take(forward), current.take(forward), all_ends[forward], delta[forward]
+                problem.take(ahead), it.take(ahead), ends[ahead], kept.start[ahead], kept.length[ahead]
             )
-            before[ahead], factor[ahead] = norm[forward], 1.0
-            last_starts[ahead], last_length[ahead] = d_starts, d_length
+            kept.valid[ahead[slow]] = False
+            before[ahead], factor[ahead] = norm[~finished & ~worse], 1.0
+            last[0][ahead], last[1][ahead] = d_starts, d_length
             it.starts[ahead] += d_starts
             it.length[ahead] += d_length
         live = live[~finished & ~stuck]
-    return it, converged, ends
+    return it, converged, ends, kept
+
+
+def _integrate_live(
+    problem: Problem,
+    it: Iterate,
+    steps: int,
+    live: NDArray[np.intp],
+    kept: Jacobian,
+    ends: NDArray[np.float64],
+) -> None:
+    """The panels' ends of the states ``live`` into ``ends``, and a fresh Jacobian into ``kept``
+    for those whose Jacobian is not valid (one call with the perturbed starts)."""
+    fresh = live[~kept.valid[live]]
+    if fresh.size:
+        sub, current = problem.take(fresh), it.take(fresh)
+        y, length, delta = _perturbed(sub, current)
+        all_ends = sub.ends(y, length, steps)
+        ends[fresh] = all_ends[:, :, 0]
+        kept.start[fresh], kept.length[fresh] = _differences(sub, all_ends, delta)
+        kept.valid[fresh] = True
+    reuse = live[~np.isin(live, fresh)]
+    if reuse.size:
+        sub = problem.take(reuse)
+        ends[reuse] = sub.ends(it.starts[reuse][:, :, None, :], it.length[reuse][:, None], steps)[:, :, 0]
