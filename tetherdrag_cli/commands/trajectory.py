@@ -132,7 +132,9 @@ def trajectory(
     # is printed, so an interrupt or a failure leaves none of them.
     with Transaction() as tx:
         if out:
-            write_trajectory_results(out, traj, case.path, run.analyses, " ".join(sys.argv), tx)
+            write_trajectory_results(
+                out, traj, case.path, run.analyses, " ".join(sys.argv), tx, flexible=run.flexible
+            )
         if plot_dir:
             from ..figures.trajectory import write_figures
 

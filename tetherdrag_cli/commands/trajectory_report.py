@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from .options import emit_json
 
 if TYPE_CHECKING:
@@ -288,6 +290,114 @@ def awebox_audit_tables(audit: Any, console: Any) -> None:
         console.print()
 
 
+def _range(values: Any, usable: Any) -> dict[str, float | None]:
+    """``{"min", "max"}`` of ``values`` over the ``usable`` instants (null without any)."""
+    from .report import finite_or_none
+
+    picked = values[usable]
+    if not picked.size:
+        return {"min": None, "max": None}
+    return {"min": finite_or_none(float(picked.min())), "max": finite_or_none(float(picked.max()))}
+
+
+def flexible_orbit_json(orbit: Any, time: Any) -> dict[str, Any]:
+    """``segments[i].flexible`` of ``trajectory --json`` for the main tether with ``[tether]``.
+
+    The straight-segment error of each node and the larger of the two (``max``, ``time_of_max``
+    [s], ``phase`` at it, ``mean``: over the converged instants), the ranges of the tension given
+    (N), of the sag and length (m) over the converged instants, the instants that did not
+    converge (count, first time, reasons), where the tension comes from, and the largest
+    ``lumped_share`` (the upper node's share of the loads along the chord, over the tension).
+    """
+    from .report import finite_or_none
+
+    r = orbit.result
+    ok = r.converged
+    missed = [int(i) for i in range(len(ok)) if not ok[i]]
+    return {
+        "tension_source": {
+            "column": orbit.column,
+            "convention": "tension at the upper node = lambda |q_u - q_l| [N] (awebox's tether_force output)",
+            "template_not_used": orbit.template_value,
+        },
+        "phase_source": orbit.reel_speed_source,
+        "straight_error": {
+            q: {
+                "max": finite_or_none(e.max),
+                "time_of_max": finite_or_none(e.time_of_max),
+                "phase": e.phase or None,
+                "mean": finite_or_none(e.mean),
+            }
+            for q, e in orbit.extremes.items()
+        },
+        "tension_upper": _range(orbit.tension, np.isfinite(orbit.tension)),
+        "tension_lower": _range(r.tension_lower, ok),
+        "sag": _range(r.sag, ok),
+        "length": _range(r.length, ok),
+        "estimate_max": _range(r.estimate, ok)["max"],
+        "lumped_share_max": _range(orbit.lumped_share, ok)["max"],
+        "instants": len(ok),
+        "converged": len(ok) - len(missed),
+        "not_converged": {
+            "count": len(missed),
+            "first_time": float(time[missed[0]]) if missed else None,
+            "reasons": sorted({r.reason[i] for i in missed}),
+        },
+    }
+
+
+def flexible_orbit_table(orbit: Any, time: Any, console: Any) -> None:
+    """The flexible main tether against its straight segment along the cycle: one table."""
+    from rich.table import Table
+
+    data = flexible_orbit_json(orbit, time)
+    s = orbit.segment
+    t = Table(
+        title=f"segment {s.name}: the flexible tether against the straight segment at every instant "
+        f"(tension from the export's {orbit.column})",
+        title_justify="left",
+    )
+    for col in ("straight-segment error", "largest", "at t [s]", "phase", "cycle mean"):
+        t.add_column(col, justify="left" if col in ("straight-segment error", "phase") else "right")
+    names = {"upper": "upper node", "lower": "lower node", "max": "either node"}
+    for q, e in orbit.extremes.items():
+        defined = math.isfinite(e.max)
+        t.add_row(
+            names[q],
+            f"{e.max:.3e}" if defined else "undefined",
+            f"{e.time_of_max:.4f}" if defined else "-",
+            e.phase or "-",
+            f"{e.mean:.3e}" if math.isfinite(e.mean) else "undefined",
+        )
+
+    def span(key: str, unit: str, fmt: str = "{:.4g}") -> str:
+        low, high = data[key]["min"], data[key]["max"]
+        return "-" if low is None else f"{fmt.format(low)} to {fmt.format(high)} {unit}"
+
+    missing = data["not_converged"]
+    lines = [
+        "error: |P (F_flexible - F_straight)| / |D_ref| per node, P normal to the chord; over the converged "
+        "instants; phase from the sign of "
+        + ("dl_t" if orbit.reel_speed_source.startswith("x_") else "the chord's stretching rate"),
+        f"tension at the upper node {span('tension_upper', 'N')} (lambda |q_u - q_l|; the template's "
+        f"{orbit.template_value} is not used); at the lower node {span('tension_lower', 'N')}",
+        f"sag {span('sag', 'm')}; length L_t {span('length', 'm', '{:.6g}')}; largest estimated error of the shape "
+        + ("-" if data["estimate_max"] is None else f"{data['estimate_max']:.1e}"),
+        "awebox's tension leaves the upper node's share of the tether's loads on the node: up to "
+        + ("-" if data["lumped_share_max"] is None else f"{data['lumped_share_max']:.2%}")
+        + " of the tension along the chord",
+    ]
+    if missing["count"]:
+        lines.append(
+            f"NOT CONVERGED at {missing['count']} of {data['instants']} instants (first t = "
+            f"{missing['first_time']:.6g} s), left out of the largest and the mean"
+        )
+    t.caption = "\n".join(lines)
+    t.caption_justify = "left"
+    console.print(t)
+    console.print()
+
+
 def reference_warnings(run: TrajectoryRun, console: Any) -> None:
     """One line per segment whose reference missed its tolerance at some instants."""
     for a in run.analyses:
@@ -314,9 +424,15 @@ def present(run: TrajectoryRun, companion: str | None, as_json: bool) -> None:
             from .quadrature_report import orbit_json
 
             payload["quadratures"] = {name: orbit_json(o) for name, o in run.orbits.items()}
+        if run.flexible is not None:
+            for entry in payload["segments"]:
+                if entry["segment"] == run.flexible.segment.name:
+                    entry["flexible"] = flexible_orbit_json(run.flexible, traj.time)
         emit_json({**payload, "warnings": run.warnings})
     else:
         trajectory_tables(traj, analyses, make_console())
+        if run.flexible is not None:
+            flexible_orbit_table(run.flexible, traj.time, make_console())
         awebox_audit_tables(run.audit, make_console())
         if run.orbits:
             from .quadrature_report import orbit_table

@@ -16,7 +16,23 @@ The export is a CSV file with one row per instant and one column per scalar. Wha
 - ``outputs_aerodynamics_{dyn_pressure,alpha,airspeed}{kite}_0`` and
   ``outputs_aerodynamics_{ehat_chord,ehat_span}{kite}_{0,1,2}``: each kite's dynamic pressure
   [Pa], angle of attack [rad], airspeed [m/s] and body axes, which awebox's ``kite_only`` model
-  uses; read when all are present (``airspeed`` may be replaced by ``air_velocity``).
+  uses; read when all are present (``airspeed`` may be replaced by ``air_velocity``);
+- ``z_lambda{node}{parent}_0`` [N/m]: the multiplier of the tether ``{node}{parent}``'s length
+  constraint, read for every segment that has one (optional); ``x_dl_t_0`` [m/s]: the main
+  tether's reel-out speed (optional). The tension at the upper node is
+  ``lambda |q_u - q_l|`` [N] (:data:`TENSION_CONVENTION`).
+
+awebox's tension (awebox/awebox, commit 036222e8): the holonomic constraint of a segment is
+``c = 1/2 (|q_u - q_l|^2 - l^2)`` (``mdl/lagr_dyn_dir/holonomics.py``,
+``get_tether_length_constraint``), the Lagrangian ``L = T - V - lambda c``
+(``mdl/lagr_dyn_dir/lagr_dyn.py``, ``get_dynamics``), so the constraint pulls the upper node with
+``-lambda (q_u - q_l)``: a tension of magnitude ``lambda |q_u - q_l|`` (``mdl/dynamics.py``,
+``tether_stress_inequality``: ``tension = z['lambda' + str(n) + str(parent)] * seg_length`` with
+``seg_length = |q_node - q_parent|`` from ``mdl/aero/tether_dir/tether_aero.py``,
+``get_tether_segment_properties``; written to ``outputs_local_performance_tether_force{node}{parent}_0``).
+It is the axial force of the massless link of awebox's lumped model: the tether's mass (its
+kinetic and potential energy as a straight rod, half of its weight on each node) and its drag
+(the model's node forces) are lumped on the nodes, not in this tension.
 
 Segments: one per tethered node, from its parent (lower node) to it (upper node). Main tether:
 the segments from the ground and those between intermediate nodes; secondary tether: the
@@ -45,6 +61,12 @@ from .inputs import MAX_EXPORT_BYTES, read_input_text
 
 _POSITION = re.compile(r"^x_q(\d+)_([012])$")
 _OUTPUT = re.compile(r"^outputs_tether_aero_([a-z_]+?)_(upper|lower)(\d+)_([012])$")
+#: The column of a segment's multiplier (``{name}``: awebox's ``{node}{parent}``).
+MULTIPLIER_COLUMN = "z_lambda{name}_0"
+#: The main tether's reel-out speed ``dl_t`` [m/s].
+REEL_SPEED_COLUMN = "x_dl_t_0"
+#: How the tension at a segment's upper node follows from awebox's multiplier.
+TENSION_CONVENTION = "lambda |q_u - q_l| (awebox's tether_force output)"
 
 
 @dataclass(frozen=True)
@@ -95,6 +117,13 @@ class Trajectory:
     kite_aerodynamics : dict of int to KiteAerodynamics
         The aerodynamics outputs of each kite whose export holds all of them (see the module
         docstring); absent kites are missing.
+    multipliers : dict of int to ndarray, shape (T,)
+        awebox's multiplier ``lambda`` of each segment's length constraint (by upper node)
+        [N/m], for the segments whose ``z_lambda{node}{parent}_0`` column the export has.
+    tensions : dict of int to ndarray, shape (T,)
+        The tension at the upper node of those segments, ``lambda |q_u - q_l|`` [N].
+    reel_speed : ndarray, shape (T,), or None
+        The main tether's reel-out speed ``dl_t`` [m/s] (positive: reel-out), when exported.
     """
 
     path: str
@@ -104,6 +133,9 @@ class Trajectory:
     velocities: dict[int, NDArray[np.float64]]
     awebox_forces: dict[tuple[str, int], dict[str, NDArray[np.float64]]] = field(default_factory=dict)
     kite_aerodynamics: dict[int, KiteAerodynamics] = field(default_factory=dict)
+    multipliers: dict[int, NDArray[np.float64]] = field(default_factory=dict)
+    tensions: dict[int, NDArray[np.float64]] = field(default_factory=dict)
+    reel_speed: NDArray[np.float64] | None = None
 
     def states(self, segment: Segment) -> SegmentStates:
         """The segment's states at every instant, shape (T, 3) arrays."""
@@ -403,4 +435,16 @@ def read_awebox_csv(path: str | Path, companion: str | Path | None = None) -> Tr
         found = _kite_aerodynamics(source, header, body, kite)
         if found is not None:
             aerodynamics[kite] = found
-    return Trajectory(source, time, segments, positions, velocities, outputs, aerodynamics)
+    multipliers = {
+        s.node: _column(source, header, body, MULTIPLIER_COLUMN.format(name=s.name))
+        for s in segments
+        if MULTIPLIER_COLUMN.format(name=s.name) in header
+    }
+    tensions = {
+        node: lam * np.linalg.norm(positions[node] - positions[dict(pairs)[node]], axis=-1)
+        for node, lam in multipliers.items()
+    }
+    reel = _column(source, header, body, REEL_SPEED_COLUMN) if REEL_SPEED_COLUMN in header else None
+    return Trajectory(
+        source, time, segments, positions, velocities, outputs, aerodynamics, multipliers, tensions, reel
+    )

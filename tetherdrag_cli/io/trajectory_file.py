@@ -4,7 +4,8 @@ The layout (``docs/hdf5-format.md``): the attributes ``tetherdrag_version``, ``e
 ``template``, ``command_line``; ``/time`` (T,) [s]; for every segment
 ``/segments/<id>`` (attributes ``node``, ``parent``, ``kind``, ``diameter`` [m]) with
 ``results/<model>/{total,moment,upper,lower}`` (T, 3) [N, N m] and ``error/<quantity>`` (T,),
-``results/reference/{error_estimate,converged}`` and, with a sweep, ``sweep`` (:func:`write_sweep`).
+``results/reference/{error_estimate,converged}``, with a sweep, ``sweep`` (:func:`write_sweep`) and,
+for the main tether of a template with ``[tether]``, ``flexible`` (:func:`write_flexible`).
 
 The analyses are those of :func:`tetherdrag_cli.studies.trajectory.analyse_trajectory` (read by
 their attributes; this module imports nothing above io). The file is built in memory and written
@@ -60,8 +61,62 @@ def write_sweep(group: Any, analysis: Any) -> None:
         needed.create_dataset(f"{q}_extrapolated", data=np.asarray([a.extrapolated for a in answers]))
 
 
+#: ``/segments/<id>/flexible``'s per-instant datasets of shape (T,): dataset name, the
+#: :class:`~tetherdrag_cli.physics.flexible.FlexibleResult` field (or the orbit's), unit.
+FLEXIBLE_SCALARS = (
+    ("tension_upper", "tension_upper", "N"),
+    ("tension_lower", "tension_lower", "N"),
+    ("length", "length", "m"),
+    ("sag", "sag", "m"),
+    ("straight_error_upper", "straight_error_upper", "1"),
+    ("straight_error_lower", "straight_error_lower", "1"),
+    ("drag_scale", "drag_scale", "N"),
+    ("estimate", "estimate", "1"),
+)
+#: Its datasets of shape (T, 3) [N].
+FLEXIBLE_VECTORS = ("upper", "lower", "upper_perp", "lower_perp", "straight_upper", "straight_lower")
+
+
+def write_flexible(group: Any, orbit: Any) -> None:
+    """``/segments/<id>/flexible``: the flexible tether at every instant (docs/hdf5-format.md).
+
+    ``tension`` (T,) [N] the tension given at the upper node (from the export's multiplier);
+    ``reel_speed`` (T,) [m/s]; the :data:`FLEXIBLE_SCALARS` and :data:`FLEXIBLE_VECTORS` of the
+    shapes, NaN where a shape did not converge; ``straight_error`` (T,), the larger of the two
+    nodes'; ``lumped_share`` (T,); ``converged`` (T,) bool and ``reason`` (T,) text (empty where
+    converged). Attributes: ``tension_column``, ``tension_convention``, ``reel_speed_source``,
+    ``tolerance``, ``template_not_used`` and ``unit`` on every dataset.
+    """
+    r = orbit.result
+    g = group.create_group("flexible")
+    g.attrs["tension_column"] = orbit.column
+    g.attrs["tension_convention"] = "lambda |q_u - q_l| [N]"
+    g.attrs["reel_speed_source"] = orbit.reel_speed_source
+    g.attrs["tolerance"] = r.tolerance
+    g.attrs["template_not_used"] = orbit.template_value
+
+    def put(name: str, data: Any, unit: str) -> None:
+        g.create_dataset(name, data=np.asarray(data), compression="gzip")
+        g[name].attrs["unit"] = unit
+
+    put("tension", orbit.tension, "N")
+    put("reel_speed", orbit.reel_speed, "m/s")
+    for name, attribute, unit in FLEXIBLE_SCALARS:
+        put(name, getattr(r, attribute), unit)
+    put("straight_error", r.straight_error, "1")
+    put("lumped_share", orbit.lumped_share, "1")
+    for name in FLEXIBLE_VECTORS:
+        put(name, getattr(r, name), "N")
+    g.create_dataset("converged", data=np.asarray(r.converged, dtype=bool))
+    g.create_dataset("reason", data=[printable(x) for x in r.reason], dtype=h5py.string_dtype())
+
+
 def trajectory_image(
-    trajectory: Trajectory, template: str, analyses: Sequence[Any], command_line: str
+    trajectory: Trajectory,
+    template: str,
+    analyses: Sequence[Any],
+    command_line: str,
+    flexible: Any = None,
 ) -> io.BytesIO:
     """The result file, built in memory (its size grows with the instants, not with N_E).
 
@@ -75,6 +130,9 @@ def trajectory_image(
         One per segment.
     command_line : str
         The command that wrote the file, stored as an attribute.
+    flexible : FlexibleOrbit, optional
+        The flexible main tether (:func:`tetherdrag_cli.studies.trajectory.analyse_flexible`),
+        written into its segment's group.
     """
     image = io.BytesIO()
     with h5py.File(image, "w") as f:
@@ -107,6 +165,8 @@ def trajectory_image(
             results["reference"].create_dataset("error_estimate", data=ev.reference.error_estimate)
             results["reference"].create_dataset("converged", data=np.asarray(ev.reference.converged))
             write_sweep(g, a)
+            if flexible is not None and flexible.segment.name == a.segment.name:
+                write_flexible(g, flexible)
     return image
 
 
@@ -118,6 +178,7 @@ def write_trajectory_results(
     command_line: str,
     transaction: Transaction | None = None,
     option: str = "--out",
+    flexible: Any = None,
 ) -> None:
     """Write the result file to ``path`` atomically (:mod:`tetherdrag_cli.io.outputs`).
 
@@ -128,13 +189,14 @@ def write_trajectory_results(
     Raises
     ------
     InputError
-        When the file cannot be written (a full disk included), naming ``option``.
+        When the file cannot be written (a full disk included), naming ``option``. ``flexible`` as
+    in :func:`trajectory_image`.
     """
-    image = trajectory_image(trajectory, template, analyses, command_line)
+    image = trajectory_image(trajectory, template, analyses, command_line, flexible)
     with contextlib.ExitStack() as stack:
         tx = transaction if transaction is not None else stack.enter_context(Transaction())
         with tx.file(path, "wb", option) as handle:
             handle.write(image.getbuffer())
 
 
-__all__ = ["trajectory_image", "write_sweep", "write_trajectory_results"]
+__all__ = ["trajectory_image", "write_flexible", "write_sweep", "write_trajectory_results"]

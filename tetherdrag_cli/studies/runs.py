@@ -16,13 +16,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ..io.awebox_csv import Trajectory, read_awebox_csv
 from ..io.case import Case, load_case_file
 from ..physics.plausibility import input_warnings
 from .audit import TrajectoryAudit, audit_trajectory
 from .convergence import Convergence, Progress, convergence_case
 from .quadratures import COMPARISON_ELEMENTS, OrbitQuadratures, orbit_quadratures
-from .trajectory import SegmentAnalysis, analyse_trajectory
+from .trajectory import FlexibleOrbit, SegmentAnalysis, analyse_flexible, analyse_trajectory, require_tension
 
 
 def convergence_cases(
@@ -98,12 +100,21 @@ def load_trajectory(
     -------
     (Trajectory, Case, str or None)
         The trajectory, the template and the companion file read (``None`` if none).
+
+    Raises
+    ------
+    InputError
+        Besides the readers' errors: a template with ``[tether]`` on an export without the main
+        tether's multiplier, or with a slack tether
+        (:func:`~tetherdrag_cli.studies.trajectory.require_tension`), before any computation.
     """
     case = load_case_file(template, require_segment=False)
     if quadrature is not None:
         case = dataclasses.replace(case, quadrature=quadrature)
     companion = companion_path(export, awebox_outputs)
-    return read_awebox_csv(export, companion), case, companion
+    trajectory = read_awebox_csv(export, companion)
+    require_tension(trajectory, case)
+    return trajectory, case, companion
 
 
 @dataclass(frozen=True)
@@ -126,6 +137,9 @@ class TrajectoryRun:
         orbit (``"segment ID: ..."``).
     audit : TrajectoryAudit
         awebox's own tether models of the export, reproduced and judged.
+    flexible : FlexibleOrbit or None
+        With ``[tether]`` in the template: the flexible main tether at every instant
+        (:func:`~tetherdrag_cli.studies.trajectory.analyse_flexible`).
     """
 
     trajectory: Trajectory
@@ -134,6 +148,7 @@ class TrajectoryRun:
     orbits: dict[str, OrbitQuadratures]
     warnings: list[str]
     audit: TrajectoryAudit
+    flexible: FlexibleOrbit | None = None
 
 
 def run_trajectory(
@@ -146,7 +161,8 @@ def run_trajectory(
     quantities: Sequence[str] = (),
     quadratures: Sequence[str] = (),
 ) -> TrajectoryRun:
-    """Analyse every segment, compare ``quadratures`` when more than one, audit awebox's models.
+    """Analyse every segment, compare ``quadratures`` when more than one, audit awebox's models,
+    and with ``[tether]`` solve the flexible main tether at every instant.
 
     ``elements``, ``rule``, ``sweep``, ``tolerances`` and ``quantities`` as in
     :func:`~tetherdrag_cli.studies.trajectory.analyse_trajectory`; ``quadratures``: the rules
@@ -177,7 +193,15 @@ def run_trajectory(
     ]
     refs = [a.evaluation.reference.load for a in analyses if a.evaluation.reference is not None]
     audit = audit_trajectory(trajectory, case, refs if len(refs) == len(analyses) else None)
-    return TrajectoryRun(trajectory, case, analyses, orbits, warnings, audit)
+    flexible = analyse_flexible(trajectory, case)
+    if flexible is not None and not flexible.converged.all():
+        missed = np.flatnonzero(~flexible.converged)
+        warnings.append(
+            f"segment {flexible.segment.name}: the flexible tether did not converge at {missed.size} of "
+            f"{len(trajectory.time)} instants (first t = {trajectory.time[missed[0]]:.6g} s: "
+            f"{flexible.result.reason[int(missed[0])] or 'no reason given'}); left out of its largest and mean errors"
+        )
+    return TrajectoryRun(trajectory, case, analyses, orbits, warnings, audit, flexible)
 
 
 __all__ = [

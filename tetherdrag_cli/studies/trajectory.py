@@ -3,6 +3,11 @@
 The API behind ``tetherdrag trajectory``: pure computation on a
 :class:`~tetherdrag_cli.io.awebox_csv.Trajectory` and a template :class:`~tetherdrag_cli.io.case.Case`
 (wind, air, drag, models). No printing, no files.
+
+With ``[tether]`` in the template, :func:`analyse_flexible` solves the flexible main tether (the
+segment from the ground station) at every instant, pulled at its upper node with the tension of
+the export (awebox's multiplier, ``lambda |q_u - q_l|``), and reports its straight-segment error
+along the cycle (:class:`FlexibleOrbit`).
 """
 
 from __future__ import annotations
@@ -15,9 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FrameUndefinedError, InputError
-from ..io.awebox_csv import Segment, Trajectory
+from ..io.awebox_csv import MULTIPLIER_COLUMN, REEL_SPEED_COLUMN, TENSION_CONVENTION, Segment, Trajectory
 from ..io.case import Case
 from ..physics.finite import require_finite_evaluation
+from ..physics.flexible import DEFAULT_SHAPE_RTOL, FlexibleResult, solve_shapes
 from ..physics.models import (
     MODEL_NAMES,
     QUANTITIES,
@@ -29,6 +35,7 @@ from ..physics.models import (
 from ..physics.plausibility import find_unrepresentable
 from ..physics.reference import DEFAULT_RTOL
 from ..physics.segment import SegmentStates
+from ..physics.tether import OMEGA_TOLERANCE, omega_mismatch
 from .asymptotics import predict_order
 from .convergence import BRUTE_FORCE_WORK as BRUTE_WORK
 from .convergence import NEEDED_QUANTITIES, check_below, first_below
@@ -414,13 +421,247 @@ def analyse_trajectory(
     ]
 
 
+#: Reel-out speeds within this of zero are a turning point of the cycle, not a phase [m/s].
+PHASE_DEAD_BAND = 1e-6
+#: The straight-segment errors of :class:`FlexibleOrbit` (``max``: the larger of the two nodes').
+FLEXIBLE_QUANTITIES = ("upper", "lower", "max")
+
+
+def reel_phase(speed: float) -> str:
+    """``"reel-out"`` (``dl_t > 0``), ``"reel-in"`` (``dl_t < 0``) or ``"turning"`` (within
+    :data:`PHASE_DEAD_BAND` of zero) for a reel-out speed [m/s]."""
+    if speed > PHASE_DEAD_BAND:
+        return "reel-out"
+    if speed < -PHASE_DEAD_BAND:
+        return "reel-in"
+    return "turning"
+
+
+@dataclass(frozen=True)
+class FlexibleExtreme:
+    """The largest straight-segment error along the cycle, over the converged instants.
+
+    Parameters
+    ----------
+    max : float
+        Largest error [-]; NaN when no instant gives one.
+    time_of_max : float
+        Its instant [s] (NaN without one).
+    phase : str
+        :func:`reel_phase` there ('' without one).
+    mean : float
+        Time-weighted mean over the converged instants (trapezoidal weights of the whole grid,
+        renormalised over them) [-].
+    """
+
+    max: float
+    time_of_max: float
+    phase: str
+    mean: float
+
+
+@dataclass(frozen=True)
+class FlexibleOrbit:
+    """The flexible main tether at every instant of a trajectory, against its straight segment.
+
+    Parameters
+    ----------
+    segment : Segment
+        The main tether (lower node the ground station).
+    column : str
+        The export's multiplier column the tension comes from (``z_lambda10_0``).
+    tension : ndarray, shape (T,)
+        Tension at the upper node given to the solver, ``lambda |q_u - q_l|`` [N].
+    reel_speed : ndarray, shape (T,)
+        ``dl_t`` [m/s] (the export's ``x_dl_t_0``, else the chord's stretching rate
+        ``(dq_u - dq_l) . c``).
+    reel_speed_source : str
+        Which of the two.
+    result : FlexibleResult
+        The shapes, from one vectorised :func:`~tetherdrag_cli.physics.flexible.solve_shapes`.
+    extremes : dict of str to FlexibleExtreme
+        Per :data:`FLEXIBLE_QUANTITIES`.
+    lumped_share : ndarray, shape (T,)
+        ``|F_straight,u . c| / T``: the chord component of the upper node's share of the loads,
+        relative to the tension; how far awebox's tension (which leaves that share on the node)
+        may be from the tension at the tether's upper end [-].
+    template_value : str
+        The template's own ``tension``/``length``, which the export's tension replaces.
+    """
+
+    segment: Segment
+    column: str
+    tension: NDArray[np.float64]
+    reel_speed: NDArray[np.float64]
+    reel_speed_source: str
+    result: FlexibleResult
+    extremes: dict[str, FlexibleExtreme]
+    lumped_share: NDArray[np.float64]
+    template_value: str
+
+    @property
+    def converged(self) -> NDArray[np.bool_]:
+        """Whether each instant's shape converged, shape (T,)."""
+        return self.result.converged
+
+    def errors(self, quantity: str) -> NDArray[np.float64]:
+        """The straight-segment error of ``quantity`` ('upper', 'lower', 'max') per instant [-]."""
+        return straight_errors(self.result)[quantity]
+
+
+def straight_errors(result: FlexibleResult) -> dict[str, NDArray[np.float64]]:
+    """The straight-segment errors of :data:`FLEXIBLE_QUANTITIES` per state [-]."""
+    return {
+        "upper": result.straight_error_upper,
+        "lower": result.straight_error_lower,
+        "max": result.straight_error,
+    }
+
+
+def main_tether(trajectory: Trajectory) -> Segment:
+    """The segment whose lower node is the ground station (awebox's node 1, parent 0).
+
+    Raises
+    ------
+    InputError
+        When the export has none, or more than one.
+    """
+    found = [s for s in trajectory.segments if s.parent == 0]
+    if len(found) != 1:
+        raise InputError(
+            trajectory.path,
+            "column x_q{node}0_0",
+            f"{len(found)} segments start at the ground station; the flexible main tether needs exactly one",
+        )
+    return found[0]
+
+
+def require_tension(trajectory: Trajectory, case: Case) -> Segment | None:
+    """The main tether when the template has ``[tether]`` and the export its multiplier.
+
+    Refuses, in one line naming the export's column, an export without the multiplier of the
+    main tether or with a tension that is not positive at some instant (a slack tether); returns
+    ``None`` without ``[tether]``.
+    """
+    if case.tether is None:
+        return None
+    segment = main_tether(trajectory)
+    column = MULTIPLIER_COLUMN.format(name=segment.name)
+    if segment.node not in trajectory.tensions:
+        raise InputError(
+            trajectory.path,
+            f"column {column}",
+            f"missing: the template {case.path} has [tether], whose tension at the upper node comes "
+            f"from awebox's multiplier ({TENSION_CONVENTION})",
+        )
+    tension = trajectory.tensions[segment.node]
+    slack = np.flatnonzero(~(tension > 0.0))
+    if slack.size:
+        i = int(slack[0])
+        raise InputError(
+            trajectory.path,
+            f"column {column}, row {i + 2}",
+            f"the tether is slack there (tension {TENSION_CONVENTION} = {tension[i]:g} N): "
+            "the flexible tether needs a positive tension",
+        )
+    omega = case.tether.angular_velocity
+    if omega is not None:
+        states = trajectory.states(segment)
+        mismatch = omega_mismatch(states, np.broadcast_to(np.asarray(omega, dtype=float), (len(states), 3)))
+        bad = np.flatnonzero(mismatch > OMEGA_TOLERANCE)
+        if bad.size:
+            raise InputError(
+                case.path,
+                "[tether] angular_velocity",
+                f"its part normal to the chord differs from the chord's rotation by {mismatch[bad[0]]:.3g} "
+                f"at row {int(bad[0]) + 2} of {trajectory.path} (a trajectory's chord turns; leave it out "
+                "to use the chord's own rotation at every instant)",
+            )
+    return segment
+
+
+def _extreme(
+    values: NDArray[np.float64],
+    converged: NDArray[np.bool_],
+    time: NDArray[np.float64],
+    reel_speed: NDArray[np.float64],
+) -> FlexibleExtreme:
+    """Largest value and mean over the converged instants with a finite value."""
+    usable = converged & np.isfinite(values)
+    if not usable.any():
+        return FlexibleExtreme(math.nan, math.nan, "", math.nan)
+    i = int(np.argmax(np.where(usable, values, -np.inf)))
+    weights = np.zeros(len(time))
+    if len(time) > 1:
+        steps = np.diff(time)
+        weights[:-1] += steps / 2.0
+        weights[1:] += steps / 2.0
+    else:
+        weights[:] = 1.0
+    w = np.where(usable, weights, 0.0)
+    mean = float(np.sum(w * np.where(usable, values, 0.0)) / np.sum(w)) if np.sum(w) > 0 else math.nan
+    return FlexibleExtreme(float(values[i]), float(time[i]), reel_phase(float(reel_speed[i])), mean)
+
+
+def analyse_flexible(
+    trajectory: Trajectory, case: Case, rtol: float = DEFAULT_SHAPE_RTOL
+) -> FlexibleOrbit | None:
+    """The flexible main tether at every instant (:class:`FlexibleOrbit`); ``None`` without
+    ``[tether]`` in the template.
+
+    The tension at the upper node is the export's (:func:`require_tension`); the template's
+    ``tension`` or ``length`` is not used. All instants are solved in one vectorised call of
+    :func:`~tetherdrag_cli.physics.flexible.solve_shapes`; instants whose shape did not converge
+    are left out of the largest and mean errors.
+    """
+    segment = require_tension(trajectory, case)
+    if segment is None or case.tether is None:
+        return None
+    spec = case.tether
+    states = trajectory.states(segment)
+    tension = trajectory.tensions[segment.node]
+    result = solve_shapes(states, case.environment, spec, case.epsilon, tension=tension, rtol=rtol)
+    if trajectory.reel_speed is not None:
+        reel, source = trajectory.reel_speed, REEL_SPEED_COLUMN
+    else:
+        chord = states.axis / states.length[:, None]
+        dv = states.upper_velocity - states.lower_velocity
+        reel, source = np.einsum("tk,tk->t", dv, chord), "(dq_u - dq_l) . c"
+    extremes = {
+        q: _extreme(values, result.converged, trajectory.time, reel)
+        for q, values in straight_errors(result).items()
+    }
+    chord = states.axis / states.length[:, None]
+    share = np.abs(np.einsum("tk,tk->t", result.straight_upper, chord)) / tension
+    given = f"tension = {spec.tension:g} N" if spec.tension is not None else f"length = {spec.length:g} m"
+    return FlexibleOrbit(
+        segment,
+        MULTIPLIER_COLUMN.format(name=segment.name),
+        tension,
+        np.asarray(reel, dtype=float),
+        source,
+        result,
+        extremes,
+        share,
+        given,
+    )
+
+
 __all__ = [
+    "FLEXIBLE_QUANTITIES",
+    "FlexibleExtreme",
+    "FlexibleOrbit",
     "MODEL_NAMES",
     "OrbitError",
     "SegmentAnalysis",
     "SweepAnswer",
+    "analyse_flexible",
     "analyse_segment",
     "analyse_trajectory",
+    "main_tether",
+    "reel_phase",
+    "require_tension",
+    "straight_errors",
     "cycle_mean",
     "drag_power",
     "elements_needed",
