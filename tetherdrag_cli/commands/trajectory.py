@@ -99,7 +99,7 @@ def trajectory(
     from ..io.trajectory_file import write_trajectory_results
     from ..studies.convergence import NEEDED_QUANTITIES
     from ..studies.runs import load_trajectory, run_trajectory
-    from ..studies.trajectory import DEFAULT_TOLERANCES
+    from ..studies.trajectory import DEFAULT_TOLERANCES, main_tether
     from .console import make_console, say
     from .trajectory_report import present, reference_warnings
 
@@ -120,7 +120,12 @@ def trajectory(
 
         figures = [
             ("--plot-dir", check_output(p, "--plot-dir", figure=True))
-            for p in figure_paths([s.name for s in traj.segments], plot_dir, sweep=bool(ns))
+            for p in figure_paths(
+                [s.name for s in traj.segments],
+                plot_dir,
+                sweep=bool(ns),
+                flexible=main_tether(traj).name if case.tether is not None else None,
+            )
         ]
     inputs = [("EXPORT", export), ("--case", template), ("--awebox-outputs", companion)]
     refuse_aliases([("--out", out), *figures], [*inputs, *case_inputs("--case", [case])])
@@ -138,7 +143,7 @@ def trajectory(
         if plot_dir:
             from ..figures.trajectory import write_figures
 
-            write_figures(traj, run.analyses, plot_dir, transaction=tx)
+            write_figures(traj, run.analyses, plot_dir, transaction=tx, flexible=run.flexible)
         present(run, companion, as_json)
     if out:
         say(err, f"wrote {out}")

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..io.awebox_csv import Trajectory
 from ..io.outputs import Transaction, atomic_file
-from ..studies.trajectory import ORBIT_QUANTITIES, SegmentAnalysis
+from ..studies.trajectory import ORBIT_QUANTITIES, FlexibleOrbit, SegmentAnalysis
 from . import as_plain_text, matplotlib_defaults
 
 #: Colours and line styles of the models, the same in every figure.
@@ -274,19 +274,106 @@ def orbit_figure(
     return fig
 
 
+def _shade_reel_in(ax: Any, time: Any, reel_speed: Any) -> None:
+    """Shade the reel-in intervals (``dl_t < 0``) of a time axis, light grey."""
+    reel_in = np.asarray(reel_speed) < 0.0
+    start = None
+    for i, flag in enumerate(reel_in):
+        if flag and start is None:
+            start = i
+        if start is not None and (not flag or i == len(reel_in) - 1):
+            end = i if flag else i - 1
+            ax.axvspan(time[start], time[end], color="0.92", lw=0, zorder=0)
+            start = None
+
+
+def flexible_figure(trajectory: Trajectory, orbit: FlexibleOrbit, width: float = 7.0) -> Any:
+    """The flexible main tether over the cycle: its straight-segment error at both nodes (log
+    scale, the largest marked) above, the tension at both ends and the sag below; reel-in shaded,
+    instants that did not converge marked on the time axis. ``width`` [inch]."""
+    fig = _figure(width, width * 0.78)
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
+    time, r = trajectory.time, orbit.result
+    for ax in (top, bottom):
+        _shade_reel_in(ax, time, orbit.reel_speed)
+        ax.grid(True, which="major", color="0.85", lw=0.5)
+    styles = {"upper": ("tab:red", "-", "upper node"), "lower": ("tab:blue", "--", "lower node")}
+    for q, (colour, ls, label) in styles.items():
+        e = orbit.errors(q)
+        top.semilogy(
+            time, np.where(e > 0, e, np.nan), color=colour, ls=ls, lw=1.3, label=label, gid=f"error:{q}"
+        )
+    worst = orbit.extremes["max"]
+    if np.isfinite(worst.max):
+        top.plot([worst.time_of_max], [worst.max], "ko", ms=4, gid="largest")
+        top.annotate(
+            f"largest {worst.max:.2e}\nt = {worst.time_of_max:.3g} s, {worst.phase}",
+            (worst.time_of_max, worst.max),
+            xytext=(6, -4),
+            textcoords="offset points",
+            fontsize=7,
+            va="top",
+        )
+    missed = ~orbit.converged
+    if missed.any():
+        top.plot(
+            time[missed],
+            np.full(int(missed.sum()), top.get_ylim()[0]),
+            "x",
+            color="0.3",
+            ms=5,
+            clip_on=False,
+            label="not converged",
+            gid="not-converged",
+        )
+    top.set_ylabel("straight-segment error [-]")
+    top.plot([], [], color="0.92", lw=6, label="reel-in")
+    top.legend(fontsize=7, loc="best", frameon=False)
+    bottom.plot(time, orbit.tension / 1e3, color="black", lw=1.3, label="upper node (export)", gid="tension")
+    bottom.plot(
+        time, r.tension_lower / 1e3, color="0.5", ls=":", lw=1.2, label="lower node", gid="tension-lower"
+    )
+    bottom.set_ylabel("tension [kN]")
+    bottom.set_xlabel("time [s]")
+    sag_axis = bottom.twinx()
+    sag_axis.plot(time, r.sag, color="tab:green", ls="-.", lw=1.0, label="sag", gid="sag")
+    sag_axis.set_ylabel("sag [m]", color="tab:green")
+    sag_axis.tick_params(axis="y", colors="tab:green")
+    lines = bottom.get_lines() + sag_axis.get_lines()
+    bottom.legend(lines, [ln.get_label() for ln in lines], fontsize=7, loc="best", frameon=False)
+    s = orbit.segment
+    top.set_title(
+        f"Flexible against straight tether, segment {s.name} (d = {s.diameter * 1e3:.3g} mm), "
+        f"tension from {orbit.column}",
+        fontsize=8 if width < 5 else 9,
+        loc="left",
+    )
+    return fig
+
+
 FIGURES = {"forces": forces_figure, "errors": errors_figure, "power": power_figure, "orbit": orbit_figure}
 #: Drawn only when the analysis holds a sweep.
 SWEEP_FIGURES = {"sweep": sweep_figure}
 
 
 def figure_paths(
-    names: list[str], directory: str | Path, fmt: str = "png", sweep: bool = False
+    names: list[str],
+    directory: str | Path,
+    fmt: str = "png",
+    sweep: bool = False,
+    flexible: str | None = None,
 ) -> list[Path]:
     """The files :func:`write_figures` writes for segments named ``names`` (with the sweep's
-    figures when ``sweep``), in its order."""
+    figures when ``sweep``, and ``segment-{flexible}-flexible`` for the segment named
+    ``flexible``), in its order."""
     out = Path(directory)
     keys = [*FIGURES, *(SWEEP_FIGURES if sweep else {})]
-    return [out / f"segment-{name}-{key}.{fmt}" for name in names for key in keys]
+    paths = []
+    for name in names:
+        paths += [out / f"segment-{name}-{key}.{fmt}" for key in keys]
+        if name == flexible:
+            paths.append(out / f"segment-{name}-flexible.{fmt}")
+    return paths
 
 
 def write_figures(
@@ -295,23 +382,33 @@ def write_figures(
     directory: str | Path,
     fmt: str = "png",
     transaction: Transaction | None = None,
+    flexible: FlexibleOrbit | None = None,
 ) -> list[Path]:
-    """Write every figure of every segment as ``DIR/segment-{name}-{figure}.{fmt}``.
+    """Write every figure of every segment as ``DIR/segment-{name}-{figure}.{fmt}``, and with
+    ``flexible`` its segment's :func:`flexible_figure` as ``segment-{name}-flexible.{fmt}``.
 
     Each file is written atomically (:mod:`tetherdrag_cli.io.outputs`); with ``transaction``,
     they are renamed into place when it commits, else each at once.
     """
     written = []
+
+    def save(path: Path, figure: Any) -> None:
+        figure = as_plain_text(figure)
+        if transaction is None:
+            with atomic_file(path, "wb", "--plot-dir") as handle:
+                figure.savefig(handle, format=fmt, dpi=130)
+        else:
+            with transaction.file(path, "wb", "--plot-dir") as handle:
+                figure.savefig(handle, format=fmt, dpi=130)
+        written.append(path)
+
     for analysis in analyses:
         figures = {**FIGURES, **(SWEEP_FIGURES if analysis.sweep else {})}
         for key, make in figures.items():
-            path = Path(directory) / f"segment-{analysis.segment.name}-{key}.{fmt}"
-            figure = as_plain_text(make(trajectory, analysis))
-            if transaction is None:
-                with atomic_file(path, "wb", "--plot-dir") as handle:
-                    figure.savefig(handle, format=fmt, dpi=130)
-            else:
-                with transaction.file(path, "wb", "--plot-dir") as handle:
-                    figure.savefig(handle, format=fmt, dpi=130)
-            written.append(path)
+            save(Path(directory) / f"segment-{analysis.segment.name}-{key}.{fmt}", make(trajectory, analysis))
+        if flexible is not None and flexible.segment.name == analysis.segment.name:
+            save(
+                Path(directory) / f"segment-{analysis.segment.name}-flexible.{fmt}",
+                flexible_figure(trajectory, flexible),
+            )
     return written
