@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FrameUndefinedError, InputError
-from ..io.awebox_csv import MULTIPLIER_COLUMN, REEL_SPEED_COLUMN, TENSION_CONVENTION, Segment, Trajectory
+from ..io.awebox_csv import MULTIPLIER_COLUMN, REEL_SPEED_COLUMN, Segment, Trajectory
 from ..io.case import Case
 from ..physics.finite import require_finite_evaluation
 from ..physics.flexible import DEFAULT_SHAPE_RTOL, FlexibleResult, solve_shapes
@@ -551,8 +551,8 @@ def require_tension(trajectory: Trajectory, case: Case) -> Segment | None:
         raise InputError(
             trajectory.path,
             f"column {column}",
-            f"missing: the template {case.path} has [tether], whose tension at the upper node comes "
-            f"from awebox's multiplier ({TENSION_CONVENTION})",
+            f"missing: the template {case.path} has [tether], and the tension at the upper node is this "
+            "multiplier times |q_u - q_l| (awebox's convention)",
         )
     tension = trajectory.tensions[segment.node]
     slack = np.flatnonzero(~(tension > 0.0))
@@ -561,7 +561,7 @@ def require_tension(trajectory: Trajectory, case: Case) -> Segment | None:
         raise InputError(
             trajectory.path,
             f"column {column}, row {i + 2}",
-            f"the tether is slack there (tension {TENSION_CONVENTION} = {tension[i]:g} N): "
+            f"the tether is slack there (tension lambda |q_u - q_l| = {tension[i]:g} N): "
             "the flexible tether needs a positive tension",
         )
     omega = case.tether.angular_velocity
