@@ -291,7 +291,11 @@ def flexible_figure(trajectory: Trajectory, orbit: FlexibleOrbit, width: float =
     """The flexible main tether over the cycle: its straight-segment error at both nodes (log
     scale, the largest marked) above, the tension at both ends and the sag below; reel-in shaded,
     instants that did not converge marked on the time axis. ``width`` [inch]."""
-    fig = _figure(width, width * 0.78)
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    small = width < 5.0
+    font = 6 if small else 7
+    fig = _figure(width, width * (0.95 if small else 0.78))
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=(3, 2))
     time, r = trajectory.time, orbit.result
     for ax in (top, bottom):
@@ -303,16 +307,23 @@ def flexible_figure(trajectory: Trajectory, orbit: FlexibleOrbit, width: float =
         top.semilogy(
             time, np.where(e > 0, e, np.nan), color=colour, ls=ls, lw=1.3, label=label, gid=f"error:{q}"
         )
+    # Labels at 1, 2 and 5 of each decade: the errors often span less than one.
+    top.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    top.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:.0e}"))
+    top.yaxis.set_minor_formatter(NullFormatter())
     worst = orbit.extremes["max"]
     if np.isfinite(worst.max):
         top.plot([worst.time_of_max], [worst.max], "ko", ms=4, gid="largest")
+        right = worst.time_of_max > 0.5 * (time[0] + time[-1])
         top.annotate(
             f"largest {worst.max:.2e}\nt = {worst.time_of_max:.3g} s, {worst.phase}",
             (worst.time_of_max, worst.max),
-            xytext=(6, -4),
+            xytext=(-6 if right else 6, -6),
             textcoords="offset points",
-            fontsize=7,
+            fontsize=font,
+            ha="right" if right else "left",
             va="top",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.75, "pad": 1.0},
         )
     missed = ~orbit.converged
     if missed.any():
@@ -326,27 +337,41 @@ def flexible_figure(trajectory: Trajectory, orbit: FlexibleOrbit, width: float =
             label="not converged",
             gid="not-converged",
         )
-    top.set_ylabel("straight-segment error [-]")
-    top.plot([], [], color="0.92", lw=6, label="reel-in")
-    top.legend(fontsize=7, loc="best", frameon=False)
-    bottom.plot(time, orbit.tension / 1e3, color="black", lw=1.3, label="upper node (export)", gid="tension")
-    bottom.plot(
-        time, r.tension_lower / 1e3, color="0.5", ls=":", lw=1.2, label="lower node", gid="tension-lower"
+    top.set_ylabel("straight-segment error [-]", fontsize=font + 1)
+    top.plot([], [], color="0.88", lw=6, label="reel-in")
+    top.legend(
+        fontsize=font, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=4, frameon=False, borderaxespad=0.2
     )
-    bottom.set_ylabel("tension [kN]")
-    bottom.set_xlabel("time [s]")
+    bottom.plot(
+        time, orbit.tension / 1e3, color="black", lw=1.3, label="tension, upper (export)", gid="tension"
+    )
+    bottom.plot(time, r.tension_lower / 1e3, color="0.5", ls=":", lw=1.2, label="lower", gid="tension-lower")
+    bottom.set_ylabel("tension [kN]", fontsize=font + 1)
+    bottom.set_xlabel("time [s]", fontsize=font + 1)
     sag_axis = bottom.twinx()
     sag_axis.plot(time, r.sag, color="tab:green", ls="-.", lw=1.0, label="sag", gid="sag")
-    sag_axis.set_ylabel("sag [m]", color="tab:green")
+    sag_axis.set_ylabel("sag [m]", color="tab:green", fontsize=font + 1)
     sag_axis.tick_params(axis="y", colors="tab:green")
     lines = bottom.get_lines() + sag_axis.get_lines()
-    bottom.legend(lines, [ln.get_label() for ln in lines], fontsize=7, loc="best", frameon=False)
+    bottom.legend(
+        lines,
+        [ln.get_label() for ln in lines],
+        fontsize=font,
+        loc="lower left",
+        bbox_to_anchor=(0.0, 1.0),
+        ncol=3,
+        frameon=False,
+        borderaxespad=0.2,
+    )
+    for ax in (top, bottom, sag_axis):
+        ax.tick_params(labelsize=font)
     s = orbit.segment
-    top.set_title(
-        f"Flexible against straight tether, segment {s.name} (d = {s.diameter * 1e3:.3g} mm), "
-        f"tension from {orbit.column}",
-        fontsize=8 if width < 5 else 9,
-        loc="left",
+    fig.suptitle(
+        f"Flexible against straight tether: segment {s.name}, d = {s.diameter * 1e3:.3g} mm,\n"
+        f"tension at the upper node from the export's {orbit.column}",
+        fontsize=font + 1,
+        x=0.02,
+        ha="left",
     )
     return fig
 
