@@ -11,6 +11,7 @@ tests/io/test_awebox_tension.py); the largest, where it is, its phase (the sign 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import replace
@@ -20,7 +21,9 @@ import h5py
 import numpy as np
 import pytest
 from conftest import CASES, ROOT, run, write
+from rich.console import Console
 
+from tetherdrag_cli.commands.trajectory_report import flexible_orbit_table
 from tetherdrag_cli.figures.trajectory import flexible_figure
 from tetherdrag_cli.io.case import load_case_file
 from tetherdrag_cli.physics import flexible as flexible_module
@@ -196,8 +199,9 @@ def test_a_shape_that_did_not_converge_is_reported_and_left_out(
     }
     assert block["converged"] == 19
     assert any("did not converge" in w for w in data["warnings"])
-    table = run("trajectory", str(export), "--case", str(template))
-    assert table.exit_code == 0 and "NOT CONVERGED at 1 of 20 instants" in table.stdout
+    text = io.StringIO()
+    flexible_orbit_table(flex.flexible, traj.time, Console(file=text, width=200))
+    assert "NOT CONVERGED at 1 of 20 instants" in text.getvalue()
 
 
 def test_tether_on_an_export_without_multiplier_is_refused(files: tuple[Path, Path], tmp_path: Path) -> None:

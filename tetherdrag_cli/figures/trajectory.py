@@ -307,8 +307,11 @@ def flexible_figure(trajectory: Trajectory, orbit: FlexibleOrbit, width: float =
         top.semilogy(
             time, np.where(e > 0, e, np.nan), color=colour, ls=ls, lw=1.3, label=label, gid=f"error:{q}"
         )
-    # Labels at 1, 2 and 5 of each decade: the errors often span less than one.
-    top.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+    # Labels at 1, 2 and 5 of each decade where the errors span less than two, else at each decade.
+    shown = np.concatenate([orbit.errors(q) for q in styles])
+    shown = shown[np.isfinite(shown) & (shown > 0)]
+    narrow = shown.size > 0 and shown.max() < 100.0 * shown.min()
+    top.yaxis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0) if narrow else (1.0,)))
     top.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:.0e}"))
     top.yaxis.set_minor_formatter(NullFormatter())
     worst = orbit.extremes["max"]
