@@ -117,6 +117,8 @@ def test_largest_error_where_and_phase(orbit) -> None:
         assert e.phase == ("reel-out" if dl_t[i] > 1e-6 else "reel-in" if dl_t[i] < -1e-6 else "turning")
         # All converged: the time-weighted mean is numpy's trapezoid over the cycle.
         assert e.mean == pytest.approx(np.trapezoid(values, time) / (time[-1] - time[0]), rel=1e-12)
+    worst = np.fmax(flex.result.straight_error_upper, flex.result.straight_error_lower)
+    assert flex.phase_max == {"reel-out": worst[dl_t > 1e-6].max(), "reel-in": worst[dl_t < -1e-6].max()}
 
 
 def _cli(files: tuple[Path, Path], tmp_path: Path, *extra: str):
@@ -142,6 +144,7 @@ def test_json_and_hdf5(files: tuple[Path, Path], tmp_path: Path, orbit) -> None:
     assert block["tension_upper"]["min"] == pytest.approx(expected["tension"].min(), rel=1e-13)
     assert block["tension_upper"]["max"] == pytest.approx(expected["tension"].max(), rel=1e-13)
     assert block["not_converged"] == {"count": 0, "first_time": None, "reasons": []}
+    assert block["max_by_phase"]["reel-in"] == pytest.approx(worst[expected["dl_t"] < 0].max(), rel=1e-12)
     assert block["instants"] == block["converged"] == len(expected["time"])
     assert block["sag"]["max"] == pytest.approx(float(np.max(errors.sag)), rel=1e-12)
     with h5py.File(out) as f:

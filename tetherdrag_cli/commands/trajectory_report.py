@@ -330,6 +330,7 @@ def flexible_orbit_json(orbit: Any, time: Any) -> dict[str, Any]:
             }
             for q, e in orbit.extremes.items()
         },
+        "max_by_phase": {phase: finite_or_none(v) for phase, v in orbit.phase_max.items()},
         "tension_upper": _range(orbit.tension, np.isfinite(orbit.tension)),
         "tension_lower": _range(r.tension_lower, ok),
         "sag": _range(r.sag, ok),
@@ -360,6 +361,10 @@ def flexible_orbit_table(orbit: Any, time: Any, console: Any) -> None:
     for col in ("straight-segment error", "largest", "at t [s]", "phase", "cycle mean"):
         t.add_column(col, justify="left" if col in ("straight-segment error", "phase") else "right")
     names = {"upper": "upper node", "lower": "lower node", "max": "either node"}
+    by_phase = "; ".join(
+        f"{phase} {v:.3e}" if math.isfinite(v) else f"{phase}: no instant"
+        for phase, v in orbit.phase_max.items()
+    )
     for q, e in orbit.extremes.items():
         defined = math.isfinite(e.max)
         t.add_row(
@@ -381,6 +386,7 @@ def flexible_orbit_table(orbit: Any, time: Any, console: Any) -> None:
         + ("dl_t" if orbit.reel_speed_source.startswith("x_") else "the chord's stretching rate"),
         f"tension at the upper node {span('tension_upper', 'N')} (lambda |q_u - q_l|; the template's "
         f"{orbit.template_value} is not used); at the lower node {span('tension_lower', 'N')}",
+        f"largest of either node by phase: {by_phase}",
         f"sag {span('sag', 'm')}; length L_t {span('length', 'm', '{:.6g}')}; largest estimated error of the shape "
         + ("-" if data["estimate_max"] is None else f"{data['estimate_max']:.1e}"),
         "awebox's tension leaves the upper node's share of the tether's loads on the node: up to "

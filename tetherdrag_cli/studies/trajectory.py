@@ -487,6 +487,9 @@ class FlexibleOrbit:
         may be from the tension at the tether's upper end [-].
     template_value : str
         The template's own ``tension``/``length``, which the export's tension replaces.
+    phase_max : dict of str to float
+        The largest straight-segment error of either node over the converged instants of each
+        phase ('reel-out', 'reel-in'; NaN where the phase has none) [-].
     """
 
     segment: Segment
@@ -498,6 +501,7 @@ class FlexibleOrbit:
     extremes: dict[str, FlexibleExtreme]
     lumped_share: NDArray[np.float64]
     template_value: str
+    phase_max: dict[str, float] = field(default_factory=dict)
 
     @property
     def converged(self) -> NDArray[np.bool_]:
@@ -634,6 +638,13 @@ def analyse_flexible(
     chord = states.axis / states.length[:, None]
     share = np.abs(np.einsum("tk,tk->t", result.straight_upper, chord)) / tension
     given = f"tension = {spec.tension:g} N" if spec.tension is not None else f"length = {spec.length:g} m"
+    phases = np.array([reel_phase(float(v)) for v in reel])
+    phase_max = {
+        phase: _extreme(
+            result.straight_error, result.converged & (phases == phase), trajectory.time, reel
+        ).max
+        for phase in ("reel-out", "reel-in")
+    }
     return FlexibleOrbit(
         segment,
         MULTIPLIER_COLUMN.format(name=segment.name),
@@ -644,6 +655,7 @@ def analyse_flexible(
         extremes,
         share,
         given,
+        phase_max,
     )
 
 
