@@ -432,13 +432,14 @@ def _ground_message(lowest: float) -> str:
 
 
 def _lowest(problem: Problem, it: Iterate) -> NDArray[np.float64]:
-    """The lowest height of each shape [m] (M,), on its samples at 2 steps per panel, and the
-    ground it must stay above: ``min(0, z_l, z_u)`` less ``1e-9`` of the chord."""
-    _, y = problem.samples(it.starts, it.length, 2)
+    """The lowest height of each shape [m] (M,), on its samples at one step per panel (the
+    result's own samples are checked again, finer)."""
+    _, y = problem.samples(it.starts, it.length, 1)
     return np.asarray(y[..., 2].min(axis=1))
 
 
 def _ground(problem: Problem) -> NDArray[np.float64]:
+    """The height a shape must stay above [m] (M,): ``min(0, z_l, z_u)`` less ``1e-9`` of the chord."""
     lower, upper = problem.load.lower_position[:, 2], problem.upper[:, 2]
     return np.asarray(np.minimum(0.0, np.minimum(lower, upper)) - 1e-9 * problem.position_scale)
 

@@ -12,8 +12,8 @@ two resolutions then agree by chance as often as by accuracy. The loads of
   ``|t x u_a|``; found as a sign change of its component along its largest value's direction).
 
 :func:`align_kinks` finds them on a solved shape (sign changes between the Runge-Kutta samples,
-refined by the Illinois variant of regula falsi, each value one Runge-Kutta step from the sample
-before it) and moves the nearest panel boundary of the state onto each; the panel starts there
+refined by cutting the bracket into parts, each value one Runge-Kutta step from the bracket's
+left end) and moves the nearest panel boundary of the state onto each; the panel starts there
 are the shape's values. The shape is then solved again on the new panels, and the kinks found
 again, so that they lie on boundaries to the accuracy of the shape.
 """
@@ -27,8 +27,10 @@ from numpy.typing import NDArray
 
 from .shooting import Iterate, Problem
 
-#: Regula-falsi iterations per kink.
-REFINEMENTS = 12
+#: Passes that cut the bracket of a zero along the shape, and the parts of each cut: the bracket
+#: shrinks to ``SUBDIVISIONS^-REFINEMENTS`` of a sample interval before the last secant.
+REFINEMENTS = 3
+SUBDIVISIONS = 16
 #: The component of ``t x u_a`` along the reference direction must be at least this part of its
 #: magnitude on both sides of a sign change for it to be a kink (not a turn of the cross product
 #: out of the plane, where ``|t x u_a|`` stays smooth).
@@ -97,34 +99,50 @@ def refine_roots(
     ``samples`` are ``(sigma (M, S), Y (M, S, 6))``, ``brackets`` the states and the samples
     ``k`` (the zero lies between ``k`` and ``k + 1``); ``function(sub, rows, sigma, y)`` gives the
     value (K,) at ``sigma`` (K,) and ``Y`` (K, 6) of the states ``rows`` (``sub`` their problem).
-    Illinois regula falsi, :data:`REFINEMENTS` steps, each value one Runge-Kutta step from the
-    bracket's left end. Returns ``sigma`` (K,) of the zeros.
+    :data:`REFINEMENTS` passes cut each bracket into :data:`SUBDIVISIONS` (every point one
+    Runge-Kutta step from the bracket's left end, all points of all brackets in one call) and
+    keep the part where the sign changes; the zero is then the secant's between its ends.
+    Returns ``sigma`` (K,) of the zeros.
     """
     sigma, y = samples
     state, sample = brackets
-    sub = problem.take(state)
     left, right = sigma[state, sample], sigma[state, sample + 1]
     y_left, length = y[state, sample], it.length[state]
-    g_left = function(sub, state, left, y_left)
-    g_right = function(sub, state, right, y[state, sample + 1])
-    point = left.copy()
+    g_left = function(problem.take(state), state, left, y_left)
+    g_right = function(problem.take(state), state, right, y[state, sample + 1])
+    parts = np.arange(1, SUBDIVISIONS) / SUBDIVISIONS
+    rows = np.repeat(state, parts.size)
+    sub = problem.take(rows)
     for _ in range(REFINEMENTS):
-        previous = point
-        with np.errstate(all="ignore"):
-            point = np.where(g_right != g_left, right - g_right * (right - left) / (g_right - g_left), left)
-        point = np.clip(point, left, right)
-        if np.all(np.abs(point - previous) <= 4e-16):
-            break
-        at = _advance(problem, state, left, y_left, length, point - left)
-        g = function(sub, state, point, at)
-        same = g * g_left > 0.0
-        # Illinois: halve the value kept at the end that stays
-        g_right = np.where(same, g_right * 0.5, g)
-        g_left = np.where(same, g, g_left * 0.5)
-        left = np.where(same, point, left)
-        y_left = np.where(same[:, None], at, y_left)
-        right = np.where(same, right, point)
-    return np.asarray(point)
+        width = right - left
+        at = (left[:, None] + width[:, None] * parts[None, :]).reshape(-1)
+        start = np.repeat(left, parts.size)
+        values = _advance(
+            problem,
+            rows,
+            start,
+            np.repeat(y_left, parts.size, axis=0),
+            np.repeat(length, parts.size),
+            at - start,
+        )
+        g = function(sub, rows, at, values).reshape(-1, parts.size)
+        points = at.reshape(-1, parts.size)
+        ys = values.reshape(-1, parts.size, 6)
+        # the last sub-point on the left's side of the sign change, and the first past it
+        same = g * g_left[:, None] > 0.0
+        count = same.sum(axis=1)  # same-sign points before the change (the values are in order)
+        k = np.arange(left.size)
+        moved = count > 0
+        new_left = np.where(moved, points[k, np.maximum(count - 1, 0)], left)
+        new_g_left = np.where(moved, g[k, np.maximum(count - 1, 0)], g_left)
+        new_y_left = np.where(moved[:, None], ys[k, np.maximum(count - 1, 0)], y_left)
+        has_right = count < parts.size
+        new_right = np.where(has_right, points[k, np.minimum(count, parts.size - 1)], right)
+        new_g_right = np.where(has_right, g[k, np.minimum(count, parts.size - 1)], g_right)
+        left, g_left, y_left, right, g_right = new_left, new_g_left, new_y_left, new_right, new_g_right
+    with np.errstate(all="ignore"):
+        point = np.where(g_right != g_left, left - g_left * (right - left) / (g_right - g_left), left)
+    return np.asarray(np.clip(point, left, right))
 
 
 def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:

@@ -42,6 +42,10 @@ MAX_NEWTON = 15
 RESIDUAL_TOLERANCE = 1e-13
 #: Relative forward-difference step of the Jacobian.
 DIFFERENCE_STEP = 1e-7
+#: Below this many points per load evaluation (states x panels x 8) a fresh Jacobian costs
+#: about what the nominal ends alone do (numpy's cost per call, not per point): then every
+#: iteration is a full Newton step, and the Jacobian is kept only for larger batches.
+FRESH_POINTS = 20_000
 #: Halvings of a Newton step before it is taken as it is.
 MAX_HALVINGS = 8
 
@@ -404,7 +408,8 @@ def _integrate_live(
 ) -> None:
     """The panels' ends of the states ``live`` into ``ends``, and a fresh Jacobian into ``kept``
     for those whose Jacobian is not valid (one call with the perturbed starts)."""
-    fresh = live[~kept.valid[live]]
+    small = live.size * it.starts.shape[1] * 8 <= FRESH_POINTS
+    fresh = live if small else live[~kept.valid[live]]
     if fresh.size:
         sub, current = problem.take(fresh), it.take(fresh)
         y, length, delta = _perturbed(sub, current)
