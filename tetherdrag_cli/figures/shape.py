@@ -189,11 +189,11 @@ def _draw_thresholds(ax: Axes, sweep: TensionSweep, fs: int) -> list[Any]:
             said = "not met in the range" if threshold.status == NOWHERE else "met over the whole range"
             ax.annotate(
                 f"{tolerance_text(threshold.tolerance)}: {said}",
-                (1.0, threshold.tolerance),
+                (0.0, threshold.tolerance),  # on the left, where a falling error is far from it
                 xycoords=("axes fraction", "data"),
-                xytext=(-3, 3),
+                xytext=(3, 3),
                 textcoords="offset points",
-                ha="right",
+                ha="left",
                 fontsize=fs - 1,
                 color="0.3",
             )
