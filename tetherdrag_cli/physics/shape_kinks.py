@@ -97,8 +97,9 @@ def refine_roots(
     """Zeros of ``function`` along the shapes, each bracketed by two neighbouring samples.
 
     ``samples`` are ``(sigma (M, S), Y (M, S, 6))``, ``brackets`` the states and the samples
-    ``k`` (the zero lies between ``k`` and ``k + 1``); ``function(sub, rows, sigma, y)`` gives the
-    value (K,) at ``sigma`` (K,) and ``Y`` (K, 6) of the states ``rows`` (``sub`` their problem).
+    ``k`` (the zero lies between ``k`` and ``k + 1``); ``function(sub, zeros, sigma, y)`` gives the
+    values at ``sigma`` (N,) and ``Y`` (N, 6) for the zeros ``zeros`` (N,) (indices into the
+    brackets; ``sub`` the problem of their states).
     :data:`REFINEMENTS` passes cut each bracket into :data:`SUBDIVISIONS` (every point one
     Runge-Kutta step from the bracket's left end, all points of all brackets in one call) and
     keep the part where the sign changes; the zero is then the secant's between its ends.
@@ -108,10 +109,12 @@ def refine_roots(
     state, sample = brackets
     left, right = sigma[state, sample], sigma[state, sample + 1]
     y_left, length = y[state, sample], it.length[state]
-    g_left = function(problem.take(state), state, left, y_left)
-    g_right = function(problem.take(state), state, right, y[state, sample + 1])
+    every = np.arange(state.size)
+    g_left = function(problem.take(state), every, left, y_left)
+    g_right = function(problem.take(state), every, right, y[state, sample + 1])
     parts = np.arange(1, SUBDIVISIONS) / SUBDIVISIONS
     rows = np.repeat(state, parts.size)
+    zeros = np.repeat(every, parts.size)
     sub = problem.take(rows)
     for _ in range(REFINEMENTS):
         width = right - left
@@ -125,7 +128,7 @@ def refine_roots(
             np.repeat(length, parts.size),
             at - start,
         )
-        g = function(sub, rows, at, values).reshape(-1, parts.size)
+        g = function(sub, zeros, at, values).reshape(-1, parts.size)
         points = at.reshape(-1, parts.size)
         ys = values.reshape(-1, parts.size, 6)
         # the last sub-point on the left's side of the sign change, and the first past it
@@ -156,10 +159,10 @@ def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.in
         return state, np.zeros(0)
 
     def kink(
-        sub: Problem, rows: NDArray[np.intp], at: NDArray[np.float64], y_at: NDArray[np.float64]
+        sub: Problem, zeros: NDArray[np.intp], at: NDArray[np.float64], y_at: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        found = _values(sub, at[:, None], y_at[:, None, :], direction[rows])[0][:, 0]
-        return np.asarray(np.take_along_axis(found, column[:, None], axis=1)[:, 0])
+        found = _values(sub, at[:, None], y_at[:, None, :], direction[state[zeros]])[0][:, 0]
+        return np.asarray(np.take_along_axis(found, column[zeros][:, None], axis=1)[:, 0])
 
     return state, refine_roots(problem, it, (sigma, y), (state, sample), kink)
 
@@ -223,9 +226,8 @@ def largest_distance(
         c = unit[rows].reshape(shape)
         return np.asarray(relative - np.sum(relative * c, axis=-1, keepdims=True) * c)
 
-    def slope(
-        sub: Problem, rows: NDArray[np.intp], at: NDArray[np.float64], y_at: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
+    def slope(rows: NDArray[np.intp], y_at: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``d . T`` (the sign of ``d . t``) at ``Y`` (K, 6) of the states ``rows``."""
         return np.asarray(np.sum(offset(rows, y_at[:, :3]) * y_at[:, 3:], axis=-1))
 
     everyone = np.arange(sigma.shape[0])
@@ -234,12 +236,22 @@ def largest_distance(
     result = distance[everyone, best]
     for k in (best - 1, best):
         rows = everyone[(k >= 0) & (k + 1 < sigma.shape[1])]
-        left = slope(problem, rows, sigma[rows, k[rows]], y[rows, k[rows]])
-        right = slope(problem, rows, sigma[rows, k[rows] + 1], y[rows, k[rows] + 1])
+        left = slope(rows, y[rows, k[rows]])
+        right = slope(rows, y[rows, k[rows] + 1])
         rows = rows[left * right < 0.0]
         if rows.size == 0:
             continue
-        at = refine_roots(problem, it, (sigma, y), (rows, k[rows]), slope)
+
+        def at_zeros(
+            sub: Problem,
+            zeros: NDArray[np.intp],
+            at: NDArray[np.float64],
+            y_at: NDArray[np.float64],
+            rows: NDArray[np.intp] = rows,
+        ) -> NDArray[np.float64]:
+            return slope(rows[zeros], y_at)
+
+        at = refine_roots(problem, it, (sigma, y), (rows, k[rows]), at_zeros)
         start = sigma[rows, k[rows]]
         values = _advance(problem, rows, start, y[rows, k[rows]], it.length[rows], at - start)
         result[rows] = np.fmax(result[rows], np.linalg.norm(offset(rows, values[:, :3]), axis=-1))
