@@ -153,6 +153,7 @@ def convergence(
     from .console import make_console, stderr_is_terminal
     from .convergence_report import LazyProgress, convergence_json, present, reference_warnings
     from .quadrature_report import run_comparison
+    from .report import flexible_warnings
 
     if elements is not None and sweep is not None:
         raise InputFailure("--elements: give the sweep once, with --sweep (--elements LIST is deprecated)")
@@ -184,7 +185,12 @@ def convergence(
         _require_plottable(results)
     reference_warnings(results, make_console(stderr=True))
     # Implausible input; Reynolds numbers of N_E = 1 ('split'), the largest N_E and the reference.
-    warnings = [case_warnings(case, max(ns), models=("split", "multi")) for case, _ in results]
+    # A flexible tether's shape that did not converge ([tether]): no floor, a warning.
+    warnings = [
+        case_warnings(case, max(ns), models=("split", "multi"))
+        + (flexible_warnings(c.straight.shape) if c.straight is not None else [])
+        for case, c in results
+    ]
     for (case, _), messages in zip(results, warnings, strict=True):
         print_warnings(case.path, messages)
     # Every file goes to a temporary file first; all are renamed into place after the output

@@ -14,6 +14,8 @@ from .options import emit_json
 if TYPE_CHECKING:
     from ..io.case import Case
     from ..studies.convergence import Convergence, Progress
+    from ..studies.elements_needed import ElementsNeeded
+    from ..studies.straight_floor import StraightFloor
 
 #: The sweep must take longer than this before a progress bar appears [s].
 PROGRESS_DELAY = 0.5
@@ -66,22 +68,12 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
                 "status": str(s.status[i]),
             }
         )
-    needed = {
-        tolerance_key(e.tolerance): {
-            "n_elements": e.n_elements,
-            "exact": e.exact,
-            "extrapolated": e.extrapolated,
-            "quantity": e.quantity,
-            "predicted": e.predicted,
-            "predicted_range": list(e.predicted_range) if e.predicted_range is not None else None,
-            "error": _num(e.error) if e.error is not None else None,
-            "exceeded_again_at": e.exceeded_again_at,
-            "stays_below_from": e.stays_below_from,
-            "checked": e.checked,
-            "note": e.note,
-        }
-        for e in c.needed
-    }
+    needed = {tolerance_key(e.tolerance): _needed_json(e) for e in c.needed}
+    if c.straight is not None:
+        for e in c.needed:
+            needed[tolerance_key(e.tolerance)].update(
+                below_straight_floor=c.straight.below_floor(e), straight_note=straight_answer(e, c.straight)
+            )
     p = c.predicted
     predicted = {
         "value": {q: p.value[q] for q in QUANTITIES},
@@ -109,7 +101,7 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
             **{q: _vec(c.richardson.values[q]) for q in QUANTITIES},
         }
     ref = c.reference
-    return {
+    out = {
         "case": case.name,
         "path": case.path,
         "rule": c.rule,
@@ -142,6 +134,115 @@ def convergence_json(case: Case, c: Convergence) -> dict[str, Any]:
             **{q: _vec(ref.values[q]) for q in QUANTITIES},
         },
     }
+    if c.straight is not None:
+        out.update(straight_json(c.straight))
+    return out
+
+
+def _needed_json(e: ElementsNeeded) -> dict[str, Any]:
+    """One answer of ``elements_needed`` (or ``elements_useful_detail``) as JSON."""
+    return {
+        "n_elements": e.n_elements,
+        "exact": e.exact,
+        "extrapolated": e.extrapolated,
+        "quantity": e.quantity,
+        "predicted": e.predicted,
+        "predicted_range": list(e.predicted_range) if e.predicted_range is not None else None,
+        "error": _num(e.error) if e.error is not None else None,
+        "exceeded_again_at": e.exceeded_again_at,
+        "stays_below_from": e.stays_below_from,
+        "checked": e.checked,
+        "note": e.note,
+    }
+
+
+def straight_json(straight: StraightFloor) -> dict[str, Any]:
+    """The keys a case with ``[tether]`` adds to ``convergence --json``: ``flexible`` (the shape,
+    :func:`~.flexible_block.flexible_json`), ``straight_floor`` (the straight-segment error of each
+    quantity and of 'all', [-]), ``elements_useful`` (per quantity the smallest N_E whose error
+    against the straight reference is below its floor) and ``elements_useful_detail`` (how each
+    was found, as ``elements_needed``); nulls where the shape did not converge."""
+    from ..studies.straight_floor import FLOOR_QUANTITIES
+    from .flexible_block import flexible_json
+
+    return {
+        "flexible": flexible_json(straight.shape),
+        "straight_floor": {q: _num(straight.floor[q]) for q in FLOOR_QUANTITIES},
+        "elements_useful": {q: straight.elements_useful(q) for q in FLOOR_QUANTITIES},
+        "elements_useful_detail": {
+            q: _needed_json(e) if (e := straight.useful[q]) is not None else None for q in FLOOR_QUANTITIES
+        },
+    }
+
+
+def _answer(n: int | None, exact: bool) -> str:
+    return "-" if n is None else (str(n) if exact else f"~{n}")
+
+
+def straight_answer(need: ElementsNeeded, straight: StraightFloor) -> str | None:
+    """The answer to a tolerance below the straight segment's floor, with the note that the
+    straight segment itself is that far off ("1e-4 needs N_E = 59, but the straight segment is
+    6.0e-3 off the flexible tether: N_E past 8 buys nothing"); ``None`` for a tolerance above it."""
+    if not straight.below_floor(need):
+        return None
+    from ..studies.convergence import tolerance_key
+
+    tol = tolerance_key(need.tolerance)
+    head = (
+        f"{tol} needs N_E = {_answer(need.n_elements, need.exact)}"
+        if need.n_elements is not None
+        else f"{tol} has no N_E"
+    )
+    which = "" if need.quantity == "all" else f" ({QUANTITY_LABELS[need.quantity]})"
+    text = f"{head}, but the straight segment is {_e(straight.floor[need.quantity])} off the flexible tether{which}"
+    useful = straight.useful[need.quantity]
+    if useful is not None and useful.n_elements is not None:
+        return text + f": N_E past {_answer(useful.n_elements, useful.exact)} buys nothing"
+    return text + ": no N_E of 'multi' comes that close to the straight reference"
+
+
+def straight_tables(case: Case, straight: StraightFloor, quantity: str) -> list[Any]:
+    """The straight segment's floor of each quantity and the elements useful, a table with its
+    notes; one line when the flexible tether's shape did not converge (no floor)."""
+    from rich.table import Table
+    from rich.text import Text
+
+    from ..physics.models import QUANTITIES
+    from .flexible_block import flexible_rows
+
+    title = f"{shown(case.name)}: the straight segment against the flexible tether (floor of every error)"
+    if not straight.converged:
+        return [
+            Text(f"{title}: the shape did not converge"),
+            Text(f"reason: {shown(straight.reason)}; no floor and no N_E useful are given"),
+        ]
+    table = Table(title=title, title_justify="left", min_width=min(len(title), 80))
+    for col in ("quantity", "straight-segment error", "N_E useful", "error there", "how"):
+        table.add_column(col, justify="left" if col in ("quantity", "how") else "right")
+    for q in (*QUANTITIES, "all"):
+        useful = straight.useful[q]
+        n = None if useful is None else useful.n_elements
+        table.add_row(
+            QUANTITY_LABELS.get(q, "all (largest)"),
+            _e(straight.floor[q]),
+            _answer(n, useful.exact if useful is not None else True),
+            _e(useful.error) if useful is not None and useful.error is not None else "-",
+            useful.note if useful is not None else "-",
+            style="bold" if q == quantity else None,
+        )
+    shape = dict(flexible_rows(straight.shape))
+    notes = [
+        "straight-segment error: |P dF| / |D_ref| (upper, lower), |P (dF_u + dF_l)| / |D_ref| (total), "
+        "|P (dF_u - dF_l)| / (2 |D_ref|) (moment), dF = F_flexible - F_straight, P normal to the chord",
+        "N_E useful: the smallest N_E whose error against the straight reference is below the "
+        "straight-segment error; refining past it buys nothing (docs/convergence.md)",
+        "shape: "
+        + ", ".join(
+            f"{k} {shape[k]}" for k in ("tension at the upper node", "sag (largest distance from the chord)")
+        )
+        + f", estimated error {shape['estimated error of the shape']}",
+    ]
+    return [table, Text("\n".join(notes))]
 
 
 def _e(x: float) -> str:
@@ -247,7 +348,12 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
     )
     if any(not e.exact and e.n_elements is not None for e in c.needed):
         needed_notes += "\n'~': from the error model only, not evaluated"
-    return [sweep, Text(sweep_notes), orders, Text(order_notes), needed, Text(needed_notes)]
+    parts = [sweep, Text(sweep_notes), orders, Text(order_notes), needed, Text(needed_notes)]
+    if c.straight is not None:
+        answers = [a for e in c.needed if (a := straight_answer(e, c.straight)) is not None]
+        parts[-1] = Text("\n".join([needed_notes, *answers]))
+        parts += straight_tables(case, c.straight, c.quantity)
+    return parts
 
 
 class LazyProgress:

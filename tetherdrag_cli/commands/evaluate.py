@@ -49,13 +49,14 @@ def evaluate(
       tetherdrag evaluate cases/*.toml --elements 40 --json > results.json
       tetherdrag evaluate cases/crosswind-main-tether.toml -q graded -n 8
     """
-    from ..api import evaluate_case
+    from ..api import evaluate_case, flexible_shape
     from ..io.case import load_cases
     from .report import present_evaluations, warn_evaluations
 
     loaded = load_cases(list(cases))
     quad = quadrature[0] if quadrature else None
     results = [evaluate_case(c, elements, rule, reference_tolerance, quad) for c in loaded]
-    n_warnings = warn_evaluations(loaded, results, reference_tolerance)
-    present_evaluations(loaded, results, as_json)
+    shapes = [flexible_shape(c) if c.tether is not None else None for c in loaded]
+    n_warnings = warn_evaluations(loaded, results, reference_tolerance, shapes)
+    present_evaluations(loaded, results, as_json, shapes)
     exit_if_strict(strict, n_warnings)

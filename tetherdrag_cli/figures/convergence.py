@@ -8,7 +8,9 @@ smoothing-bias floor where it matters. :func:`save_figure` writes it in the form
 file's suffix.
 
 Every artist a test may look for carries a ``gid``: ``error:<quantity>``, ``fit:<quantity>``,
-``floor:reference``, ``floor:smoothing``, ``tolerance:<tol>`` and ``needed:<tol>``.
+``floor:reference``, ``floor:smoothing``, ``tolerance:<tol>`` and ``needed:<tol>``; with a
+flexible tether (``Convergence.straight``), ``floor:straight:<quantity>``, the straight segment's
+error against it as a horizontal line in the quantity's colour.
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ def _panel(ax: Axes, key: Axes, result: Convergence, title: str, subtitle: str, 
         )
     low, high = _error_range(result)
     floor_handles, bottom = _draw_floors(ax, result, n, near, low / 10.0**FLOOR_DECADES)
+    floor_handles += _draw_straight_floors(ax, result)
     _format_axes(ax, n, answers, bottom, high, subtitle, small)
     _draw_key(key, result, data + floors + floor_handles, fs)
 
@@ -231,10 +234,53 @@ def _error_range(result: Convergence) -> tuple[float, float]:
     finite = np.concatenate(
         [sweep.error[q][np.isfinite(sweep.error[q]) & (sweep.error[q] > 0)] for q in QUANTITIES]
     )
-    tols = [e.tolerance for e in result.needed]
+    tols = [e.tolerance for e in result.needed] + _straight_floor_values(result)
     low = float(min(finite.min(), *tols)) if finite.size else 1e-16
     high = float(max(finite.max(), *tols)) if finite.size else 1.0
     return low, high
+
+
+def _straight_floor_values(result: Convergence) -> list[float]:
+    """The straight segment's floor of each quantity that has one (finite, > 0) [-]."""
+    if result.straight is None:
+        return []
+    return [f for q in QUANTITIES if math.isfinite(f := result.straight.floor[q]) and f > 0.0]
+
+
+#: Line style of the straight segment's floor.
+_STRAIGHT_LINE = (0, (7, 2, 1.5, 2))
+
+
+def _draw_straight_floors(ax: Axes, result: Convergence) -> list[Any]:
+    """The straight segment's error against the flexible tether, one horizontal line per quantity
+    in its colour; the legend's handle, only when a line is drawn."""
+    from matplotlib.lines import Line2D
+
+    if result.straight is None:
+        return []
+    drawn = False
+    for q in QUANTITIES:
+        floor = result.straight.floor[q]
+        if math.isfinite(floor) and floor > 0.0:
+            ax.axhline(
+                floor,
+                color=_STYLE[q][0],
+                ls=_STRAIGHT_LINE,
+                lw=1.3,
+                alpha=0.8,
+                zorder=2,
+                gid=f"floor:straight:{q}",
+            )
+            drawn = True
+    if not drawn:
+        return []
+    useful = result.straight.elements_useful("all")
+    past = f": N_E past {useful} buys nothing" if useful is not None else ""
+    return [
+        Line2D(
+            [], [], color="0.3", ls=_STRAIGHT_LINE, lw=1.3, label=f"straight segment (flexible tether){past}"
+        )
+    ]
 
 
 def _draw_floors(ax: Axes, result: Convergence, n: Any, near: Any, bottom: float) -> tuple[list[Any], float]:

@@ -676,7 +676,9 @@ def _tether(top: _Table, states: SegmentStates | None) -> TetherSpec | None:
         return spec
     chord = float(states.length[0])
     if spec.length is not None and spec.length < chord:
-        raise table.error("length", f"must be at least the chord |q_u - q_l| = {chord:.9g} m, got {spec.length:g}")
+        raise table.error(
+            "length", f"must be at least the chord |q_u - q_l| = {chord:.9g} m, got {spec.length:g}"
+        )
     if spec.density is not None and not math.isfinite(float(spec.mass(states.diameter)[0])):
         raise table.error("density", "gives no finite mass per length with this diameter")
     try:

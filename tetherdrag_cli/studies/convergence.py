@@ -47,6 +47,7 @@ from ..io.case import MAX_ELEMENTS, Case
 from ..physics.elements import SegmentLoad, element_load
 from ..physics.environment import Environment
 from ..physics.finite import require_finite
+from ..physics.flexible import FlexibleResult, solve_shapes
 from ..physics.models import QUANTITIES, NodeForces, node_forces, normalised_errors
 from ..physics.quadrature import DEFAULT_QUADRATURE, quadrature_rule
 from ..physics.reference import DEFAULT_RTOL, reference_load
@@ -72,6 +73,7 @@ from .fits import (
     oscillation_count,
     richardson_extrapolation,
 )
+from .straight_floor import StraightFloor, straight_floor_study
 from .sweep import AT_FLOOR, NEAR_FLOOR, ROUNDOFF, ElementModel, Sweep, local_slopes, normalised_difference
 
 #: Default sweep: powers of two from 1 to 1024.
@@ -149,6 +151,9 @@ class Convergence:
         The quantity of ``needed``.
     quadrature : str
         Quadrature rule of 'multi' (a key of ``QUADRATURES``); the rows' ``N_E`` is its ``N``.
+    straight : StraightFloor or None
+        With a flexible tether (``[tether]``): the straight segment's floor of each quantity and
+        the elements useful (:mod:`~tetherdrag_cli.studies.straight_floor`); ``None`` without.
     """
 
     sweep: Sweep
@@ -164,6 +169,7 @@ class Convergence:
     oscillating: dict[str, int]
     quantity: str = "all"
     quadrature: str = DEFAULT_QUADRATURE
+    straight: StraightFloor | None = None
 
     @property
     def is_oscillating(self) -> bool:
@@ -207,6 +213,7 @@ def convergence_study(
     quantity: str = "all",
     model: ElementModel = element_load,
     quadrature: str = DEFAULT_QUADRATURE,
+    shape: FlexibleResult | None = None,
 ) -> Convergence:
     """Sweep ``N_E`` for 'multi' on one segment state and analyse the convergence.
 
@@ -239,6 +246,9 @@ def convergence_study(
     quadrature : str
         Quadrature rule of 'multi' (a key of ``QUADRATURES``), built for each ``N`` of the sweep;
         default the midpoint rule, the note's elements.
+    shape : FlexibleResult, optional
+        The flexible tether of the state: its straight-segment errors become the floors of
+        ``Convergence.straight``, with the elements useful of each quantity.
 
     Returns
     -------
@@ -274,6 +284,9 @@ def convergence_study(
     for ne, f in zip(ns, forces, strict=True):
         evaluator.seed(ne, f)
     needed = tuple(find_elements_needed(t, quantity, sweep, models, evaluator, estimate) for t in tols)
+    straight = None
+    if shape is not None:
+        straight = straight_floor_study(shape, states, sweep, models, evaluator, estimate)
     return Convergence(
         sweep,
         fit,
@@ -288,6 +301,7 @@ def convergence_study(
         oscillating,
         quantity,
         quadrature,
+        straight,
     )
 
 
@@ -470,7 +484,8 @@ def convergence_case(
     quadrature: str | None = None,
 ) -> Convergence:
     """:func:`convergence_study` on a case's segment, with its epsilon and (unless given) its rule
-    and quadrature.
+    and quadrature; with a ``[tether]``, the flexible tether's shape too (its straight-segment
+    errors are the floors of ``Convergence.straight``).
 
     ``quantity`` and ``model`` as in :func:`convergence_study`.
 
@@ -483,6 +498,9 @@ def convergence_case(
     """
     if case.states is None:
         raise ValueError(f"{case.path}: the case has no [segment]")
+    shape = None
+    if case.tether is not None:
+        shape = solve_shapes(case.states, case.environment, case.tether, case.epsilon)
     try:
         result = convergence_study(
             case.states,
@@ -495,6 +513,7 @@ def convergence_case(
             quantity=quantity,
             model=model,
             quadrature=quadrature if quadrature is not None else case.quadrature,
+            shape=shape,
         )
     except FrameUndefinedError as exc:  # the 'document' rule on a tether parallel to y
         raise FrameUndefinedError(f"{case.path}: {exc}") from None
@@ -514,6 +533,7 @@ __all__ = [
     "ROUNDOFF",
     "SLOPE_SPREAD",
     "Convergence",
+    "StraightFloor",
     "ElementModel",
     "ElementsNeeded",
     "ErrorModel",
