@@ -350,7 +350,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         needed_notes += "\n'~': from the error model only, not evaluated"
     parts = [sweep, Text(sweep_notes), orders, Text(order_notes), needed, Text(needed_notes)]
     if c.straight is not None:
-        answers = [a for e in c.needed if (a := straight_answer(e, c.straight)) is not None]
+        answers = [line for e in c.needed if (line := straight_answer(e, c.straight)) is not None]
         parts[-1] = Text("\n".join([needed_notes, *answers]))
         parts += straight_tables(case, c.straight, c.quantity)
     return parts

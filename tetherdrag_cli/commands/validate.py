@@ -63,6 +63,12 @@ def _print_summary(report: ValidationReport) -> None:
         out.print()
         for case, test in problems:
             say(out, f"{test.status.upper()} {case.path} {test.name}: {test.message}")
+    # The straight segment against the flexible tether of every case with [tether] that solved.
+    shapes = [(c, t) for c in report.cases for t in c.tests if t.name == "flexible" and t.status == "passed"]
+    if shapes:
+        out.print()
+        for case, test in shapes:
+            say(out, f"flexible {case.path}: {test.message}")
     notes = [c for c in report.cases if c.note]
     if notes:
         out.print()

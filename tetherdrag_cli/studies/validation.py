@@ -13,6 +13,12 @@ Every case file is one test suite, every check one test case (as in JUnit):
   largest normalised error of the model against the reference, over the total, the upper and
   lower node forces and the moment, is at most the tolerance. ``split`` bounds 'split' and
   'single' both.
+- ``flexible`` (a case with ``[tether]``): the flexible tether's shape is solved to its tolerance
+  (:mod:`~tetherdrag_cli.physics.flexible`); the message gives the straight-segment error of each
+  node. A shape that does not converge fails, with the solver's reason.
+- ``tolerance[straight]`` (when ``[validate]`` has ``straight``, which needs ``[tether]``): the
+  straight segment is within the tolerance of the flexible tether, the larger of the two nodes'
+  straight-segment errors ``|P (F_flexible - F_straight)| / |D_ref|`` at most ``straight``.
 
 A case file that cannot be read or validated (:class:`~tetherdrag_cli.errors.InputError`) is
 one suite with one errored test case, ``load``; the other cases still run. Results are plain
@@ -47,6 +53,7 @@ from ..errors import InputError, TetherDragError
 # _Table: the validator of every other table of a case file, so that [validate] errors read alike.
 from ..io.case import Case, _Table, load_case_file
 from ..physics.finite import require_finite_evaluation
+from ..physics.flexible import FlexibleResult, solve_shapes
 from ..physics.models import QUANTITIES, Evaluation, evaluate_states
 from ..physics.plausibility import input_warnings
 from ..physics.reference import DEFAULT_RTOL
@@ -65,6 +72,7 @@ VALIDATE_KEYS = {
     "multi": "largest normalised error of 'multi' vs the reference",
     "split": "largest normalised error of 'split' and 'single' vs the reference",
     "reference": "largest acceptable error estimate of the reference",
+    "straight": "largest straight-segment error against the flexible tether (needs [tether])",
 }
 
 PASSED, FAILED, ERROR = "passed", "failed", "error"
@@ -77,6 +85,7 @@ class ValidateTolerances:
     multi: float | None = None
     split: float | None = None
     reference: float | None = None
+    straight: float | None = None
 
 
 def validate_tolerances(case: Case) -> ValidateTolerances:
@@ -85,8 +94,9 @@ def validate_tolerances(case: Case) -> ValidateTolerances:
     Raises
     ------
     InputError
-        Naming the file and ``[validate] KEY`` (unknown key, not a number, not finite, <= 0),
-        or ``[validate]`` itself when it is not a table.
+        Naming the file and ``[validate] KEY`` (unknown key, not a number, not finite, <= 0;
+        ``straight`` in a case without ``[tether]``), or ``[validate]`` itself when it is not a
+        table.
     """
     if "validate" not in case.extra:
         return ValidateTolerances()
@@ -97,6 +107,10 @@ def validate_tolerances(case: Case) -> ValidateTolerances:
         for key in VALIDATE_KEYS
     }
     table.finish()
+    if values["straight"] is not None and case.tether is None:
+        raise InputError(
+            case.path, "[validate] straight", "needs a [tether] table (the flexible tether to compare with)"
+        )
     return ValidateTolerances(**values)
 
 
@@ -108,7 +122,8 @@ class TestResult:
     ----------
     name : str
         ``check[RULE]``, ``split-equals-single``, ``reference``, ``tolerance[multi]``,
-        ``tolerance[split]``, or ``load`` for a case that could not be read.
+        ``tolerance[split]``, ``flexible``, ``tolerance[straight]``, or ``load`` for a case that
+        could not be read.
     status : str
         'passed', 'failed' or 'error'.
     message : str
@@ -171,7 +186,8 @@ class CaseResult:
         """What the reader should know beyond the checks: a case without ``[validate]``."""
         if self.tolerances or any(t.name == "load" for t in self.tests):
             return ""
-        return "no [validate] table: ran only the built-in checks (check, split-equals-single, reference)"
+        flexible = ", flexible" if any(t.name == "flexible" for t in self.tests) else ""
+        return f"no [validate] table: ran only the built-in checks (check, split-equals-single, reference{flexible})"
 
     @property
     def status(self) -> str:
@@ -406,6 +422,75 @@ def _tolerance_test(ev: Evaluation, key: str, models: tuple[str, ...], bound: fl
     return TestResult(name, status, text, worst_value, bound)
 
 
+def _flexible_test(shape: FlexibleResult, seconds: float) -> TestResult:
+    """The ``flexible`` test: the shape solved, with the straight-segment errors in its message."""
+    if not shape.converged[0]:
+        text = f"the flexible tether's shape did not converge: {shape.reason[0]}"
+        return TestResult("flexible", FAILED, text, None, shape.tolerance, seconds)
+    estimate = float(shape.estimate[0])
+    text = (
+        f"flexible tether solved: tension {_g(float(shape.tension_upper[0]))} N at the upper node, "
+        f"{_g(float(shape.tension_lower[0]))} N at the lower, length {float(shape.length[0]):.6g} m, "
+        f"sag {_g(float(shape.sag[0]))} m, estimated error {_e(estimate)} (tolerance {_g(shape.tolerance)}); "
+        f"straight-segment error: upper {_e(float(shape.straight_error_upper[0]))}, "
+        f"lower {_e(float(shape.straight_error_lower[0]))}"
+    )
+    return TestResult("flexible", PASSED, text, estimate, shape.tolerance, seconds)
+
+
+def _straight_test(shape: FlexibleResult, bound: float) -> TestResult:
+    """The ``tolerance[straight]`` test: the larger node's straight-segment error at most ``bound``."""
+    name = "tolerance[straight]"
+    if not shape.converged[0]:
+        text = "the flexible tether's shape did not converge, so [validate] straight cannot be checked"
+        return TestResult(name, FAILED, text, None, bound)
+    upper, lower = float(shape.straight_error_upper[0]), float(shape.straight_error_lower[0])
+    if not (math.isfinite(upper) and math.isfinite(lower)):
+        text = "the straight-segment errors are undefined (|D_ref| = 0), so [validate] straight cannot be checked"
+        return TestResult(name, FAILED, text, None, bound)
+    worst, where = max((upper, "upper"), (lower, "lower"))
+    status = PASSED if worst <= bound else FAILED
+    relation = "<=" if status == PASSED else ">"
+    text = (
+        f"largest straight-segment error {_e(worst)} ({where} node) {relation} {_g(bound)} ([validate] "
+        f"straight); upper {_e(upper)}, lower {_e(lower)}, of |D_ref|, normal to the chord"
+    )
+    return TestResult(name, status, text, worst, bound)
+
+
+def _flexible_tests(case: Case, bounds: ValidateTolerances) -> list[Callable[[], TestResult]]:
+    """The checks of a case's flexible tether (none without ``[tether]``), the shape solved once
+    by the first; a shape the solver refuses is an errored check."""
+    if case.tether is None:
+        return []
+    assert case.states is not None
+    solved: list[FlexibleResult] = []
+    states, tether = case.states, case.tether
+
+    def flexible() -> TestResult:
+        t0 = time.perf_counter()
+        try:
+            solved.append(solve_shapes(states, case.environment, tether, case.epsilon))
+        except TetherDragError as exc:
+            message = f"{case.path}: cannot solve the flexible tether: {exc}"
+            return TestResult("flexible", ERROR, message, kind=type(exc).__name__)
+        return _flexible_test(solved[0], time.perf_counter() - t0)
+
+    planned = [flexible]
+    if bounds.straight is not None:
+        straight = bounds.straight
+
+        def within() -> TestResult:
+            if not solved:
+                return TestResult(
+                    "tolerance[straight]", ERROR, f"{case.path}: no flexible tether to compare with"
+                )
+            return _straight_test(solved[0], straight)
+
+        planned.append(within)
+    return planned
+
+
 def run_case(
     path: str, stop: Callable[[TestResult], bool] = lambda t: False, quadrature: str | None = None
 ) -> CaseResult:
@@ -483,6 +568,8 @@ def run_case(
         # e.g. [models] rule = "document" on a tether parallel to y: the models cannot be run.
         names = ["split-equals-single", "reference"]
         names += [f"tolerance[{k}]" for k in ("multi", "split") if getattr(bounds, k) is not None]
+        names += ["flexible"] if case.tether is not None else []
+        names += ["tolerance[straight]"] if bounds.straight is not None else []
         for name in names:
             message = f"{path}: cannot evaluate the models: {exc}"
             if add(TestResult(name, ERROR, message, kind=type(exc).__name__)):
@@ -501,6 +588,7 @@ def run_case(
     if bounds.split is not None:
         split = bounds.split
         planned.append(lambda: _tolerance_test(ev, "split", ("split", "single"), split))
+    planned += _flexible_tests(case, bounds)
     for make in planned:
         if add(make()):
             break
