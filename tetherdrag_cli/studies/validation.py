@@ -429,8 +429,8 @@ def _flexible_test(shape: FlexibleResult, seconds: float) -> TestResult:
         return TestResult("flexible", FAILED, text, None, shape.tolerance, seconds)
     estimate = float(shape.estimate[0])
     text = (
-        f"flexible tether solved: tension {_g(float(shape.tension_upper[0]))} N at the upper node, "
-        f"{_g(float(shape.tension_lower[0]))} N at the lower, length {float(shape.length[0]):.6g} m, "
+        f"flexible tether solved: tension {float(shape.tension_upper[0]):.6g} N at the upper node, "
+        f"{float(shape.tension_lower[0]):.6g} N at the lower, length {float(shape.length[0]):.6g} m, "
         f"sag {_g(float(shape.sag[0]))} m, estimated error {_e(estimate)} (tolerance {_g(shape.tolerance)}); "
         f"straight-segment error: upper {_e(float(shape.straight_error_upper[0]))}, "
         f"lower {_e(float(shape.straight_error_lower[0]))}"
