@@ -210,7 +210,7 @@ def straight_tables(case: Case, straight: StraightFloor, quantity: str) -> list[
     from ..physics.models import QUANTITIES
     from .flexible_block import flexible_rows
 
-    title = f"{shown(case.name)}: the straight segment against the flexible tether (floor of every error)"
+    title = f"{shown(case.name)}: the straight segment against the flexible tether"
     if not straight.converged:
         return [
             Text(f"{title}: the shape did not converge"),
