@@ -257,7 +257,7 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
     from ..physics.models import QUANTITIES
     from ..studies.convergence import AT_FLOOR, NEAR_FLOOR, ROUNDOFF, SLOPE_SPREAD
 
-    s, fit, ref = c.sweep, c.fit, c.reference
+    s, fit = c.sweep, c.fit
     sweep = Table(
         title=(
             f"{shown(case.name)}: error of 'multi' against the reference, by number of elements N_E "
@@ -323,6 +323,20 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
         notes.append("Richardson: not computed (no stable fit range)")
     order_notes = "\n".join(notes)
 
+    needed, needed_notes = _needed_table(case, c)
+    parts = [sweep, Text(sweep_notes), orders, Text(order_notes), needed, needed_notes]
+    if c.straight is not None:
+        parts += straight_tables(case, c.straight, c.quantity)
+    return parts
+
+
+def _needed_table(case: Case, c: Convergence) -> tuple[Any, Any]:
+    """The elements needed for each tolerance, and its notes (with a flexible tether, the answer
+    to each tolerance below the straight segment's floor)."""
+    from rich.table import Table
+    from rich.text import Text
+
+    ref = c.reference
     which = "every error" if c.quantity == "all" else f"the error of {QUANTITY_LABELS[c.quantity]}"
     title = f"{shown(case.name)}: smallest N_E with {which} below the tolerance"
     needed = Table(title=title, title_justify="left", min_width=len(title))
@@ -348,12 +362,10 @@ def convergence_tables(case: Case, c: Convergence) -> list[Any]:
     )
     if any(not e.exact and e.n_elements is not None for e in c.needed):
         needed_notes += "\n'~': from the error model only, not evaluated"
-    parts = [sweep, Text(sweep_notes), orders, Text(order_notes), needed, Text(needed_notes)]
     if c.straight is not None:
         answers = [line for e in c.needed if (line := straight_answer(e, c.straight)) is not None]
-        parts[-1] = Text("\n".join([needed_notes, *answers]))
-        parts += straight_tables(case, c.straight, c.quantity)
-    return parts
+        needed_notes = "\n".join([needed_notes, *answers])
+    return needed, Text(needed_notes)
 
 
 class LazyProgress:

@@ -247,8 +247,7 @@ def convergence_study(
         Quadrature rule of 'multi' (a key of ``QUADRATURES``), built for each ``N`` of the sweep;
         default the midpoint rule, the note's elements.
     shape : FlexibleResult, optional
-        The flexible tether of the state: its straight-segment errors become the floors of
-        ``Convergence.straight``, with the elements useful of each quantity.
+        The flexible tether of the state: the floors and elements useful of ``Convergence.straight``.
 
     Returns
     -------
@@ -284,9 +283,7 @@ def convergence_study(
     for ne, f in zip(ns, forces, strict=True):
         evaluator.seed(ne, f)
     needed = tuple(find_elements_needed(t, quantity, sweep, models, evaluator, estimate) for t in tols)
-    straight = None
-    if shape is not None:
-        straight = straight_floor_study(shape, states, sweep, models, evaluator, estimate)
+    straight = straight_floor_study(shape, states, sweep, models, evaluator, estimate)
     return Convergence(
         sweep,
         fit,

@@ -129,25 +129,27 @@ def straight_floors(shape: FlexibleResult, states: SegmentStates, i: int = 0) ->
 
 
 def straight_floor_study(
-    shape: FlexibleResult,
+    shape: FlexibleResult | None,
     states: SegmentStates,
     sweep: Sweep,
     models: dict[str, ErrorModel],
     evaluator: ErrorEvaluator,
     estimate: float,
-) -> StraightFloor:
-    """The floors of one state and the elements useful of each quantity.
+) -> StraightFloor | None:
+    """The floors of one state and the elements useful of each quantity (``None`` without a shape).
 
     Parameters
     ----------
-    shape : FlexibleResult
-        The flexible tether of the state.
+    shape : FlexibleResult or None
+        The flexible tether of the state; ``None`` for a case without ``[tether]``.
     states : SegmentStates
         The state (``M = 1``).
     sweep, models, evaluator, estimate
         The N_E study's sweep, error models, error evaluator and reference estimate [-], as
         :func:`~tetherdrag_cli.studies.elements_needed.find_elements_needed` takes them.
     """
+    if shape is None:
+        return None
     floor = straight_floors(shape, states)
     useful: dict[str, ElementsNeeded | None] = {
         q: (

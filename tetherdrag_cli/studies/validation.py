@@ -491,6 +491,14 @@ def _flexible_tests(case: Case, bounds: ValidateTolerances) -> list[Callable[[],
     return planned
 
 
+def _model_test_names(case: Case, bounds: ValidateTolerances) -> list[str]:
+    """The checks that need the models evaluated (errored together when they cannot be)."""
+    names = ["split-equals-single", "reference"]
+    names += [f"tolerance[{k}]" for k in ("multi", "split") if getattr(bounds, k) is not None]
+    names += ["flexible"] if case.tether is not None else []
+    return names + (["tolerance[straight]"] if bounds.straight is not None else [])
+
+
 def run_case(
     path: str, stop: Callable[[TestResult], bool] = lambda t: False, quadrature: str | None = None
 ) -> CaseResult:
@@ -566,11 +574,7 @@ def run_case(
         require_finite_evaluation(ev, path)
     except TetherDragError as exc:
         # e.g. [models] rule = "document" on a tether parallel to y: the models cannot be run.
-        names = ["split-equals-single", "reference"]
-        names += [f"tolerance[{k}]" for k in ("multi", "split") if getattr(bounds, k) is not None]
-        names += ["flexible"] if case.tether is not None else []
-        names += ["tolerance[straight]"] if bounds.straight is not None else []
-        for name in names:
+        for name in _model_test_names(case, bounds):
             message = f"{path}: cannot evaluate the models: {exc}"
             if add(TestResult(name, ERROR, message, kind=type(exc).__name__)):
                 break
