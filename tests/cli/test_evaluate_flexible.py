@@ -74,16 +74,19 @@ def test_table_shows_the_block_after_the_models() -> None:
     assert text.index("total drag D [N]") < text.index(title)  # after the models' table
     block = text[text.index(title) :]
     shape = api.flexible_shape(load_case(str(CASE)))
-    for label, field in (("upper node F_u [N]", "upper"), ("lower node F_l [N]", "lower")):
-        row = re.search(re.escape(label) + r"\s*│(.*)\n\s*│\s*normal to the chord\s*│(.*)", block)
+    assert "force [N]" in block
+    for label, field in (
+        ("F_u", "upper"),
+        ("P F_u", "upper_perp"),
+        ("F_l", "lower"),
+        ("P F_l", "lower_perp"),
+    ):
+        row = re.search(r"│ " + re.escape(label) + r"\s*│(.*)", block)
         assert row is not None, block
-        for cells, values in (
-            (row.group(1), getattr(shape, field)[0]),
-            (row.group(2), getattr(shape, f"{field}_perp")[0]),
-        ):
-            numbers = [float(x) for x in cells.replace("│", " ").split()]
-            np.testing.assert_allclose(numbers[:3], values, rtol=1e-6)  # x, y, z to six digits
-            assert numbers[3] == pytest.approx(np.linalg.norm(values), rel=1e-6)
+        numbers = [float(x) for x in row.group(1).replace("│", " ").split()]
+        values = getattr(shape, field)[0]
+        np.testing.assert_allclose(numbers[:3], values, rtol=6e-6)  # x, y, z to six digits (5 decimals)
+        assert numbers[3] == pytest.approx(np.linalg.norm(values), rel=6e-6)
     for label in (
         "tension at the upper node: 3000 N",
         "length L_t:",

@@ -121,12 +121,12 @@ def flexible_warnings(shape: FlexibleResult, i: int = 0) -> list[str]:
 
 
 #: The flexible tether's node forces as ``evaluate`` shows them: label and field.
-FLEXIBLE_FORCES = (
-    ("upper node F_u [N]", "upper"),
-    ("  normal to the chord", "upper_perp"),
-    ("lower node F_l [N]", "lower"),
-    ("  normal to the chord", "lower_perp"),
-)
+FLEXIBLE_FORCES = (("F_u", "upper"), ("P F_u", "upper_perp"), ("F_l", "lower"), ("P F_l", "lower_perp"))
+
+
+def _fmt5(x: float) -> str:
+    """Six significant digits less one, so that the flexible block fits 80 columns."""
+    return "n/a" if not math.isfinite(x) else f"{x + 0.0: .5e}"
 
 
 def flexible_table(case: Case, shape: FlexibleResult, i: int = 0) -> Any:
@@ -142,13 +142,14 @@ def flexible_table(case: Case, shape: FlexibleResult, i: int = 0) -> Any:
     if not shape.converged[i]:
         return Text(f"{title}: the shape did not converge ({shown(shape.reason[i])}); no results")
     table = Table(title=title, title_justify="left")
-    for col in ("quantity", "x", "y", "z", "|.|"):
-        table.add_column(col, justify="left" if col == "quantity" else "right")
+    for col in ("force [N]", "x", "y", "z", "|.|"):
+        table.add_column(col, justify="left" if col == "force [N]" else "right")
     for label, field in FLEXIBLE_FORCES:
         v = getattr(shape, field)[i]
-        table.add_row(label, *(_fmt(float(c)) for c in v), _fmt(float(np.linalg.norm(v))))
-    notes = [f"{label}: {value}" for label, value in flexible_rows(shape, i)]
-    notes.append("straight-segment error: |P (F_flexible - F_straight)| / |D_ref|, P normal to the chord")
+        table.add_row(label, *(_fmt5(float(c)) for c in v), _fmt5(float(np.linalg.norm(v))))
+    notes = ["F_u, F_l: the tether's pull on the upper and lower node; P F: the part normal to the chord"]
+    notes += [f"{label}: {value}" for label, value in flexible_rows(shape, i)]
+    notes.append("straight-segment error: |P (F_flexible - F_straight)| / |D_ref|")
     table.caption = "\n".join(notes)
     table.caption_justify = "left"
     return table
