@@ -217,7 +217,7 @@ def straight_tables(case: Case, straight: StraightFloor, quantity: str) -> list[
             Text(f"reason: {shown(straight.reason)}; no floor and no N_E useful are given"),
         ]
     table = Table(title=title, title_justify="left", min_width=min(len(title), 80))
-    for col in ("quantity", "straight-segment error", "N_E useful", "error there", "how"):
+    for col in ("quantity", "straight", "N_E useful", "error there", "how"):
         table.add_column(col, justify="left" if col in ("quantity", "how") else "right")
     for q in (*QUANTITIES, "all"):
         useful = straight.useful[q]
@@ -232,8 +232,9 @@ def straight_tables(case: Case, straight: StraightFloor, quantity: str) -> list[
         )
     shape = dict(flexible_rows(straight.shape))
     notes = [
-        "straight-segment error: |P dF| / |D_ref| (upper, lower), |P (dF_u + dF_l)| / |D_ref| (total), "
-        "|P (dF_u - dF_l)| / (2 |D_ref|) (moment), dF = F_flexible - F_straight, P normal to the chord",
+        "straight: the straight-segment error, the floor of that error: |P dF| / |D_ref| (upper, lower), "
+        "|P (dF_u + dF_l)| / |D_ref| (total), |P (dF_u - dF_l)| / (2 |D_ref|) (moment), "
+        "dF = F_flexible - F_straight, P normal to the chord",
         "N_E useful: the smallest N_E whose error against the straight reference is below the "
         "straight-segment error; refining past it buys nothing (docs/convergence.md)",
         "shape: "
