@@ -203,3 +203,36 @@ def test_validate_straight_tolerance(tmp_path: Path) -> None:
     result = run("validate", plain)
     assert result.exit_code == 2
     assert f"{plain}: [validate] straight: needs a [tether] table" in result.stderr
+
+
+def test_validate_errors_both_checks_when_the_solver_refuses(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    from tetherdrag_cli.errors import InputError
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise InputError(str(CASE), "[tether] angular_velocity", "disagrees with the node velocities")
+
+    monkeypatch.setattr(validation_module, "solve_shapes", refuse)
+    path = write(tmp_path, CASE.read_text() + "\n[validate]\nstraight = 0.01\n")
+    out = json.loads(run("validate", path, "--json").stdout)
+    tests = {t["name"]: t for t in out["results"][0]["tests"]}
+    assert out["exit_code"] == 2
+    assert tests["flexible"]["status"] == "error" and tests["flexible"]["error_type"] == "InputError"
+    assert "[tether] angular_velocity: disagrees" in tests["flexible"]["message"]
+    assert tests["tolerance[straight]"]["status"] == "error"
+
+
+def test_no_drag_no_floor(tmp_path: Path) -> None:
+    """No wind and nodes at rest (a catenary): |D_ref| = 0, so the straight-segment errors, the
+    floors and [validate] straight are undefined, and said to be."""
+    text = CASE.read_text().replace("velocity = [0.0, 40.0, 0.0]", "velocity = [0.0, 0.0, 0.0]")
+    text = text.replace("speed = 10.0", "speed = 0.0")
+    path = write(tmp_path, text + "\n[validate]\nstraight = 0.01\n")
+    c = convergence_case(load_case(path), (1, 2, 4))
+    assert c.straight is not None and all(math.isnan(c.straight.floor[q]) for q in FLOOR_QUANTITIES)
+    assert all(c.straight.elements_useful(q) is None for q in FLOOR_QUANTITIES)
+    out = json.loads(run("validate", path, "--json").stdout)
+    tests = {t["name"]: t for t in out["results"][0]["tests"]}
+    assert tests["tolerance[straight]"]["status"] == "failed"
+    assert "undefined (|D_ref| = 0)" in tests["tolerance[straight]"]["message"]
