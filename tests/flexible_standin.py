@@ -1,10 +1,11 @@
-"""A stand-in for ``physics.flexible.solve_shapes`` while the solver is not on this branch.
+"""Planted flexible-tether results, for tests of how commands and studies present one.
 
-Not physics: a :class:`FlexibleResult` whose straight forces are the straight reference of the
-chord (equivalent split) and whose flexible forces differ from them by planted offsets, chord-
-normal ``PLANTED_UPPER``/``PLANTED_LOWER`` times ``|D_ref|`` plus an along-chord part (which no
-straight-segment error may see). Tests that use it check how the commands and studies present
-a result, against the planted numbers. Removed when the solver lands.
+Not physics: :func:`planted_shapes` (in place of ``physics.flexible.solve_shapes``) gives a
+:class:`FlexibleResult` whose straight forces are the straight reference of the chord
+(equivalent split) and whose flexible forces differ from them by planted offsets, chord-normal
+``PLANTED_UPPER``/``PLANTED_LOWER`` times ``|D_ref|`` on two orthogonal normals, plus an
+along-chord part (which no straight-segment error may see): the floors are then known in closed
+form. :func:`not_converged` turns a result into one the solver could not solve.
 """
 
 from __future__ import annotations

@@ -25,17 +25,6 @@ KEYS = {
 }  # fmt: skip
 
 
-@pytest.fixture(autouse=True)
-def solver(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The stand-in of tests/flexible_standin.py while the package's solver is not written."""
-    try:
-        api.flexible_shape(load_case(str(CASE)))
-    except NotImplementedError:
-        from flexible_standin import planted_shapes
-
-        monkeypatch.setattr(api, "solve_shapes", planted_shapes)
-
-
 def _without_tether(tmp_path: Path) -> str:
     text = CASE.read_text()
     assert "[tether]" in text

@@ -32,21 +32,11 @@ EVERY_N = tuple(range(1, 49))
 MODULES = (api, convergence_module, validation_module)
 
 
-@pytest.fixture(autouse=True)
-def solver(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The stand-in of tests/flexible_standin.py while the package's solver is not written."""
-    try:
-        api.flexible_shape(load_case(str(CASE)))
-    except NotImplementedError:
-        for module in MODULES:
-            monkeypatch.setattr(module, "solve_shapes", planted_shapes)
-
-
 _STUDY: dict[str, object] = {}
 
 
 @pytest.fixture
-def study(solver: None) -> object:
+def study() -> object:
     """The study of the shipped case over every N_E to 48 (computed once)."""
     if "c" not in _STUDY:
         _STUDY["c"] = convergence_case(load_case(str(CASE)), EVERY_N, tolerances=(1e-1, 1e-4))
