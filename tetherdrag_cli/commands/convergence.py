@@ -152,8 +152,8 @@ def convergence(
     from ..studies.runs import convergence_cases
     from .console import make_console, stderr_is_terminal
     from .convergence_report import LazyProgress, convergence_json, present, reference_warnings
+    from .flexible_report import flexible_warnings
     from .quadrature_report import run_comparison
-    from .report import flexible_warnings
 
     if elements is not None and sweep is not None:
         raise InputFailure("--elements: give the sweep once, with --sweep (--elements LIST is deprecated)")

@@ -51,12 +51,14 @@ def evaluate(
     """
     from ..api import evaluate_case, flexible_shape
     from ..io.case import load_cases
+    from .flexible_report import flexible_addition
     from .report import present_evaluations, warn_evaluations
 
     loaded = load_cases(list(cases))
     quad = quadrature[0] if quadrature else None
     results = [evaluate_case(c, elements, rule, reference_tolerance, quad) for c in loaded]
-    shapes = [flexible_shape(c) if c.tether is not None else None for c in loaded]
-    n_warnings = warn_evaluations(loaded, results, reference_tolerance, shapes)
-    present_evaluations(loaded, results, as_json, shapes)
+    # A case with [tether]: its flexible tether, one shape per case, after the models.
+    additions = [flexible_addition(c, flexible_shape(c)) if c.tether is not None else None for c in loaded]
+    n_warnings = warn_evaluations(loaded, results, reference_tolerance, additions)
+    present_evaluations(loaded, results, as_json, additions)
     exit_if_strict(strict, n_warnings)

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..io.case import Case
 from ..physics.models import QUANTITIES, Evaluation, NodeForces, ReynoldsCheck
 from .console import shown
-
-if TYPE_CHECKING:
-    from ..physics.flexible import FlexibleResult
 
 UNITS = {"total": "N", "upper": "N", "lower": "N", "moment": "N m"}
 LABELS = {
@@ -50,17 +48,27 @@ def _reynolds_json(check: ReynoldsCheck, i: int) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class Addition:
+    """What a case adds to ``evaluate``'s output beyond the models (its flexible tether,
+    :mod:`~.flexible_report`): keys of its JSON object, a renderable after its table, warnings."""
+
+    json: dict[str, Any] = field(default_factory=dict)
+    table: Any = None
+    warnings: list[str] = field(default_factory=list)
+
+
 def evaluation_json(
-    case: Case, ev: Evaluation, i: int = 0, shape: FlexibleResult | None = None
+    case: Case, ev: Evaluation, i: int = 0, addition: Addition | None = None
 ) -> dict[str, Any]:
     """The JSON object of ``evaluate --json`` for state ``i`` of an evaluation.
 
     Keys: ``case``, ``path``, ``length``, ``rule``, ``epsilon``, ``law``, ``models``,
     ``estimates`` (rule-of-thumb estimates, each with ``"kind": "estimate"``), ``reference``,
     ``reynolds`` (only with a Reynolds-number correlation: its name, range, and per model the
-    count and range of Reynolds numbers outside it), ``flexible`` (only with a ``shape``, the
-    flexible tether of a case with ``[tether]``: :func:`~.flexible_block.flexible_json`) and
-    ``warnings`` (the lines the command prints on stderr, besides the reference's convergence).
+    count and range of Reynolds numbers outside it), the keys of an ``addition`` (``flexible``,
+    the flexible tether of a case with ``[tether]``) and ``warnings`` (the lines the command
+    prints on stderr, besides the reference's convergence, the addition's included).
     """
     from ..api import evaluation_warnings
 
@@ -105,54 +113,10 @@ def evaluation_json(
             "models": {name: _reynolds_json(check, i) for name, check in ev.reynolds.items()},
         }
     out["warnings"] = evaluation_warnings(case, ev, i)
-    if shape is not None:
-        from .flexible_block import flexible_json
-
-        out["flexible"] = flexible_json(shape, i)
-        out["warnings"] += flexible_warnings(shape, i)
+    if addition is not None:
+        out.update(addition.json)
+        out["warnings"] += addition.warnings
     return out
-
-
-def flexible_warnings(shape: FlexibleResult, i: int = 0) -> list[str]:
-    """The warning of a flexible tether whose shape did not converge (empty when it did)."""
-    if shape.converged[i]:
-        return []
-    return [f"the flexible tether's shape did not converge ({shape.reason[i]}): it gives no results"]
-
-
-#: The flexible tether's node forces as ``evaluate`` shows them: label and field.
-FLEXIBLE_FORCES = (("F_u", "upper"), ("P F_u", "upper_perp"), ("F_l", "lower"), ("P F_l", "lower_perp"))
-
-
-def _fmt5(x: float) -> str:
-    """Six significant digits less one, so that the flexible block fits 80 columns."""
-    return "n/a" if not math.isfinite(x) else f"{x + 0.0: .5e}"
-
-
-def flexible_table(case: Case, shape: FlexibleResult, i: int = 0) -> Any:
-    """The flexible tether of state ``i``: its node forces and their chord-normal parts [N],
-    with the rows of :func:`~.flexible_block.flexible_rows` below; for a shape that did not
-    converge, one line saying so (no numbers: they are not results)."""
-    from rich.table import Table
-    from rich.text import Text
-
-    from .flexible_block import flexible_rows
-
-    title = f"{shown(case.name)}: flexible tether (quasi-static, inextensible)"
-    if not shape.converged[i]:
-        return Text(f"{title}: the shape did not converge ({shown(shape.reason[i])}); no results")
-    table = Table(title=title, title_justify="left")
-    for col in ("force [N]", "x", "y", "z", "|.|"):
-        table.add_column(col, justify="left" if col == "force [N]" else "right")
-    for label, field in FLEXIBLE_FORCES:
-        v = getattr(shape, field)[i]
-        table.add_row(label, *(_fmt5(float(c)) for c in v), _fmt5(float(np.linalg.norm(v))))
-    notes = ["F_u, F_l: the tether's pull on the upper and lower node; P F: the part normal to the chord"]
-    notes += [f"{label}: {value}" for label, value in flexible_rows(shape, i)]
-    notes.append("straight-segment error: |P (F_flexible - F_straight)| / |D_ref|")
-    table.caption = "\n".join(notes)
-    table.caption_justify = "left"
-    return table
 
 
 def _fmt(x: float) -> str:
@@ -239,11 +203,11 @@ def warn_evaluations(
     cases: Sequence[Case],
     evaluations: Sequence[Evaluation],
     reference_tolerance: float,
-    shapes: Sequence[FlexibleResult | None] = (),
+    additions: Sequence[Addition | None] = (),
 ) -> int:
     """On stderr: the cases whose reference missed ``reference_tolerance``, then every case's
-    warnings (wind table, troposphere, implausible input, Reynolds range, a flexible tether's
-    shape that did not converge: ``shapes``, one per case or none); their number."""
+    warnings (wind table, troposphere, implausible input, Reynolds range, and those of the
+    ``additions``, one per case or none); their number."""
     from ..api import evaluation_warnings
     from .console import make_console
     from .options import print_warnings
@@ -258,9 +222,9 @@ def warn_evaluations(
                 f"{reference_tolerance:g} (estimate {ev.reference.error_estimate[0]:.2e})"
             )
         messages = evaluation_warnings(case, ev)
-        shape = shapes[k] if shapes else None
-        if shape is not None:
-            messages = messages + flexible_warnings(shape)
+        addition = additions[k] if additions else None
+        if addition is not None:
+            messages = messages + addition.warnings
         print_warnings(case.path, messages)
         n_warnings += len(messages)
     return n_warnings
@@ -270,25 +234,25 @@ def present_evaluations(
     cases: Sequence[Case],
     evaluations: Sequence[Evaluation],
     as_json: bool,
-    shapes: Sequence[FlexibleResult | None] = (),
+    additions: Sequence[Addition | None] = (),
 ) -> None:
     """``evaluate``'s output: the JSON (one object, or a list for several cases), else a table per
-    case; with a flexible tether (``shapes``, one per case or none), its block after the models'."""
+    case, each followed by its ``addition``'s table (one per case or none)."""
     from .console import make_console
     from .options import emit_json
 
-    given = list(shapes) if shapes else [None] * len(cases)
+    given = list(additions) if additions else [None] * len(cases)
     if as_json:
         payload = [
-            evaluation_json(c, ev, shape=shape)
-            for c, ev, shape in zip(cases, evaluations, given, strict=True)
+            evaluation_json(c, ev, addition=addition)
+            for c, ev, addition in zip(cases, evaluations, given, strict=True)
         ]
         emit_json(payload[0] if len(payload) == 1 else payload)
     else:
         out = make_console()
-        for case, ev, shape in zip(cases, evaluations, given, strict=True):
+        for case, ev, addition in zip(cases, evaluations, given, strict=True):
             out.print(evaluation_table(case, ev))
             out.print()
-            if shape is not None:
-                out.print(flexible_table(case, shape))
+            if addition is not None and addition.table is not None:
+                out.print(addition.table)
                 out.print()
