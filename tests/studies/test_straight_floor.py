@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -213,16 +214,26 @@ def test_validate_errors_both_checks_when_the_solver_refuses(
     assert tests["tolerance[straight]"]["status"] == "error"
 
 
-def test_no_drag_no_floor(tmp_path: Path) -> None:
-    """No wind and nodes at rest (a catenary): |D_ref| = 0, so the straight-segment errors, the
-    floors and [validate] straight are undefined, and said to be."""
-    text = CASE.read_text().replace("velocity = [0.0, 40.0, 0.0]", "velocity = [0.0, 0.0, 0.0]")
-    text = text.replace("speed = 10.0", "speed = 0.0")
-    path = write(tmp_path, text + "\n[validate]\nstraight = 0.01\n")
+def test_no_drag_no_floor(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """A shape whose straight reference has no drag (|D_ref| = 0): its straight-segment errors are
+    NaN (the FlexibleResult's contract), so the floors, the elements useful and [validate]
+    straight are undefined, and said to be."""
+
+    def no_drag(*args: object, **kwargs: object) -> object:
+        shape = solve(*args, **kwargs)
+        nan = np.full(1, np.nan)
+        return replace(
+            shape, drag_scale=np.zeros(1), straight_error_upper=nan, straight_error_lower=nan, estimate=nan
+        )
+
+    solve = convergence_module.solve_shapes
+    for module in (convergence_module, validation_module):
+        monkeypatch.setattr(module, "solve_shapes", no_drag)
+    path = write(tmp_path, CASE.read_text() + "\n[validate]\nstraight = 0.01\n")
     c = convergence_case(load_case(path), (1, 2, 4))
     assert c.straight is not None and all(math.isnan(c.straight.floor[q]) for q in FLOOR_QUANTITIES)
     assert all(c.straight.elements_useful(q) is None for q in FLOOR_QUANTITIES)
     out = json.loads(run("validate", path, "--json").stdout)
     tests = {t["name"]: t for t in out["results"][0]["tests"]}
-    assert tests["tolerance[straight]"]["status"] == "failed"
+    assert tests["tolerance[straight]"]["status"] == "failed" and out["exit_code"] == 1
     assert "undefined (|D_ref| = 0)" in tests["tolerance[straight]"]["message"]
