@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -237,3 +238,13 @@ def test_no_drag_no_floor(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> No
     tests = {t["name"]: t for t in out["results"][0]["tests"]}
     assert tests["tolerance[straight]"]["status"] == "failed" and out["exit_code"] == 1
     assert "undefined (|D_ref| = 0)" in tests["tolerance[straight]"]["message"]
+
+
+def test_the_catenary_has_no_floor(tmp_path: Path) -> None:
+    """The shipped case in still air with its nodes at rest: a catenary, solved, with no drag."""
+    text = CASE.read_text().replace("velocity = [0.0, 40.0, 0.0]", "velocity = [0.0, 0.0, 0.0]")
+    text = re.sub(r"^speed = .*$", "speed = 0.0", text, flags=re.MULTILINE)
+    assert "speed = 0.0" in text
+    c = convergence_case(load_case(write(tmp_path, text)), (1, 2, 4))
+    assert c.straight is not None and c.straight.converged
+    assert all(math.isnan(c.straight.floor[q]) for q in FLOOR_QUANTITIES)
