@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -47,14 +48,27 @@ def _reynolds_json(check: ReynoldsCheck, i: int) -> dict[str, Any]:
     }
 
 
-def evaluation_json(case: Case, ev: Evaluation, i: int = 0) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Addition:
+    """What a case adds to ``evaluate``'s output beyond the models (its flexible tether,
+    :mod:`~.flexible_report`): keys of its JSON object, a renderable after its table, warnings."""
+
+    json: dict[str, Any] = field(default_factory=dict)
+    table: Any = None
+    warnings: list[str] = field(default_factory=list)
+
+
+def evaluation_json(
+    case: Case, ev: Evaluation, i: int = 0, addition: Addition | None = None
+) -> dict[str, Any]:
     """The JSON object of ``evaluate --json`` for state ``i`` of an evaluation.
 
     Keys: ``case``, ``path``, ``length``, ``rule``, ``epsilon``, ``law``, ``models``,
     ``estimates`` (rule-of-thumb estimates, each with ``"kind": "estimate"``), ``reference``,
     ``reynolds`` (only with a Reynolds-number correlation: its name, range, and per model the
-    count and range of Reynolds numbers outside it) and ``warnings`` (the lines the command
-    prints on stderr, besides the reference's convergence).
+    count and range of Reynolds numbers outside it), the keys of an ``addition`` (``flexible``,
+    the flexible tether of a case with ``[tether]``) and ``warnings`` (the lines the command
+    prints on stderr, besides the reference's convergence, the addition's included).
     """
     from ..api import evaluation_warnings
 
@@ -99,6 +113,9 @@ def evaluation_json(case: Case, ev: Evaluation, i: int = 0) -> dict[str, Any]:
             "models": {name: _reynolds_json(check, i) for name, check in ev.reynolds.items()},
         }
     out["warnings"] = evaluation_warnings(case, ev, i)
+    if addition is not None:
+        out.update(addition.json)
+        out["warnings"] += addition.warnings
     return out
 
 
@@ -183,17 +200,21 @@ def evaluation_table(case: Case, ev: Evaluation, i: int = 0) -> Any:
 
 
 def warn_evaluations(
-    cases: Sequence[Case], evaluations: Sequence[Evaluation], reference_tolerance: float
+    cases: Sequence[Case],
+    evaluations: Sequence[Evaluation],
+    reference_tolerance: float,
+    additions: Sequence[Addition | None] = (),
 ) -> int:
     """On stderr: the cases whose reference missed ``reference_tolerance``, then every case's
-    warnings (wind table, troposphere, implausible input, Reynolds range); their number."""
+    warnings (wind table, troposphere, implausible input, Reynolds range, and those of the
+    ``additions``, one per case or none); their number."""
     from ..api import evaluation_warnings
     from .console import make_console
     from .options import print_warnings
 
     err = make_console(stderr=True)
     n_warnings = 0
-    for case, ev in zip(cases, evaluations, strict=True):
+    for k, (case, ev) in enumerate(zip(cases, evaluations, strict=True)):
         assert ev.reference is not None
         if not ev.reference.converged[0]:
             err.print(
@@ -201,21 +222,37 @@ def warn_evaluations(
                 f"{reference_tolerance:g} (estimate {ev.reference.error_estimate[0]:.2e})"
             )
         messages = evaluation_warnings(case, ev)
+        addition = additions[k] if additions else None
+        if addition is not None:
+            messages = messages + addition.warnings
         print_warnings(case.path, messages)
         n_warnings += len(messages)
     return n_warnings
 
 
-def present_evaluations(cases: Sequence[Case], evaluations: Sequence[Evaluation], as_json: bool) -> None:
-    """``evaluate``'s output: the JSON (one object, or a list for several cases), else a table per case."""
+def present_evaluations(
+    cases: Sequence[Case],
+    evaluations: Sequence[Evaluation],
+    as_json: bool,
+    additions: Sequence[Addition | None] = (),
+) -> None:
+    """``evaluate``'s output: the JSON (one object, or a list for several cases), else a table per
+    case, each followed by its ``addition``'s table (one per case or none)."""
     from .console import make_console
     from .options import emit_json
 
+    given = list(additions) if additions else [None] * len(cases)
     if as_json:
-        payload = [evaluation_json(c, ev) for c, ev in zip(cases, evaluations, strict=True)]
+        payload = [
+            evaluation_json(c, ev, addition=addition)
+            for c, ev, addition in zip(cases, evaluations, given, strict=True)
+        ]
         emit_json(payload[0] if len(payload) == 1 else payload)
     else:
         out = make_console()
-        for case, ev in zip(cases, evaluations, strict=True):
+        for case, ev, addition in zip(cases, evaluations, given, strict=True):
             out.print(evaluation_table(case, ev))
             out.print()
+            if addition is not None and addition.table is not None:
+                out.print(addition.table)
+                out.print()
