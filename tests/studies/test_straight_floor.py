@@ -138,7 +138,7 @@ def test_the_figure_draws_the_floor_lines(study: object, tmp_path: Path) -> None
         line = lines[f"floor:straight:{q}"]
         assert list(line.get_ydata()) == [c.straight.floor[q]] * 2  # horizontal, at the floor
     labels = [t.get_text() for ax in fig.axes for leg in _legends(ax) for t in leg.get_texts()]
-    assert any(t.startswith("straight segment (flexible tether)") for t in labels)
+    assert any(t.startswith("straight segment: N_E past") for t in labels)
     text = CASE.read_text()
     plain = convergence_case(load_case(write(tmp_path, text[: text.index("[tether]")])), (1, 2, 4, 8))
     fig = convergence_figure([("straight", plain)])

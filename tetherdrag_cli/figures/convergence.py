@@ -274,11 +274,15 @@ def _draw_straight_floors(ax: Axes, result: Convergence) -> list[Any]:
             drawn = True
     if not drawn:
         return []
-    useful = result.straight.elements_useful("all")
+    # the quantity the answers are for (the one asked for), else the largest of all
+    asked = result.needed[0].quantity if result.needed else "all"
+    useful = result.straight.elements_useful(asked)
     past = f": N_E past {useful} buys nothing" if useful is not None else ""
+    if useful is not None and asked != "all":
+        past += f" ({SHORT.get(asked, asked)})"
     return [
         Line2D(
-            [], [], color="0.3", ls=_STRAIGHT_LINE, lw=1.3, label=f"straight segment (flexible tether){past}"
+            [], [], color="0.3", ls=_STRAIGHT_LINE, lw=1.3, label=f"straight segment{past}"
         )
     ]
 
