@@ -135,7 +135,9 @@ def convergence(
     tolerance the smallest N_E whose error (--quantity; default the largest of the four) is
     below it, found by evaluating between the sweep points, or beyond the sweep from an error
     model with the predicted terms; and the floor (smoothing bias of epsilon, reference error)
-    below which errors stop measuring the discretisation. See docs/convergence.md.
+    below which errors stop measuring the discretisation. With [tether], the straight segment's
+    error against the flexible tether is a floor too, with the N_E past which refining buys
+    nothing. See docs/convergence.md.
 
     \b
     Example:

@@ -42,6 +42,8 @@ def evaluate(
     For every case: the force at the upper and the lower node, the total drag, the moment
     about the segment midpoint, and each model's error against the reference (normalised by
     |D_ref|, and by |D_ref| L for the moment). All cases are validated before any is computed.
+    A case with a [tether] table adds its flexible tether: the node forces of the quasi-static
+    shape, the tensions, length and sag, and the straight segment's error against it.
 
     \b
     Example:

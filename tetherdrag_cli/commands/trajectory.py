@@ -87,7 +87,9 @@ def trajectory(
     tether, and, when the export (or a companion file) holds awebox's own tether-drag outputs,
     how far they are from the tool's numbers for the same model. --sweep answers which N_E the
     orbit needs for each tolerance and quantity (the smallest N_E whose worst-instant error is
-    below it, evaluated), stores the sweep in --out and draws it in --plot-dir.
+    below it, evaluated), stores the sweep in --out and draws it in --plot-dir. With [tether] in
+    the template (density), the flexible main tether at every instant, pulled at the kite with
+    the export's tension (z_lambda10 |q_u - q_l|): the straight segment's error against it.
 
     \b
     Example:

@@ -115,7 +115,8 @@ def validate(
     PATH is a case file or a folder, searched recursively for *.toml. Every case gets the
     built-in checks (the default split rule passes `tetherdrag check`; 'split' equals 'single'
     to round-off; the reference meets its tolerance) and the tolerances of its [validate]
-    table (multi, split, reference); a case without [validate] is noted as having run only the
+    table (multi, split, reference, straight); a case with [tether] also checks that its shape
+    solves. A case without [validate] is noted as having run only the
     built-in checks. A bad case file is reported as errored (one line on
     stderr) and the other cases still run. Exit code 0 when every check passes, 1 when any
     fails, 2 when an input is bad.
