@@ -135,7 +135,9 @@ def convergence(
     tolerance the smallest N_E whose error (--quantity; default the largest of the four) is
     below it, found by evaluating between the sweep points, or beyond the sweep from an error
     model with the predicted terms; and the floor (smoothing bias of epsilon, reference error)
-    below which errors stop measuring the discretisation. See docs/convergence.md.
+    below which errors stop measuring the discretisation. With [tether], the straight segment's
+    error against the flexible tether is a floor too, with the N_E past which refining buys
+    nothing. See docs/convergence.md.
 
     \b
     Example:
@@ -152,6 +154,7 @@ def convergence(
     from ..studies.runs import convergence_cases
     from .console import make_console, stderr_is_terminal
     from .convergence_report import LazyProgress, convergence_json, present, reference_warnings
+    from .flexible_report import flexible_warnings
     from .quadrature_report import run_comparison
 
     if elements is not None and sweep is not None:
@@ -184,7 +187,12 @@ def convergence(
         _require_plottable(results)
     reference_warnings(results, make_console(stderr=True))
     # Implausible input; Reynolds numbers of N_E = 1 ('split'), the largest N_E and the reference.
-    warnings = [case_warnings(case, max(ns), models=("split", "multi")) for case, _ in results]
+    # A flexible tether's shape that did not converge ([tether]): no floor, a warning.
+    warnings = [
+        case_warnings(case, max(ns), models=("split", "multi"))
+        + (flexible_warnings(c.straight.shape) if c.straight is not None else [])
+        for case, c in results
+    ]
     for (case, _), messages in zip(results, warnings, strict=True):
         print_warnings(case.path, messages)
     # Every file goes to a temporary file first; all are renamed into place after the output

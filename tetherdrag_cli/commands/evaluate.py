@@ -42,6 +42,8 @@ def evaluate(
     For every case: the force at the upper and the lower node, the total drag, the moment
     about the segment midpoint, and each model's error against the reference (normalised by
     |D_ref|, and by |D_ref| L for the moment). All cases are validated before any is computed.
+    A case with a [tether] table adds its flexible tether: the node forces of the quasi-static
+    shape, the tensions, length and sag, and the straight segment's error against it.
 
     \b
     Example:
@@ -49,13 +51,16 @@ def evaluate(
       tetherdrag evaluate cases/*.toml --elements 40 --json > results.json
       tetherdrag evaluate cases/crosswind-main-tether.toml -q graded -n 8
     """
-    from ..api import evaluate_case
+    from ..api import evaluate_case, flexible_shape
     from ..io.case import load_cases
+    from .flexible_report import flexible_addition
     from .report import present_evaluations, warn_evaluations
 
     loaded = load_cases(list(cases))
     quad = quadrature[0] if quadrature else None
     results = [evaluate_case(c, elements, rule, reference_tolerance, quad) for c in loaded]
-    n_warnings = warn_evaluations(loaded, results, reference_tolerance)
-    present_evaluations(loaded, results, as_json)
+    # A case with [tether]: its flexible tether, one shape per case, after the models.
+    additions = [flexible_addition(c, flexible_shape(c)) if c.tether is not None else None for c in loaded]
+    n_warnings = warn_evaluations(loaded, results, reference_tolerance, additions)
+    present_evaluations(loaded, results, as_json, additions)
     exit_if_strict(strict, n_warnings)
