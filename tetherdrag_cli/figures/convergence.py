@@ -280,11 +280,7 @@ def _draw_straight_floors(ax: Axes, result: Convergence) -> list[Any]:
     past = f": N_E past {useful} buys nothing" if useful is not None else ""
     if useful is not None and asked != "all":
         past += f" ({SHORT.get(asked, asked)})"
-    return [
-        Line2D(
-            [], [], color="0.3", ls=_STRAIGHT_LINE, lw=1.3, label=f"straight segment{past}"
-        )
-    ]
+    return [Line2D([], [], color="0.3", ls=_STRAIGHT_LINE, lw=1.3, label=f"straight segment{past}")]
 
 
 def _draw_floors(ax: Axes, result: Convergence, n: Any, near: Any, bottom: float) -> tuple[list[Any], float]:
