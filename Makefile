@@ -56,6 +56,12 @@ figures: $(STAMP)
 	$(BIN)/tetherdrag convergence cases/crosswind-main-tether.toml -q midpoint,trapezoid,gauss,graded -t 1e-3,1e-5,1e-7 --plot docs/figures/quadratures.png > /dev/null
 	$(BIN)/tetherdrag trajectory tests/data/awebox-single-kite.csv --case cases/awebox-single-kite.toml --plot-dir out/trajectory > /dev/null
 	cp out/trajectory/segment-10-errors.png docs/figures/trajectory-errors.png
+	$(BIN)/tetherdrag shape cases/flexible-main-tether.toml --tension 500..10000 --points 9 -t 1e-2,1e-3 --plot docs/figures/shape.png > /dev/null
+	$(BIN)/tetherdrag shape cases/flexible-main-tether.toml --tension 500..10000 --points 9 -t 1e-2,1e-3 --plot-width 3.5 --plot docs/figures/shape-column.png > /dev/null
+	mkdir -p out/trajectory-flexible
+	(cat cases/awebox-single-kite.toml; printf '\n[tether]\ndensity = 970.0\ntension = 1000.0\n') > out/trajectory-flexible/template.toml
+	$(BIN)/tetherdrag trajectory tests/data/awebox-single-kite.csv --case out/trajectory-flexible/template.toml --plot-dir out/trajectory-flexible > /dev/null
+	cp out/trajectory-flexible/segment-10-flexible.png docs/figures/trajectory-flexible.png
 
 # docs/cli.md from the commands' help (a test fails when it is stale) and docs/tutorial.md with
 # the real output of every command it shows.

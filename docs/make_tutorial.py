@@ -131,7 +131,63 @@ cycle, and the orbit coloured by the error of 'multi':
 
 ![errors](figures/trajectory-errors.png)
 
-## 7. Millions of states
+## 7. Is the straight segment right?
+
+Every model above, and the reference, puts the segment on its straight chord. A real tether
+sags under its weight and bellies under its own drag, and at low tension the shape, not N_E,
+sets the error. `cases/flexible-main-tether.toml` is a 300 m main tether from the ground station
+to a kite flying crosswind at 40 m/s, with a `[tether]` table: Dyneema, 5 mm, 970 kg/m^3, pulled
+by the kite with 3 kN ([case-format.md](case-format.md)). `shape` solves the quasi-static shape
+of the flexible tether between the two nodes under the same drag, its weight and the centrifugal
+load, and compares its node forces with the straight segment's under the same loads, in the
+parts normal to the chord (along the chord the straight model carries a free tension;
+[theory.md](theory.md#the-flexible-tether)):""",
+        "tetherdrag shape cases/flexible-main-tether.toml",
+    ),
+    (
+        """The first line is the answer: at 3 kN the straight segment is 0.59 % of |D| off at the
+kite (sag 6.1 m). On reel-in or in light wind the tension is lower; at 800 N it is 2.4 %:""",
+        "tetherdrag shape cases/flexible-main-tether.toml --tension 800",
+    ),
+    (
+        """Where does the straight segment stop being good enough? A sweep of the tension, with the
+tension below which the error exceeds each tolerance, located to 1 % in tension:""",
+        "tetherdrag shape cases/flexible-main-tether.toml --tension 500..10000 --points 9 -t 1e-2,1e-3 "
+        "--plot out/tutorial/shape.png",
+    ),
+    (
+        """Below about 480 N no shape holds at all (the drag grows as the tether bellies): such a tension
+is said, never printed as a result. The figure: the shape in the chord's plane beside the chord,
+the normal parts of both force pairs, and the error against the tension with the answers:
+
+![shape](figures/shape.png)
+
+The straight-segment error is a floor under every straight model. `convergence` draws it and
+says when a tolerance lies below it:""",
+        "tetherdrag convergence cases/flexible-main-tether.toml --quantity upper --sweep 1..64 -t 1e-2,1e-4",
+    ),
+    (
+        """1e-4 needs 59 elements against the straight reference, but the straight segment itself is
+0.59 % off the flexible tether at the kite: past N_E = 8 refining buys nothing at 3 kN. A whole
+orbit: `out/tutorial/awebox-flexible.toml` is `cases/awebox-single-kite.toml` with a
+`[tether]` table (awebox's density; `trajectory` takes the tension at every instant from the
+export's multiplier, `z_lambda10 |q_u - q_l|`, awebox's own `tether_force10`):""",
+        "tail -n 4 out/tutorial/awebox-flexible.toml",
+    ),
+    (
+        None,
+        "tetherdrag trajectory tests/data/awebox-single-kite.csv --case out/tutorial/awebox-flexible.toml "
+        "--plot-dir out/tutorial/fig-flexible",
+    ),
+    (
+        """Through reel-out the straight segment stays within 8.4e-4 of the flexible tether; in reel-in
+the tension falls to 890 N, the tether sags 3.8 m, and the straight segment is 1.5 % off at the
+kite (t = 5.98 s), about what 'multi' with the run's N_E = 5 leaves against the straight
+reference (1.6 %): there refining N_E buys nothing.
+
+![flexible](figures/trajectory-flexible.png)
+
+## 8. Millions of states
 
 `batch` streams states from HDF5 through the same kernels. `--example` writes a synthetic
 crosswind orbit to try it on:""",
@@ -145,7 +201,7 @@ crosswind orbit to try it on:""",
         """The layout of both files is in [hdf5-format.md](hdf5-format.md); speed figures in
 [performance.md](performance.md).
 
-## 8. Drag coefficients
+## 9. Drag coefficients
 
 `cd` prints (and plots) the drag-coefficient correlations a case can use with
 `[drag] model = "reynolds"`:""",
@@ -154,7 +210,7 @@ crosswind orbit to try it on:""",
     (
         """![cd](figures/cd.png)
 
-## 9. From Python
+## 10. From Python
 
 The commands are thin layers over the package's functions:""",
         "python -c \"import tetherdrag_cli as td; case = td.load_case('cases/note-worked-example.toml'); "
@@ -179,8 +235,18 @@ def run(command: str) -> str:
     return "\n".join(line.rstrip() for line in text.rstrip().splitlines())
 
 
+#: The template of section 7's orbit: the shipped one with a [tether] table.
+FLEXIBLE_TEMPLATE = """
+[tether]
+density = 970.0     # kg/m^3, awebox's params.tether.rho
+tension = 1000.0    # N: not used by trajectory (the export's z_lambda10 gives it)
+"""
+
+
 def main() -> None:
     (ROOT / "out" / "tutorial").mkdir(parents=True, exist_ok=True)
+    template = (ROOT / "cases" / "awebox-single-kite.toml").read_text() + FLEXIBLE_TEMPLATE
+    (ROOT / "out" / "tutorial" / "awebox-flexible.toml").write_text(template)
     parts = []
     for prose, command in STEPS:
         if prose:
