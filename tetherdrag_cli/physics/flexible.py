@@ -21,7 +21,7 @@ from .elements import SegmentLoad
 from .environment import Environment
 from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
-from .shape_kinks import align_kinks, largest_distance
+from .shape_kinks import align_kinks, boundary_samples, largest_distance
 from .shooting import LEVELS, RESIDUAL_TOLERANCE, Iterate, Jacobian, Problem, panel_edges, solve_level
 from .split import equivalent_split
 from .tether import TetherLoad, TetherSpec
@@ -268,6 +268,12 @@ class _Solved:
     lower: NDArray[np.float64]
     estimate: NDArray[np.float64]
     converged: NDArray[np.bool_]
+    end: NDArray[np.float64]
+
+    def boundaries(self, problem: Problem) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``sigma`` (M, P + 1) and ``Y`` (M, P + 1, 6) at the panel boundaries of the solution
+        (the panels' starts and the end ``(r(1), T(1))`` of the last level)."""
+        return problem.edges, np.concatenate([self.iterate.starts, self.end[:, None, :]], axis=1)
 
 
 def _solve_levels(
@@ -287,6 +293,7 @@ def _solve_levels(
         nan3.copy(),
         np.full(m, np.inf),
         np.zeros(m, dtype=bool),
+        np.full((m, 6), np.nan),
     )
     store = Jacobian.empty(m, problem.edges.shape[1] - 1)
     for level, steps in enumerate(LEVELS):
@@ -304,7 +311,7 @@ def _solve_levels(
                 reasons[i] = _not_reached(problem, i, last)
         if level == 0:
             _align(problem, active, (sub, ok, ends, jacobian), steps)
-            _refuse_below_ground(problem.take(active), sub, ok, reasons, active)
+            _refuse_below_ground(problem.take(active), (sub, ends), ok, reasons, active)
         start.put(active, sub)
         store.put(active, jacobian)
         upper, lower = -ends[:, -1, 3:], sub.starts[:, 0, 3:].copy()
@@ -319,6 +326,7 @@ def _solve_levels(
             rounding = chain * np.fmax(np.linalg.norm(upper, axis=-1), np.linalg.norm(lower, axis=-1))
             solved.estimate[active] = np.where(ok, np.fmax(change, rounding), np.inf)
         solved.upper[active], solved.lower[active], solved.steps[active] = upper, lower, steps
+        solved.end[active] = ends[:, -1]
         finished = ok & (solved.estimate[active] <= tolerance[active])
         solved.converged[active[finished]] = True
         for i in active[~ok]:
@@ -411,7 +419,7 @@ def _align(
         if good.size == 0:
             return
         sub_problem, sub_it = problem.take(active[good]), solved.take(good)
-        moved = align_kinks(sub_problem, sub_it, steps)
+        moved = align_kinks(sub_problem, sub_it, boundary_samples(sub_problem, sub_it, ends[good]))
         if moved.size == 0:
             return
         problem.edges[active[good]] = sub_problem.edges
@@ -431,10 +439,10 @@ def _ground_message(lowest: float) -> str:
     )
 
 
-def _lowest(problem: Problem, it: Iterate) -> NDArray[np.float64]:
-    """The lowest height of each shape [m] (M,), on its samples at one step per panel (the
-    result's own samples are checked again, finer)."""
-    _, y = problem.samples(it.starts, it.length, 1)
+def _lowest(problem: Problem, it: Iterate, ends: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The lowest height of each shape [m] (M,) at its panel boundaries (the result's own samples
+    are checked again, finer)."""
+    _, y = boundary_samples(problem, it, ends)
     return np.asarray(y[..., 2].min(axis=1))
 
 
@@ -445,10 +453,15 @@ def _ground(problem: Problem) -> NDArray[np.float64]:
 
 
 def _refuse_below_ground(
-    problem: Problem, solved: Iterate, ok: NDArray[np.bool_], reasons: list[str], states: NDArray[np.intp]
+    problem: Problem,
+    solved: tuple[Iterate, NDArray[np.float64]],
+    ok: NDArray[np.bool_],
+    reasons: list[str],
+    states: NDArray[np.intp],
 ) -> None:
-    """Mark (in ``ok`` and ``reasons``) the solved shapes that go below the ground."""
-    lowest = _lowest(problem, solved)
+    """Mark (in ``ok`` and ``reasons``) the solved shapes (and their panels' ends) that go below
+    the ground."""
+    lowest = _lowest(problem, *solved)
     below = ok & (lowest < _ground(problem))
     for j in np.flatnonzero(below):
         reasons[states[j]] = _ground_message(float(lowest[j]))
@@ -497,7 +510,7 @@ def _result(
     m = len(states)
     unit = states.axis / states.length[:, None]
     it = solved.iterate
-    raw = problem.samples(it.starts, it.length, max(2, int(solved.steps.max(initial=1))))
+    raw = solved.boundaries(problem)
     sag = largest_distance(problem, it, raw)
     arc = raw[0] * it.length[:, None]
     positions, tensions = raw[1][..., :3], np.linalg.norm(raw[1][..., 3:], axis=-1)

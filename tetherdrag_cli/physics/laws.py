@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .registry import CaseTable, Entry, Registry, non_negative
+from .vectors import cross
 
 
 def _symbolic_parts(ca: Any, ua: Any, t: Any, epsilon: float) -> tuple[Any, Any, Any]:
@@ -92,7 +93,7 @@ class NoteLaw:
         speed = np.sqrt(speed_sq)
         # t.t - (t.e_ua)^2 with e_ua = u_a/|u_a|_eps, written as (|t x u_a|^2 + L^2 eps^2)/|u_a|_eps^2:
         # the same value without the cancellation of the difference when t is nearly parallel to u_a.
-        normal = np.cross(apparent, t[:, None, :])
+        normal = cross(apparent, t[:, None, :])
         length_sq = np.einsum("mk,mk->m", t, t)[:, None]
         numerator = np.einsum("mpk,mpk->mp", normal, normal) + length_sq * (epsilon * epsilon)
         safe = np.where(speed_sq > 0.0, speed_sq, 1.0)
@@ -154,8 +155,8 @@ class CrossflowLaw:
         t = axis[:, None, :]
         length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
         length = np.sqrt(length_sq)
-        normal = np.cross(apparent, t)  # u_a x t, |u_a x t| = |u_perp| L
-        perpendicular = np.cross(t, normal) / length_sq[..., None]  # t x (u_a x t) / L^2 = u_perp
+        normal = cross(apparent, t)  # u_a x t, |u_a x t| = |u_perp| L
+        perpendicular = cross(t, normal) / length_sq[..., None]  # t x (u_a x t) / L^2 = u_perp
         perp_speed = np.sqrt(np.einsum("mpk,mpk->mp", normal, normal) / length_sq + epsilon * epsilon)
         f = (cd * half * length * perp_speed)[..., None] * perpendicular
         if self.ct != 0.0:
@@ -213,8 +214,8 @@ class NormalLaw:
         axis = flow.axis
         t = axis[:, None, :]
         length_sq = np.einsum("mk,mk->m", axis, axis)[:, None]
-        normal = np.cross(flow.apparent, t)  # u_a x t
-        perpendicular = np.cross(t, normal) / length_sq[..., None]  # u_perp
+        normal = cross(flow.apparent, t)  # u_a x t
+        perpendicular = cross(t, normal) / length_sq[..., None]  # u_perp
         cd, density, diameter = flow.cd, flow.density, flow.diameter
         scale = cd * 0.5 * density * diameter * np.sqrt(length_sq) * np.sqrt(flow.speed_squared)
         return scale[..., None] * perpendicular

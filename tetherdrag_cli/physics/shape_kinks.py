@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .shooting import Iterate, Problem
+from .vectors import cross
 
 #: Passes that cut the bracket of a zero along the shape, and the parts of each cut: the bracket
 #: shrinks to ``SUBDIVISIONS^-REFINEMENTS`` of a sample interval before the last secant.
@@ -54,19 +55,19 @@ def _values(
         reynolds = load.reynolds(r, sigma)
         columns += [reynolds - f for f in features]
         usable += [np.ones(sigma.shape, dtype=bool)] * len(features)
-    cross = np.cross(t, load.apparent(r, sigma))
-    along = np.einsum("msk,mk->ms", cross, direction)
+    normal = cross(t, load.apparent(r, sigma))
+    along = np.einsum("msk,mk->ms", normal, direction)
     columns.append(along)
-    usable.append(np.abs(along) >= PLANAR * np.linalg.norm(cross, axis=-1))
+    usable.append(np.abs(along) >= PLANAR * np.linalg.norm(normal, axis=-1))
     return np.stack(columns, axis=-1), np.stack(usable, axis=-1)
 
 
 def _direction(problem: Problem, sigma: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
     """Per state, the unit direction of ``t x u_a`` where it is largest along the shape."""
     t = y[..., 3:] / np.linalg.norm(y[..., 3:], axis=-1, keepdims=True)
-    cross = np.cross(t, problem.load.apparent(y[..., :3], sigma))
-    size = np.linalg.norm(cross, axis=-1)
-    best = cross[np.arange(len(size)), np.argmax(np.nan_to_num(size), axis=1)]
+    normal = cross(t, problem.load.apparent(y[..., :3], sigma))
+    size = np.linalg.norm(normal, axis=-1)
+    best = normal[np.arange(len(size)), np.argmax(np.nan_to_num(size), axis=1)]
     norm = np.linalg.norm(best, axis=-1, keepdims=True)
     return np.where(norm > 0.0, best / np.where(norm > 0.0, norm, 1.0), 0.0)
 
@@ -93,7 +94,7 @@ def refine_roots(
     function: Callable[
         [Problem, NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]
     ],
-) -> NDArray[np.float64]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Zeros of ``function`` along the shapes, each bracketed by two neighbouring samples.
 
     ``samples`` are ``(sigma (M, S), Y (M, S, 6))``, ``brackets`` the states and the samples
@@ -103,7 +104,8 @@ def refine_roots(
     :data:`REFINEMENTS` passes cut each bracket into :data:`SUBDIVISIONS` (every point one
     Runge-Kutta step from the bracket's left end, all points of all brackets in one call) and
     keep the part where the sign changes; the zero is then the secant's between its ends.
-    Returns ``sigma`` (K,) of the zeros.
+    Returns ``sigma`` (K,) of the zeros, and the last bracket's left end: ``sigma`` (K,) and
+    ``Y`` (K, 6) there.
     """
     sigma, y = samples
     state, sample = brackets
@@ -145,12 +147,25 @@ def refine_roots(
         left, g_left, y_left, right, g_right = new_left, new_g_left, new_y_left, new_right, new_g_right
     with np.errstate(all="ignore"):
         point = np.where(g_right != g_left, left - g_left * (right - left) / (g_right - g_left), left)
-    return np.asarray(np.clip(point, left, right))
+    return np.asarray(np.clip(point, left, right)), left, y_left
 
 
-def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-    """The kinks of the solved shapes ``it``: their states (K,) and positions ``sigma`` (K,)."""
-    sigma, y = problem.samples(it.starts, it.length, steps)
+Samples = tuple[NDArray[np.float64], NDArray[np.float64]]
+
+
+def boundary_samples(problem: Problem, it: Iterate, ends: NDArray[np.float64]) -> Samples:
+    """``sigma`` (M, P + 1) and ``Y`` (M, P + 1, 6) at the panel boundaries of the shapes ``it``
+    whose panels end at ``ends`` (M, P, 6): :meth:`Problem.samples` at one step per panel, without
+    integrating again."""
+    return problem.edges, np.concatenate([it.starts, ends[:, -1:]], axis=1)
+
+
+def find_kinks(
+    problem: Problem, it: Iterate, samples: Samples
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """The kinks of the solved shapes ``it`` between their ``samples``: their states (K,) and
+    positions ``sigma`` (K,)."""
+    sigma, y = samples
     direction = _direction(problem, sigma, y)
     values, usable = _values(problem, sigma, y, direction)
     change = (values[:, :-1] * values[:, 1:] < 0.0) & usable[:, :-1] & usable[:, 1:]
@@ -164,14 +179,14 @@ def find_kinks(problem: Problem, it: Iterate, steps: int) -> tuple[NDArray[np.in
         found = _values(sub, at[:, None], y_at[:, None, :], direction[state[zeros]])[0][:, 0]
         return np.asarray(np.take_along_axis(found, column[zeros][:, None], axis=1)[:, 0])
 
-    return state, refine_roots(problem, it, (sigma, y), (state, sample), kink)
+    return state, refine_roots(problem, it, (sigma, y), (state, sample), kink)[0]
 
 
-def align_kinks(problem: Problem, it: Iterate, steps: int) -> NDArray[np.intp]:
+def align_kinks(problem: Problem, it: Iterate, samples: Samples) -> NDArray[np.intp]:
     """Move, in every state of ``problem`` (in place), the interior panel boundary nearest each
-    kink onto it, with the shape's value as that panel's start (``it``, in place). Returns the
-    states whose panels moved."""
-    state, kinks = find_kinks(problem, it, steps)
+    kink onto it, with the shape's value as that panel's start (``it``, in place); ``samples``
+    of the shapes as :func:`boundary_samples` gives them. Returns the states whose panels moved."""
+    state, kinks = find_kinks(problem, it, samples)
     moved_states: list[int] = []
     targets: list[tuple[int, int, float]] = []
     for i in np.unique(state):
@@ -196,7 +211,7 @@ def align_kinks(problem: Problem, it: Iterate, steps: int) -> NDArray[np.intp]:
     rows = np.array([t[0] for t in targets], dtype=np.intp)
     columns = np.array([t[1] for t in targets], dtype=np.intp)
     where = np.array([t[2] for t in targets])
-    sigma, y = problem.samples(it.starts, it.length, steps)
+    sigma, y = samples
     below = np.array(
         [np.searchsorted(sigma[i], w, side="right") - 1 for i, w in zip(rows, where, strict=True)]
     )
@@ -251,8 +266,13 @@ def largest_distance(
         ) -> NDArray[np.float64]:
             return slope(rows[zeros], y_at)
 
-        at = refine_roots(problem, it, (sigma, y), (rows, k[rows]), at_zeros)
-        start = sigma[rows, k[rows]]
-        values = _advance(problem, rows, start, y[rows, k[rows]], it.length[rows], at - start)
-        result[rows] = np.fmax(result[rows], np.linalg.norm(offset(rows, values[:, :3]), axis=-1))
+        at, left_end, y_left = refine_roots(problem, it, (sigma, y), (rows, k[rows]), at_zeros)
+        # from the last bracket's left end to the zero, the distance grows by half its slope
+        # there (d . t / |d| per unit length) times the arc between: the slope falls to 0 linearly
+        d_left = offset(rows, y_left[:, :3])
+        size = np.linalg.norm(d_left, axis=-1)
+        t_left = y_left[:, 3:] / np.linalg.norm(y_left[:, 3:], axis=-1, keepdims=True)
+        with np.errstate(all="ignore"):
+            rise = 0.5 * np.sum(d_left * t_left, axis=-1) / size * (at - left_end) * it.length[rows]
+        result[rows] = np.fmax(result[rows], size + np.nan_to_num(rise))
     return np.asarray(result)

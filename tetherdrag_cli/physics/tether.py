@@ -30,6 +30,7 @@ from .environment import Environment
 from .laws import LocalFlow
 from .registry import CaseTable
 from .segment import SegmentStates
+from .vectors import cross
 
 #: Standard gravity [m/s^2], the default of ``[tether] gravity``.
 STANDARD_GRAVITY = 9.81
@@ -162,14 +163,6 @@ def frame_rotation(states: SegmentStates, spec: TetherSpec) -> NDArray[np.float6
     return omega
 
 
-def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a x b`` over the last axis (numpy's ``cross`` without its axis handling, which costs more
-    than the product on the small arrays of one shape)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 @dataclass(frozen=True)
 class TetherLoad:
     """What the loads of :func:`tether_loads` need, per state: the case's environment and the
@@ -242,7 +235,7 @@ class TetherLoad:
         relative = r - self.lower_position[:, None, :]
         return (
             self.lower_velocity[:, None, :]
-            + _cross(self.omega[:, None, :], relative)
+            + cross(self.omega[:, None, :], relative)
             + sigma[..., None] * self.axial[:, None, :]
         )
 
@@ -262,7 +255,7 @@ class TetherLoad:
         ``mu g (-z) - mu omega x (omega x (r - q_l))``."""
         relative = r - self.lower_position[:, None, :]
         omega = self.omega[:, None, :]
-        load = -self.mass[:, None, None] * _cross(omega, _cross(omega, relative))
+        load = -self.mass[:, None, None] * cross(omega, cross(omega, relative))
         load[..., 2] -= self.mass[:, None] * self.gravity
         return load
 
