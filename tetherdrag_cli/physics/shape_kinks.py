@@ -32,6 +32,9 @@ from .vectors import cross
 #: shrinks to ``SUBDIVISIONS^-REFINEMENTS`` of a sample interval before the last secant.
 REFINEMENTS = 3
 SUBDIVISIONS = 16
+#: The same for the sag: two cuts in 32, then the distance's rise to the zero of its slope (the
+#: slope falls about linearly over a 1024th of a sample interval: 1e-12 of the sag).
+SAG_CUTS = (2, 32)
 #: The component of ``t x u_a`` along the reference direction must be at least this part of its
 #: magnitude on both sides of a sign change for it to be a kink (not a turn of the cross product
 #: out of the plane, where ``|t x u_a|`` stays smooth).
@@ -94,6 +97,7 @@ def refine_roots(
     function: Callable[
         [Problem, NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]], NDArray[np.float64]
     ],
+    cuts: tuple[int, int] = (REFINEMENTS, SUBDIVISIONS),
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Zeros of ``function`` along the shapes, each bracketed by two neighbouring samples.
 
@@ -101,7 +105,8 @@ def refine_roots(
     ``k`` (the zero lies between ``k`` and ``k + 1``); ``function(sub, zeros, sigma, y)`` gives the
     values at ``sigma`` (N,) and ``Y`` (N, 6) for the zeros ``zeros`` (N,) (indices into the
     brackets; ``sub`` the problem of their states).
-    :data:`REFINEMENTS` passes cut each bracket into :data:`SUBDIVISIONS` (every point one
+    ``cuts = (passes, parts)`` (default :data:`REFINEMENTS`, :data:`SUBDIVISIONS`): each pass
+    cuts each bracket into ``parts`` (every point one
     Runge-Kutta step from the bracket's left end, all points of all brackets in one call) and
     keep the part where the sign changes; the zero is then the secant's between its ends.
     Returns ``sigma`` (K,) of the zeros, and the last bracket's left end: ``sigma`` (K,) and
@@ -114,11 +119,12 @@ def refine_roots(
     every = np.arange(state.size)
     g_left = function(problem.take(state), every, left, y_left)
     g_right = function(problem.take(state), every, right, y[state, sample + 1])
-    parts = np.arange(1, SUBDIVISIONS) / SUBDIVISIONS
+    passes, count = cuts
+    parts = np.arange(1, count) / count
     rows = np.repeat(state, parts.size)
     zeros = np.repeat(every, parts.size)
     sub = problem.take(rows)
-    for _ in range(REFINEMENTS):
+    for _ in range(passes):
         width = right - left
         at = (left[:, None] + width[:, None] * parts[None, :]).reshape(-1)
         start = np.repeat(left, parts.size)
@@ -266,7 +272,7 @@ def largest_distance(
         ) -> NDArray[np.float64]:
             return slope(rows[zeros], y_at)
 
-        at, left_end, y_left = refine_roots(problem, it, (sigma, y), (rows, k[rows]), at_zeros)
+        at, left_end, y_left = refine_roots(problem, it, (sigma, y), (rows, k[rows]), at_zeros, SAG_CUTS)
         # from the last bracket's left end to the zero, the distance grows by half its slope
         # there (d . t / |d| per unit length) times the arc between: the slope falls to 0 linearly
         d_left = offset(rows, y_left[:, :3])
