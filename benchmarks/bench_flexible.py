@@ -104,7 +104,9 @@ def _bench_trajectory(repeat: int, row: Callable[..., None]) -> None:
     binary = str(Path(sys.executable).parent / "tetherdrag")
     with tempfile.TemporaryDirectory(prefix="tetherdrag-bench-flexible-") as tmp:
         template = Path(tmp) / "template.toml"
-        template.write_text(TEMPLATE.read_text() + "\n[tether]\ndensity = 970.0\ntension = 1000.0  # not used\n")
+        template.write_text(
+            TEMPLATE.read_text() + "\n[tether]\ndensity = 970.0\ntension = 1000.0  # not used\n"
+        )
         runs = {"with [tether]": template, "without (the same command)": TEMPLATE}
         times = {}
         for label, path in runs.items():

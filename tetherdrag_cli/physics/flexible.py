@@ -476,8 +476,12 @@ def _not_reached(problem: Problem, i: int, last: float) -> str:
             f"no shape found with {problem.target[i]:.4g} N at the upper node (below some tension no"
             f" shape holds: the drag grows as the tether bellies){near}"
         )
-    near = "" if np.isnan(last) else f"; the longest solved on the way was {last:.6g} m"
-    return f"no shape found with the length {problem.target[i]:.6g} m{near}"
+    excess = problem.target[i] - problem.position_scale[i]
+    near = "" if np.isnan(last) else f"; the longest solved on the way was {last:.9g} m"
+    return (
+        f"no shape found with the length {problem.target[i]:.12g} m ({excess:.3g} m more than the"
+        f" chord: a tether this taut or this slack may hold no shape){near}"
+    )
 
 
 def _straight(
