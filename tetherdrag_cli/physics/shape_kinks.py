@@ -161,8 +161,7 @@ Samples = tuple[NDArray[np.float64], NDArray[np.float64]]
 
 def boundary_samples(problem: Problem, it: Iterate, ends: NDArray[np.float64]) -> Samples:
     """``sigma`` (M, P + 1) and ``Y`` (M, P + 1, 6) at the panel boundaries of the shapes ``it``
-    whose panels end at ``ends`` (M, P, 6): :meth:`Problem.samples` at one step per panel, without
-    integrating again."""
+    whose panels end at ``ends`` (M, P, 6), without integrating again."""
     return problem.edges, np.concatenate([it.starts, ends[:, -1:]], axis=1)
 
 
@@ -235,7 +234,7 @@ def largest_distance(
     """The sag [m], shape (M,): the largest distance of each shape from its chord, where
     ``d . t = 0`` (``d`` the point's offset normal to the chord, ``t`` the tangent) next to the
     largest sampled distance (:func:`refine_roots`); the largest sample where there is no such
-    zero (a shape leaving its chord at an end). ``samples`` are :meth:`Problem.samples`'s."""
+    zero (a shape leaving its chord at an end). ``samples`` are :func:`boundary_samples`'s."""
     sigma, y = samples
     lower = problem.load.lower_position
     chord = problem.upper - lower

@@ -171,28 +171,6 @@ class Problem:
             y = self.step(y, length, starts + k * h, h)
         return y
 
-    def samples(
-        self, starts: NDArray[np.float64], length: NDArray[np.float64], steps: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``sigma`` (M, S) and ``Y`` (M, S, 6) at every step of every panel and at ``sigma = 1``,
-        from the panels' starts (M, P, 6) and lengths (M,) [m]."""
-        left, widths = self.edges[:, :-1], np.diff(self.edges, axis=1)
-        h = widths / steps
-        y = starts[:, :, None, :]
-        points, sigmas = [starts], [left]
-        for k in range(steps):
-            y = self.step(y, length[:, None], left + k * h, h)
-            points.append(y[:, :, 0, :])
-            sigmas.append(left + (k + 1) * h)
-        sigma = np.stack(sigmas, axis=-1)
-        values = np.stack(points, axis=2)
-        m = values.shape[0]
-        # each panel's points but its end (the next panel's start), then the last end
-        body_sigma = sigma[:, :, :-1].reshape(m, -1)
-        body = values[:, :, :-1].reshape(m, -1, 6)
-        last = np.ones((m, 1))
-        return np.concatenate([body_sigma, last], axis=1), np.concatenate([body, values[:, -1:, -1]], axis=1)
-
     def residuals(
         self, starts: NDArray[np.float64], length: NDArray[np.float64], ends: NDArray[np.float64]
     ) -> NDArray[np.float64]:
