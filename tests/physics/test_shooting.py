@@ -4,8 +4,9 @@ and its batches, against numpy's own solve and against the same shapes solved on
 from __future__ import annotations
 
 import numpy as np
-import tetherdrag_cli as td
 from conftest import CASES
+
+import tetherdrag_cli as td
 from tetherdrag_cli.physics import shooting
 from tetherdrag_cli.physics.flexible import solve_shapes
 
