@@ -14,8 +14,10 @@ from ..physics.flexible import FlexibleResult
 from .report import finite_or_none
 
 
-def _vector(values: Any) -> list[float | None]:
-    return [finite_or_none(v) for v in values]
+def vector_json(values: Any, ok: bool = True) -> list[float | None]:
+    """A 3-vector for JSON: each number, null where it is not finite; all null unless ``ok``
+    (a shape that did not converge gives no results)."""
+    return [finite_or_none(v) if ok else None for v in values]
 
 
 def flexible_json(result: FlexibleResult, i: int = 0) -> dict[str, Any]:
@@ -28,7 +30,7 @@ def flexible_json(result: FlexibleResult, i: int = 0) -> dict[str, Any]:
     def value(x: Any) -> Any:
         if isinstance(x, float | int) or getattr(x, "ndim", 1) == 0:
             return finite_or_none(float(x)) if ok else None
-        return _vector(x) if ok else [None, None, None]
+        return vector_json(x, ok)
 
     block: dict[str, Any] = {
         "upper": value(result.upper[i]),

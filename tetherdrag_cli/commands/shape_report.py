@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..physics.flexible import normal_to_chord
 from ..studies.flexible import tension_text, tolerance_text
 from .console import shown
-from .flexible_block import flexible_json, flexible_rows
+from .flexible_block import flexible_json, flexible_rows, vector_json
 from .report import finite_or_none
 
 if TYPE_CHECKING:
@@ -91,9 +92,8 @@ def threshold_line(threshold: Threshold, sweep: TensionSweep) -> str:
 
 
 def _normal_part(study: ShapeStudy, vector: Any) -> float:
-    c = study.states.axis[0] / study.states.length[0]
-    v = np.asarray(vector, dtype=float)
-    return float(np.linalg.norm(v - (v @ c) * c))
+    """``|P F|`` [N] of a node force, ``P`` normal to the chord."""
+    return float(np.linalg.norm(normal_to_chord(vector, study.states.axis[0])))
 
 
 def shape_table(case: Case, study: ShapeStudy) -> Any:
@@ -210,15 +210,15 @@ def shape_json(case: Case, study: ShapeStudy, warnings: Sequence[str] = ()) -> d
     shape = study.shape
     ok = bool(shape.converged[0])
 
-    def vector(x: Any) -> list[float | None]:
-        return [finite_or_none(float(c)) if ok else None for c in x]
-
     return {
         "case": case.name,
         "path": case.path,
         "given": "tension" if study.tension is not None else case.tether.mode if case.tether else None,
         "flexible": flexible_json(shape),
-        "straight": {"upper": vector(shape.straight_upper[0]), "lower": vector(shape.straight_lower[0])},
+        "straight": {
+            "upper": vector_json(shape.straight_upper[0], ok),
+            "lower": vector_json(shape.straight_lower[0], ok),
+        },
         "drag_scale": finite_or_none(float(shape.drag_scale[0])),
         "answer": answer_line(study),
         "sweep": None if study.sweep is None else sweep_json(study.sweep),

@@ -99,6 +99,21 @@ class FlexibleResult:
         return np.fmax(self.straight_error_upper, self.straight_error_lower)
 
 
+def normal_to_chord(vectors: ArrayLike, axis: ArrayLike) -> NDArray[np.float64]:
+    """The part of ``vectors`` (..., 3) normal to the chords ``axis = q_u - q_l`` (..., 3): ``P v``
+    with ``P = I - c c^T``, ``c`` the chord's unit vector [the unit of ``vectors``].
+
+    Examples
+    --------
+    >>> normal_to_chord([3.0, 4.0, 5.0], [0.0, 0.0, 2.0]).tolist()
+    [3.0, 4.0, 0.0]
+    """
+    v = np.asarray(vectors, dtype=float)
+    chord = np.asarray(axis, dtype=float)
+    unit = chord / np.linalg.norm(chord, axis=-1, keepdims=True)
+    return np.asarray(v - np.sum(v * unit, axis=-1, keepdims=True) * unit)
+
+
 def solve_shapes(
     states: SegmentStates,
     environment: Environment,
@@ -512,7 +527,6 @@ def _result(
 ) -> FlexibleResult:
     """The :class:`FlexibleResult` of the solved shapes: samples, sag, the straight comparison."""
     m = len(states)
-    unit = states.axis / states.length[:, None]
     it = solved.iterate
     raw = solved.boundaries(problem)
     sag = largest_distance(problem, it, raw)
@@ -527,9 +541,6 @@ def _result(
     length = np.where(converged, solved.iterate.length, np.nan)
     straight_upper, straight_lower = _straight(states, load, reference, length)
 
-    def perp(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        return v - np.einsum("mk,mk->m", v, unit)[:, None] * unit
-
     def masked(x: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.where(converged.reshape((m,) + (1,) * (x.ndim - 1)), x, np.nan)
 
@@ -539,16 +550,18 @@ def _result(
     return FlexibleResult(
         upper=upper,
         lower=lower,
-        upper_perp=perp(upper),
-        lower_perp=perp(lower),
+        upper_perp=normal_to_chord(upper, states.axis),
+        lower_perp=normal_to_chord(lower, states.axis),
         tension_upper=np.linalg.norm(upper, axis=-1),
         tension_lower=np.linalg.norm(lower, axis=-1),
         length=length,
         sag=masked(sag),
         straight_upper=straight_upper,
         straight_lower=straight_lower,
-        straight_error_upper=np.linalg.norm(perp(upper - straight_upper), axis=-1) * relative_to_drag,
-        straight_error_lower=np.linalg.norm(perp(lower - straight_lower), axis=-1) * relative_to_drag,
+        straight_error_upper=np.linalg.norm(normal_to_chord(upper - straight_upper, states.axis), axis=-1)
+        * relative_to_drag,
+        straight_error_lower=np.linalg.norm(normal_to_chord(lower - straight_lower, states.axis), axis=-1)
+        * relative_to_drag,
         drag_scale=drag_scale,
         estimate=masked(solved.estimate * relative_to_drag),
         converged=converged,

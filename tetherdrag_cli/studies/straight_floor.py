@@ -32,9 +32,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-from ..physics.flexible import FlexibleResult
+from ..physics.flexible import FlexibleResult, normal_to_chord
 from ..physics.models import QUANTITIES
 from ..physics.segment import SegmentStates
 from .elements_needed import ElementsNeeded, ErrorEvaluator, find_elements_needed
@@ -88,11 +87,6 @@ class StraightFloor:
         return math.isfinite(floor) and need.tolerance < floor
 
 
-def _normal(v: NDArray[np.float64], chord: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The part of ``v`` normal to the unit vector ``chord``."""
-    return np.asarray(v - np.dot(v, chord) * chord, dtype=np.float64)
-
-
 def straight_floors(shape: FlexibleResult, states: SegmentStates, i: int = 0) -> dict[str, float]:
     """The straight-segment error of each quantity of state ``i`` [-] (module docstring).
 
@@ -114,15 +108,14 @@ def straight_floors(shape: FlexibleResult, states: SegmentStates, i: int = 0) ->
     scale = float(shape.drag_scale[i])
     if not (bool(shape.converged[i]) and scale > 0.0 and math.isfinite(scale)):
         return dict.fromkeys(FLOOR_QUANTITIES, math.nan)
-    chord = states.upper_position[i] - states.lower_position[i]
-    chord = chord / np.linalg.norm(chord)
+    chord = states.axis[i]
     d_upper = shape.upper[i] - shape.straight_upper[i]
     d_lower = shape.lower[i] - shape.straight_lower[i]
     floors = {
-        "total": float(np.linalg.norm(_normal(d_upper + d_lower, chord))) / scale,
+        "total": float(np.linalg.norm(normal_to_chord(d_upper + d_lower, chord))) / scale,
         "upper": float(shape.straight_error_upper[i]),
         "lower": float(shape.straight_error_lower[i]),
-        "moment": float(np.linalg.norm(_normal(d_upper - d_lower, chord))) / (2.0 * scale),
+        "moment": float(np.linalg.norm(normal_to_chord(d_upper - d_lower, chord))) / (2.0 * scale),
     }
     floors["all"] = max(floors.values())
     return floors
