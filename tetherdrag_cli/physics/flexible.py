@@ -22,7 +22,7 @@ from .environment import Environment
 from .reference import ReferenceResult, reference_load
 from .segment import SegmentStates
 from .shape_kinks import align_kinks, boundary_samples, largest_distance
-from .shooting import LEVELS, RESIDUAL_TOLERANCE, Iterate, Jacobian, Problem, panel_edges, solve_level
+from .shooting import LEVELS, Iterate, Jacobian, Problem, panel_edges, solve_level
 from .split import equivalent_split
 from .tether import TetherLoad, TetherSpec
 
@@ -318,7 +318,8 @@ def _solve_levels(
         sub, ok, ends, jacobian = solve_level(problem.take(active), sub, steps, jacobian=store.take(active))
         if level == 0 and not ok.all():
             retry = np.flatnonzero(~ok)
-            again, ok_again, ends_again, reached = _continuation(problem.take(active[retry]), sub.take(retry))
+            reach = _continuation if problem.tension_mode else _length_through_tension
+            again, ok_again, ends_again, reached = reach(problem.take(active[retry]), sub.take(retry))
             sub.put(retry, again)
             ok[retry], ends[retry] = ok_again, ends_again
             jacobian.valid[retry] = False
@@ -336,9 +337,14 @@ def _solve_levels(
                 np.linalg.norm(lower - solved.lower[active], axis=-1),
             )
             # at least the round-off (one rounding of |T| per step along the chain of panels)
-            # and what Newton's residual leaves (10 times its tolerance on the tension scale)
-            chain = max((problem.edges.shape[1] - 1) * steps * np.finfo(float).eps, 10 * RESIDUAL_TOLERANCE)
-            rounding = chain * np.fmax(np.linalg.norm(upper, axis=-1), np.linalg.norm(lower, axis=-1))
+            # and what Newton's residual leaves (10 times the residual reached, on the tension
+            # scale), amplified in length mode by how taut the tether
+            # is: there T ~ (L_t - c)^(-1/2), so a position error dr moves T by T dr / (2 (L_t - c))
+            chain = (problem.edges.shape[1] - 1) * steps * np.finfo(float).eps
+            left = 10.0 * sub.residual * _amplification(problem.take(active))
+            rounding = np.fmax(chain, left) * np.fmax(
+                np.linalg.norm(upper, axis=-1), np.linalg.norm(lower, axis=-1)
+            )
             solved.estimate[active] = np.where(ok, np.fmax(change, rounding), np.inf)
         solved.upper[active], solved.lower[active], solved.steps[active] = upper, lower, steps
         solved.end[active] = ends[:, -1]
@@ -414,6 +420,70 @@ def _continuation(
     return shapes, ok, ends, reached
 
 
+#: Secant steps of a length-mode shape found through shapes of given tension.
+LENGTH_SECANTS = 40
+
+
+def _length_through_tension(
+    problem: Problem, start: Iterate
+) -> tuple[Iterate, NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
+    """Length-mode shapes Newton did not reach from the straight start (a taut tether: the
+    tension hangs on millimetres of slack), found through shapes of given tension.
+
+    The tension at the upper node is adjusted by the secant method on ``log T`` against
+    ``log(L_t - c)`` (a taut tether's excess goes like ``T^-2``, the first step's slope), each
+    shape of given tension from the last (:func:`_continuation` where Newton does not reach the
+    first), until the excess is the one asked for to 1e-12 of itself; then length-mode Newton
+    from that shape. Returns as :func:`_continuation` does (``reached``: the length of the last
+    shape solved).
+    """
+    m = start.starts.shape[0]
+    chord, wanted = problem.position_scale, np.log(problem.target - problem.position_scale)
+    given = Problem(
+        problem.load,
+        problem.edges,
+        problem.upper,
+        problem.tension_scale.copy(),
+        True,
+        chord,
+        problem.tension_scale.copy(),
+    )
+    shapes, _ = straight_start(given.load, given.edges, given.upper, True, given.target)
+    shapes, ok, _, _ = solve_level(given, shapes, LEVELS[0])
+    if not ok.all():
+        retry = np.flatnonzero(~ok)
+        again, ok[retry], _, _ = _continuation(given.take(retry), shapes.take(retry))
+        shapes.put(retry, again)
+    reached = np.where(ok, shapes.length, np.nan)
+    log_t, log_e = np.log(given.target), np.log(np.maximum(shapes.length - chord, 1e-300))
+    slope = np.full(m, -2.0)
+    alive = np.flatnonzero(ok)
+    for _ in range(LENGTH_SECANTS):
+        alive = alive[np.abs(log_e[alive] - wanted[alive]) > 1e-12]
+        if alive.size == 0:
+            break
+        step = np.clip(-(log_e[alive] - wanted[alive]) / slope[alive], -np.log(4.0), np.log(4.0))
+        trial = given.take(alive)
+        trial.target = np.exp(log_t[alive] + step)
+        moved, good, _, _ = solve_level(trial, shapes.take(alive), LEVELS[0])
+        new_e = np.log(np.maximum(moved.length - chord[alive], 1e-300))
+        with np.errstate(all="ignore"):
+            secant = (new_e - log_e[alive]) / step
+        won = alive[good]
+        slope[won] = np.where(np.isfinite(secant[good]) & (secant[good] < -0.05), secant[good], slope[won])
+        shapes.put(won, moved.take(np.flatnonzero(good)))
+        log_t[won], log_e[won], reached[won] = np.log(trial.target[good]), new_e[good], moved.length[good]
+        alive = won
+    close = np.flatnonzero(ok & (np.abs(log_e - wanted) <= 1e-9))
+    final, done, ends, _ = solve_level(problem.take(close), shapes.take(close), LEVELS[0])
+    result_ok = np.zeros(m, dtype=bool)
+    result_ok[close] = done
+    all_ends = np.zeros_like(start.starts)
+    all_ends[close] = ends
+    shapes.put(close, final)
+    return shapes, result_ok, all_ends, reached
+
+
 #: Passes of kink alignment (each: find the kinks on the shape, move boundaries, solve again).
 ALIGN_PASSES = 3
 
@@ -445,6 +515,16 @@ def _align(
         solved.put(good[moved], again)
         ok[good[moved]] = ok_again
         ends[good[moved]] = ends_again
+
+
+def _amplification(problem: Problem) -> NDArray[np.float64]:
+    """How much a relative position error moves the tension, relative (M,) [-]: 1 when the
+    tension is given; ``max(1, c / (2 (L_t - c)))`` when the length is (``T ~ (L_t - c)^(-1/2)``)."""
+    if problem.tension_mode:
+        return np.ones(problem.target.shape)
+    chord = problem.position_scale
+    excess = np.maximum(problem.target - chord, 1e-300)
+    return np.asarray(np.maximum(1.0, chord / (2.0 * excess)))
 
 
 def _ground_message(lowest: float) -> str:

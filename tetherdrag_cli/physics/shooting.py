@@ -40,6 +40,14 @@ LEVELS = (1, 2, 4, 8, 16)
 MAX_NEWTON = 15
 #: Scaled residual at which Newton stops (positions on the chord, tensions on the tension scale).
 RESIDUAL_TOLERANCE = 1e-13
+#: In length mode the tension moves by ``T dr / (2 (L_t - c))`` with a position error ``dr``: a
+#: taut tether needs positions closed to round-off, so Newton goes on until it stalls there.
+LENGTH_RESIDUAL_TOLERANCE = 1e-15
+#: A residual below which a step that does not reduce it is taken as round-off (Newton stops).
+ROUND_OFF_RESIDUAL = 1e-12
+#: Newton may stall at round-off above RESIDUAL_TOLERANCE (a very taut tether in length mode);
+#: a residual it cannot reduce is accepted up to this, and the estimate includes what it leaves.
+STALL_TOLERANCE = 1e-10
 #: Relative forward-difference step of the Jacobian.
 DIFFERENCE_STEP = 1e-7
 #: Below this many points per load evaluation (states x panels x 8) a fresh Jacobian costs
@@ -191,17 +199,24 @@ class Problem:
 
 @dataclass
 class Iterate:
-    """Newton's unknowns: panel starts ``Y_i`` (M, P, 6), ``Y_0 = (q_l, T(0))``, lengths (M,) [m]."""
+    """Newton's unknowns: panel starts ``Y_i`` (M, P, 6), ``Y_0 = (q_l, T(0))``, lengths (M,) [m],
+    and the largest scaled residual each state last had (M,) [-] (infinite before a solve)."""
 
     starts: NDArray[np.float64]
     length: NDArray[np.float64]
+    residual: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        if self.residual.shape != self.length.shape:
+            self.residual = np.full(self.length.shape, np.inf)
 
     def take(self, index: NDArray[np.intp]) -> Iterate:
-        return Iterate(self.starts[index].copy(), self.length[index].copy())
+        return Iterate(self.starts[index].copy(), self.length[index].copy(), self.residual[index].copy())
 
     def put(self, index: NDArray[np.intp], other: Iterate) -> None:
         self.starts[index] = other.starts
         self.length[index] = other.length
+        self.residual[index] = other.residual
 
 
 def _perturbed(
@@ -346,21 +361,26 @@ def solve_level(
     factor = np.ones(m)
     last = (np.zeros_like(it.starts), np.zeros(m))
     live = np.arange(m)
+    it.residual[:] = np.inf
+    tolerance = RESIDUAL_TOLERANCE if problem.tension_mode else LENGTH_RESIDUAL_TOLERANCE
     for _ in range(iterations + MAX_HALVINGS):
         if live.size == 0:
             break
         _integrate_live(problem, it, steps, live, kept, ends)
         res = problem.take(live).residuals(it.starts[live], it.length[live], ends[live])
         norm = np.linalg.norm(res, axis=1)
-        finished = np.max(np.abs(res), axis=1) <= RESIDUAL_TOLERANCE
+        worst = np.max(np.abs(res), axis=1)
+        finished = worst <= tolerance
         converged[live[finished]] = True
         worse = ~finished & ~(np.isfinite(norm) & (norm < (1.0 - 1e-4 * factor[live]) * before[live]))
+        it.residual[live[~worse]] = worst[~worse]  # a worse point is stepped back from: not kept
         back = live[worse]
         factor[back] *= 0.5
         it.starts[back] -= factor[back, None, None] * last[0][back]
         it.length[back] -= factor[back] * last[1][back]
         kept.valid[back] = False
-        stuck = worse & (factor[live] < 0.5**MAX_HALVINGS)
+        # a step that does not help from a residual already near round-off: round-off, stop there
+        stuck = worse & ((factor[live] < 0.5**MAX_HALVINGS) | (it.residual[live] <= ROUND_OFF_RESIDUAL))
         ahead = live[~finished & ~worse]
         if ahead.size:
             slow = norm[~finished & ~worse] > 0.1 * before[ahead]
@@ -373,6 +393,9 @@ def solve_level(
             it.starts[ahead] += d_starts
             it.length[ahead] += d_length
         live = live[~finished & ~stuck]
+    # Newton stalled at round-off (a very taut tether in length mode: the residual no step
+    # reduces, far below what matters): taken, its residual kept for the estimate
+    converged |= it.residual <= STALL_TOLERANCE
     return it, converged, ends, kept
 
 
