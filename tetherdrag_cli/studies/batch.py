@@ -66,6 +66,7 @@ from ..physics.split import FRAME_RULES, FRAME_TOLERANCE
 from ..system.files import same_file
 from .batch_inputs import DEFAULT_CHUNK_SIZE, BatchOptions, InputTally, template_diameter
 from .batch_inputs import options_for as options_for
+from .worker_pool import end_workers, require_workers
 
 if TYPE_CHECKING:  # imported where used: only --workers > 1 needs processes (6 ms of start)
     from concurrent.futures import ProcessPoolExecutor
@@ -420,24 +421,6 @@ def _pool(environment: Environment, options: BatchOptions) -> ProcessPoolExecuto
     )
 
 
-def _end_workers(pool: Executor) -> None:
-    """Stop a pool at once: cancel what is queued and terminate worker processes."""
-    processes = dict(getattr(pool, "_processes", None) or {})
-    # The queue's feeder thread may be blocked on a pipe no worker will read again: do not
-    # wait for it, at shutdown or at exit (ProcessPoolExecutor's internals, looked up softly).
-    call_queue = getattr(pool, "_call_queue", None)
-    if call_queue is not None:
-        call_queue.cancel_join_thread()
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes.values():
-        try:
-            process.terminate()
-        except (OSError, AttributeError):  # pragma: no cover - already gone
-            pass
-    for process in processes.values():
-        process.join(timeout=1.0)
-
-
 def _chunks(
     reader: StateReader, size: int, rule: str, environment: Environment
 ) -> Iterator[tuple[int, SegmentStates]]:
@@ -639,12 +622,14 @@ class _Computation:
             raise BatchInterrupted()
 
     def result(self, future: Future[dict[str, NDArray[Any]]]) -> dict[str, NDArray[Any]]:
-        """A chunk's results, asking ``stop()`` every :data:`POLL_SECONDS` while waiting."""
+        """A chunk's results, asking ``stop()`` every :data:`POLL_SECONDS` while waiting, and
+        whether every worker process is alive (:func:`.worker_pool.require_workers`)."""
         while True:
             try:
                 return future.result(timeout=POLL_SECONDS)
             except TimeoutError:
                 self.check()
+                require_workers(self.pool)
 
     def run(self, reader: StateReader, sink: _ResultSink) -> None:
         """Every chunk of ``reader`` computed and stored in order; the inputs tallied."""
@@ -678,7 +663,7 @@ class _Computation:
         elif self.options.workers == 1:  # the thread ends after its current run (it asks stop())
             self.pool.shutdown(wait=False, cancel_futures=True)
         else:
-            _end_workers(self.pool)
+            end_workers(self.pool)
 
 
 class _ResultSink:
