@@ -374,32 +374,24 @@ CONTINUATION_NEWTON = 8
 def _continuation(
     problem: Problem, start: Iterate
 ) -> tuple[Iterate, NDArray[np.bool_], NDArray[np.float64], NDArray[np.float64]]:
-    """Shapes Newton did not reach from the straight start, reached through taut ones.
-
-    Tension mode: from ``T_safe = max(T_u, 4 |F_straight|)`` (``F_straight`` the straight
-    chord's total load) down to ``T_u`` geometrically; length mode: the excess ``L_t - c`` from
-    a thousandth of the chord (or the excess itself, if smaller) up to the one asked for, each
-    shape from the last solved, at one step per panel, the step adapted (:data:`FIRST_STEP`).
+    """Shapes of given tension Newton did not reach from the straight start, reached through
+    taut ones: from ``T_safe = max(T_u, 4 |F_straight|)`` (``F_straight`` the straight chord's
+    total load) down to ``T_u`` geometrically, each shape from the last solved, at one step per
+    panel, the step adapted (:data:`FIRST_STEP`). (Length mode: :func:`_length_through_tension`.)
     Returns the shapes, whether each was reached, the panels' ends, and the last target solved
     on the way (NaN if none).
     """
     m = start.starts.shape[0]
-    target, chord = problem.target.copy(), problem.position_scale
-    if problem.tension_mode:
-        load = np.linalg.norm(start.starts[:, 0, 3:] - start.starts[:, -1, 3:], axis=-1)
-        safe = np.maximum(target, 4.0 * load + 1e-9 * target)
-    else:
-        safe = chord + np.minimum(target - chord, 1e-3 * chord)
+    target = problem.target.copy()
+    load = np.linalg.norm(start.starts[:, 0, 3:] - start.starts[:, -1, 3:], axis=-1)
+    safe = np.maximum(target, 4.0 * load + 1e-9 * target)
 
     def along(i: NDArray[np.intp], fraction: NDArray[np.float64]) -> NDArray[np.float64]:
-        if problem.tension_mode:
-            return np.asarray(safe[i] * (target[i] / safe[i]) ** fraction)
-        excess = safe[i] - chord[i]
-        return np.asarray(chord[i] + excess * ((target[i] - chord[i]) / excess) ** fraction)
+        return np.asarray(safe[i] * (target[i] / safe[i]) ** fraction)
 
     reached = np.full(m, np.nan)
     done, step = np.full(m, -1.0), np.full(m, FIRST_STEP)  # -1: the safe shape not solved yet
-    shapes, _ = straight_start(problem.load, problem.edges, problem.upper, problem.tension_mode, safe)
+    shapes, _ = straight_start(problem.load, problem.edges, problem.upper, True, safe)
     ends = np.zeros_like(start.starts)
     alive = np.arange(m)
     for _ in range(MAX_TRIES):
