@@ -244,11 +244,13 @@ class TetherLoad:
         return np.asarray(self.environment.wind.velocity(r[..., 2]) - self.velocity(r, sigma))
 
     def reynolds(self, r: NDArray[np.float64], sigma: NDArray[np.float64]) -> NDArray[np.float64]:
-        """``Re = rho |u_a|_eps d / mu`` [-] at points ``r`` (M, P, 3) [m], ``sigma`` (M, P)."""
+        """``Re = rho |u_a|_eps d / mu`` [-] at points ``r`` (M, P, 3) [m], ``sigma`` (M, P), as
+        the drag uses it (:func:`~tetherdrag_cli.physics.elements.local_coefficients`; NaN where
+        ``C_D`` does not depend on it)."""
         apparent = self.apparent(r, sigma)
         speed = np.sqrt(np.einsum("mpk,mpk->mp", apparent, apparent) + self.epsilon * self.epsilon)
-        air = self.environment.air
-        return np.asarray(air.density(r[..., 2]) * speed * self.diameter[:, None] / air.viscosity(r[..., 2]))
+        _, reynolds, _ = local_coefficients(self.environment, r[..., 2], speed, self.diameter[:, None])
+        return np.asarray(reynolds)
 
     def inertial(self, r: NDArray[np.float64]) -> NDArray[np.float64]:
         """Weight and centrifugal load per unit length [N/m] at points ``r`` (M, P, 3) [m]:
